@@ -1,0 +1,1 @@
+"""The regtr_ros ROS 2 node and its tools."""

@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# Sourced by scripts/test.sh and scripts/demo.sh: makes .venv with everything installed.
+# Idempotent: a second run with unchanged requirements is a quick no-op.
+set -euo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$REPO"
+
+PYTHON="${PYTHON:-python3}"
+if ! command -v "$PYTHON" >/dev/null; then
+  echo "error: $PYTHON not found; install Python 3.11 or newer (Debian/Ubuntu: apt-get install python3 python3-venv)" >&2
+  exit 1
+fi
+if ! "$PYTHON" -c 'import sys; sys.exit(sys.version_info < (3, 11))'; then
+  echo "error: Python 3.11 or newer is required, $("$PYTHON" --version) found" >&2
+  exit 1
+fi
+
+need_apt=()
+"$PYTHON" -c 'import ensurepip, venv' 2>/dev/null || need_apt+=("python3-venv")
+ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0' || need_apt+=("libusb-1.0-0")
+if ((${#need_apt[@]})); then
+  if [[ "$(id -u)" == 0 ]]; then
+    echo "[bootstrap] installing Debian packages: ${need_apt[*]}"
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_apt[@]}" >/dev/null
+  else
+    echo "error: missing system packages. Run:  sudo apt-get install -y ${need_apt[*]}" >&2
+    exit 1
+  fi
+fi
+
+if [[ ! -x .venv/bin/python ]]; then
+  echo "[bootstrap] creating .venv"
+  "$PYTHON" -m venv .venv
+fi
+stamp=.venv/.regtr_ros_installed
+want="$(cat setup.py setup.cfg requirements.txt requirements-test.txt | sha256sum | cut -d' ' -f1)"
+if [[ ! -f "$stamp" || "$(cat "$stamp")" != "$want" ]] || ! .venv/bin/python -c 'import regtr_core, msg_tools, regtr_ros' 2>/dev/null; then
+  echo "[bootstrap] installing regtr_ros (editable) and its dependencies into .venv (first run downloads ~3 GB)"
+  .venv/bin/python -m pip install -q --upgrade pip setuptools wheel
+  .venv/bin/python -m pip install -q -e ".[test]"
+  echo "$want" > "$stamp"
+fi
+
+# ROS 2 over DDS stays on this machine, on a domain of our own.
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( (RANDOM % 100) + 1 ))}"
+export PATH="$REPO/.venv/bin:$PATH"

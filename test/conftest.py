@@ -1,0 +1,47 @@
+"""Session-wide test set-up: ROS stays on loopback on a random domain; shared data fixtures."""
+import os
+import random
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHARED_DIR = Path(os.environ.get("REGTR_SHARED", REPO_ROOT.parent / "shared")).resolve()
+
+
+@pytest.fixture(scope="session")
+def repo_root() -> Path:
+    return REPO_ROOT
+
+
+@pytest.fixture(scope="session")
+def shared_dir() -> Path:
+    """The read-only ../shared folder (spec, conformance vectors, data); skips when absent."""
+    if not (SHARED_DIR / "conformance").is_dir():
+        pytest.skip(f"shared material not found at {SHARED_DIR}")
+    return SHARED_DIR
+
+
+@pytest.fixture(scope="session")
+def conformance_weights(shared_dir: Path, tmp_path_factory: pytest.TempPathFactory):
+    """Factory: ``conformance_weights("3dmatch"|"modelnet", seed=1234)`` -> path of an official-layout checkpoint."""
+    cache: dict[tuple[str, int], Path] = {}
+    out_dir = tmp_path_factory.mktemp("conformance_weights")
+
+    def make(config: str, seed: int = 1234) -> Path:
+        if (config, seed) not in cache:
+            out = out_dir / f"{config}_{seed}.pth"
+            subprocess.run(
+                [sys.executable, str(shared_dir / "conformance" / "make_weights.py"),
+                 str(shared_dir / "spec" / f"state_dict_{config}.tsv"), str(seed), str(out)],
+                check=True, capture_output=True, timeout=300,
+            )
+            cache[(config, seed)] = out
+        return cache[(config, seed)]
+
+    return make
