@@ -1,0 +1,144 @@
+"""``make demo`` / ``regtr-demo``: the registrar node, live, on the bundled 3DMatch demo bag.
+
+Starts ``registrar`` with the bundled weights, live-replays ``bags/3dmatch_demo`` into it (lock-step,
+real DDS on loopback), records everything it publishes and prints one row per pair: rotation error
+(deg) and translation error (m) against the bag's ``/ground_truth``, confidence, accepted/rejected and
+the node's latency (arrival of the pair -> result). When the bundled weights
+(regtr_core/weights/default.pth) are not installed yet it says so and uses the best weights
+available, naming them: ``--checkpoint`` / ``$REGTR_DEMO_CHECKPOINT``, else the deterministic
+*untrained* conformance weights generated from ../shared (the pipeline runs end to end, the poses are
+meaningless).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Optional, Sequence
+
+
+from msg_tools.bags import bag_info, read_messages
+from regtr_core.metrics import relative_rotation_error, relative_translation_error
+from regtr_ros.cli.replay import run_live
+from regtr_ros.diagnostics import parse_values
+from regtr_ros.messages import pose_from_msg, stamp_to_ns
+from regtr_ros.parameters import DEFAULTS
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_BAG = REPO / "bags" / "3dmatch_demo"
+SHARED = Path(os.environ.get("REGTR_SHARED", REPO.parent / "shared"))
+CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "regtr_ros"
+
+
+def conformance_weights(shared: Path, config: str = "3dmatch", seed: int = 1234) -> Path:
+    """Generate (once, cached) the untrained conformance weights of ``config``."""
+    out = CACHE / f"conformance_{config}_{seed}.pth"
+    if not out.is_file():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        subprocess.run([sys.executable, str(shared / "conformance" / "make_weights.py"),
+                        str(shared / "spec" / f"state_dict_{config}.tsv"), str(seed), str(out)],
+                       check=True, capture_output=True)
+    return out
+
+
+def choose_weights(checkpoint: str, config: str, shared: Path) -> tuple[str, str, str]:
+    """(checkpoint parameter, config parameter, sentence naming the weights). The untrained fallback
+    sentence starts with "bundled weights ... are not installed"."""
+    from regtr_core.registrar import DEFAULT_WEIGHTS
+
+    if checkpoint:
+        return checkpoint, config, f"weights: {checkpoint} (given)"
+    if DEFAULT_WEIGHTS.is_file():
+        return "", "", f"weights: bundled {DEFAULT_WEIGHTS}"
+    note = f"bundled weights {DEFAULT_WEIGHTS} are not installed yet; "
+    env = os.environ.get("REGTR_DEMO_CHECKPOINT", "")
+    if env:
+        return env, os.environ.get("REGTR_DEMO_CONFIG", config), note + f"using $REGTR_DEMO_CHECKPOINT = {env}"
+    if not (shared / "conformance" / "make_weights.py").is_file():
+        raise FileNotFoundError(note + f"and no fallback: {shared} has no conformance/make_weights.py; "
+                                       "pass --checkpoint")
+    path = conformance_weights(shared)
+    return str(path), "3dmatch", note + (f"using the best available: the UNTRAINED conformance weights {path} "
+                                         "(3dmatch layout, seed 1234) - the pipeline runs end to end, the poses "
+                                         "are not meaningful")
+
+
+def _messages(bag: Path, topic: str) -> list:
+    """Messages of ``topic`` ([] when the bag has none, e.g. no pair was accepted)."""
+    return [m for _, _, m in read_messages(bag, [topic])] if topic in bag_info(bag).topics else []
+
+
+def pair_table(in_bag: Path, out_bag: Path, node_name: str = "registrar") -> list[dict]:
+    """One row per ground-truth pair of ``in_bag`` with the node's outcome recorded in ``out_bag``."""
+    gt = {stamp_to_ns(m.header.stamp): pose_from_msg(m.transform) for m in _messages(in_bag, "/ground_truth")}
+    est = {stamp_to_ns(m.header.stamp): pose_from_msg(m.transform)
+           for m in _messages(out_bag, f"/{node_name}/transform")}
+    outcome = {}
+    for msg in _messages(out_bag, "/diagnostics"):
+        for status in msg.status:
+            kv = parse_values(status)
+            if status.name.startswith(f"{node_name}:") and "last/source_stamp_ns" in kv:
+                outcome[int(kv["last/source_stamp_ns"])] = kv
+    rows = []
+    for stamp in sorted(gt):
+        kv = outcome.get(stamp, {})
+        row = {"stamp": stamp * 1e-9, "status": kv.get("last/status", "no answer"),
+               "confidence": float(kv.get("last/confidence", "nan")),
+               "latency_ms": float(kv.get("last/latency_ms", "nan")), "rre_deg": float("nan"), "rte_m": float("nan")}
+        if stamp in est:
+            row["rre_deg"] = float(relative_rotation_error(gt[stamp], est[stamp]))
+            row["rte_m"] = float(relative_translation_error(gt[stamp], est[stamp]))
+        rows.append(row)
+    return rows
+
+
+def format_table(rows: list[dict]) -> str:
+    lines = ["| pair | stamp (s) | status | RRE (deg) | RTE (m) | confidence | latency (ms) |",
+             "|---:|---:|---|---:|---:|---:|---:|"]
+    for i, r in enumerate(rows):
+        lines.append(f"| {i} | {r['stamp']:.3f} | {r['status']} | {r['rre_deg']:.2f} | {r['rte_m']:.3f} | "
+                     f"{r['confidence']:.3f} | {r['latency_ms']:.0f} |")
+    return "\n".join(lines)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = argparse.ArgumentParser(prog="regtr-demo", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--bag", type=Path, default=DEFAULT_BAG)
+    parser.add_argument("--out", type=Path, help="output bag (default: a temporary directory)")
+    parser.add_argument("--checkpoint", default="")
+    parser.add_argument("--config", default="")
+    parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
+    parser.add_argument("--shared", type=Path, default=SHARED)
+    args = parser.parse_args(argv)
+    try:
+        checkpoint, config, sentence = choose_weights(args.checkpoint, args.config, args.shared)
+    except (FileNotFoundError, subprocess.CalledProcessError) as err:
+        print(f"regtr-demo: {err}", file=sys.stderr)
+        return 1
+    print(sentence, flush=True)
+    if not (args.bag / "metadata.yaml").is_file():
+        print(f"regtr-demo: demo bag {args.bag} not found (regenerate it: see bags/README.md)", file=sys.stderr)
+        return 1
+    out = args.out or Path(tempfile.mkdtemp(prefix="regtr_demo_")) / "outputs"
+    values = dict(DEFAULTS, checkpoint=checkpoint, config=config, device=args.device)
+    if "UNTRAINED" in sentence:  # untrained weights never reach the confidence rule: show the poses anyway
+        values.update(min_confidence=0.0, min_inlier_keypoints=0)
+        sentence += "; confidence rule disabled (min_confidence 0, min_inlier_keypoints 0)"
+    print(f"starting registrar and replaying {args.bag} live (lock-step) ...", flush=True)
+    try:
+        handled = run_live(args.bag, out, values, ["/source/points", "/target/points"], rate=0.0)
+    except (RuntimeError, ValueError, OSError) as err:
+        print(f"regtr-demo: {err}", file=sys.stderr)
+        return 1
+    rows = pair_table(args.bag, out)
+    table = format_table(rows)
+    print(f"\n{sentence}\nnode handled {handled} pairs; outputs recorded in {out}\n\n{table}")
+    (out.parent / "demo_table.md").write_text(f"{sentence}\n\n{table}\n")
+    return 0 if all(r["status"] != "no answer" for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

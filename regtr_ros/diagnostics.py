@@ -1,0 +1,96 @@
+"""Processing statistics of the node / offline replay and their ``/diagnostics`` key-value list. ROS-free.
+
+Keys (all values strings in the message): ``mode``, ``weights``, ``rate_hz/<event>`` (events per
+second over the last ``RATE_WINDOW_S``), ``count/<event>`` (since start), ``timing_ms/last/<stage>``
+and ``timing_ms/mean/<stage>`` (exponential mean, factor 0.1), ``queue_depth``,
+``last_reject_reason``, ``last_invalid_reason``, and the last job's ``last/status``,
+``last/source_stamp_ns``, ``last/confidence``, ``last/inlier_keypoints``, ``last/latency_ms`` (the
+diagnostics published right after each job therefore identify that job's outcome).
+"""
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from typing import Any
+
+RATE_WINDOW_S = 5.0
+EVENTS = ("received_source", "received_target", "received_points", "bad_messages", "sync_drops",
+          "queue_drops", "processed", "accepted", "rejected", "invalid", "errors", "resets")
+RATE_EVENTS = ("received_source", "received_target", "received_points", "processed")
+OK, WARN = 0, 1
+
+
+class Stats:
+    """Thread-safe counters, recent event times (for rates), stage timings and last reasons."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.counts: collections.Counter = collections.Counter()
+        self._events: dict[str, collections.deque] = collections.defaultdict(collections.deque)
+        self.timings: dict[str, float] = {}
+        self.mean_timings: dict[str, float] = {}
+        self.last_reject_reason = ""
+        self.last_invalid_reason = ""
+        self.last: dict[str, Any] = {}
+
+    def count(self, key: str, n: int = 1) -> None:
+        """Add ``n`` events ``key`` (one of EVENTS)."""
+        now = time.monotonic()
+        with self._lock:
+            self.counts[key] += n
+            q = self._events[key]
+            q.extend([now] * min(n, 1000))
+            while q and q[0] < now - RATE_WINDOW_S:
+                q.popleft()
+
+    def reason(self, rejected: bool, text: str) -> None:
+        """Remember the last reject (``rejected=True``) or invalid-input reason."""
+        with self._lock:
+            if rejected:
+                self.last_reject_reason = text
+            else:
+                self.last_invalid_reason = text
+
+    def record_timings(self, timings: dict[str, float]) -> None:
+        """Stage timings (ms) of one job."""
+        with self._lock:
+            self.timings = dict(timings)
+            for k, v in timings.items():
+                old = self.mean_timings.get(k)
+                self.mean_timings[k] = v if old is None else 0.9 * old + 0.1 * v
+
+    def record(self, record: Any) -> None:
+        """Account one processed :class:`regtr_ros.pipeline.RegistrationRecord`."""
+        self.count("processed")
+        if record.status in ("accepted", "rejected", "invalid"):
+            self.count(record.status)
+        if record.status in ("rejected", "invalid"):
+            self.reason(record.status == "rejected", record.reason)
+        self.record_timings({**record.timings_ms, "latency": record.latency_ms})
+        with self._lock:
+            self.last = {"status": record.status, "source_stamp_ns": record.source_stamp_ns,
+                         "confidence": f"{record.confidence:.4f}", "inlier_keypoints": record.inlier_keypoints,
+                         "latency_ms": f"{record.latency_ms:.2f}"}
+
+    def values(self, extra: list[tuple[str, Any]], queue_depth: int) -> tuple[int, str, list[tuple[str, Any]]]:
+        """(level OK/WARN, message, key-value list) for a DiagnosticStatus."""
+        now = time.monotonic()
+        with self._lock:
+            out = list(extra)
+            out += [(f"rate_hz/{k}", f"{sum(1 for t in self._events[k] if t >= now - RATE_WINDOW_S) / RATE_WINDOW_S:.3f}")
+                    for k in RATE_EVENTS]
+            out += [(f"count/{k}", self.counts.get(k, 0)) for k in EVENTS]
+            out += [(f"timing_ms/last/{k}", f"{v:.2f}") for k, v in self.timings.items()]
+            out += [(f"timing_ms/mean/{k}", f"{v:.2f}") for k, v in self.mean_timings.items()]
+            out += [(f"last/{k}", v) for k, v in self.last.items()]
+            out += [("queue_depth", queue_depth), ("last_reject_reason", self.last_reject_reason),
+                    ("last_invalid_reason", self.last_invalid_reason)]
+            problems = any(self.counts.get(k, 0) for k in ("rejected", "invalid", "errors", "bad_messages"))
+            message = self.last_reject_reason or self.last_invalid_reason or "ok"
+        return (WARN if problems else OK), message, out
+
+
+def parse_values(status: Any) -> dict[str, str]:
+    """KeyValue list of a DiagnosticStatus -> dict."""
+    return {kv.key: kv.value for kv in status.values}

@@ -1,0 +1,287 @@
+"""ROS-free processing behind the ``registrar`` node, ``regtr-replay --offline`` and ``regtr-eval``.
+
+One :class:`Pipeline` owns a :class:`regtr_core.Registrar` and turns input clouds into
+:class:`RegistrationRecord` objects:
+
+* :meth:`Pipeline.register_pair` (``pair`` mode): source cloud -> target cloud.
+* :meth:`Pipeline.odometry_step` (``odometry`` mode): each scan against the previous scan / keyframe,
+  chained by :class:`regtr_core.odometry.ScanOdometry`.
+
+Every call returns a record, never raises for bad data: a cloud that cannot be registered (empty,
+all non-finite, too few points, registrar input error) gives ``status == "invalid"``, a result below
+the confidence rule ``status == "rejected"`` (both with a ``reason``). The confidence rule:
+``accepted  <=>  confidence >= min_confidence  and  inlier_keypoints >= min_inlier_keypoints``
+(see regtr_core.confidence and docs/COVARIANCE.md).
+
+Stamps are integer nanoseconds (``sec * 10**9 + nanosec``); ``received_ns`` are
+``time.monotonic_ns()`` arrival times used for latency. Not thread-safe: use one worker thread.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+import numpy as np
+
+from regtr_core.confidence import Confidence, compute_confidence, stack_correspondences
+from regtr_core.errors import RegistrationInputError
+from regtr_core.odometry import FALLBACKS, OdometryState, ScanOdometry
+
+ACCEPTED, REJECTED, INVALID, INITIAL = "accepted", "rejected", "invalid", "initial"
+SUBSAMPLE_METHODS = ("random", "voxel")
+MODES = ("pair", "odometry")
+
+
+@dataclass(frozen=True)
+class Cloud:
+    """One input cloud: ``xyz`` (N, 3) float32 in ``frame_id``, header stamp ``stamp_ns``,
+    arrival time ``received_ns`` (``time.monotonic_ns()``; None = unknown)."""
+
+    xyz: np.ndarray
+    stamp_ns: int
+    frame_id: str
+    received_ns: Optional[int] = None
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Processing options (the node's parameters of the same names).
+
+    max_points: clouds with more points are subsampled to at most this many (0 = never);
+    subsample: "random" (uniform, seeded) or "voxel" (one point per cell of the smallest grid that
+    fits, then random if still above); voxel_size: passed to ``Registrar.register`` (0 = the
+    registrar's own choice); min_points: fewer finite points than this -> invalid;
+    min_confidence, min_inlier_keypoints: acceptance rule; keyframe_* and odometry_fallback:
+    see regtr_core.odometry; seed: random subsampling seed (results are reproducible).
+    """
+
+    max_points: int = 20000
+    subsample: str = "random"
+    voxel_size: float = 0.0
+    min_points: int = 16
+    min_confidence: float = 0.3
+    min_inlier_keypoints: int = 5
+    keyframe_min_translation: float = 0.0
+    keyframe_min_rotation_deg: float = 0.0
+    odometry_fallback: str = "hold"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        checks = [
+            (self.max_points >= 0, "max_points must be >= 0"),
+            (self.subsample in SUBSAMPLE_METHODS, f"subsample must be one of {SUBSAMPLE_METHODS}"),
+            (self.voxel_size >= 0.0, "voxel_size must be >= 0"),
+            (self.min_points >= 1, "min_points must be >= 1"),
+            (0.0 <= self.min_confidence <= 1.0, "min_confidence must be in [0, 1]"),
+            (self.min_inlier_keypoints >= 0, "min_inlier_keypoints must be >= 0"),
+            (self.keyframe_min_translation >= 0.0, "keyframe_min_translation must be >= 0"),
+            (self.keyframe_min_rotation_deg >= 0.0, "keyframe_min_rotation_deg must be >= 0"),
+            (self.odometry_fallback in FALLBACKS, f"odometry_fallback must be one of {FALLBACKS}"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ValueError(message)
+
+
+@dataclass
+class RegistrationRecord:
+    """Outcome of one pair / scan.
+
+    status: "accepted" | "rejected" | "invalid" | "initial" (first odometry scan); reason: why not
+    accepted ("" otherwise). source_* / target_*: header stamps (ns) and frames of the two clouds
+    (odometry: source = new scan, target = reference scan). pose: (4,4) float64 source -> target
+    (None when invalid / initial); covariance: (6,6) float64 target frame (x y z rx ry rz);
+    confidence, inlier_keypoints: the acceptance quantities; result: the ``RegistrationResult``
+    (None when invalid / initial); detail: the :class:`Confidence`; num_source_points /
+    num_target_points: points given to the registrar; latency_ms: newest input arrival -> done (or
+    processing time when arrival is unknown); timings_ms: per stage ("prepare", "register",
+    "confidence", "total") plus the registrar's own stages prefixed "registrar/"; odometry: the
+    :class:`OdometryState` after this scan (odometry mode only).
+    """
+
+    status: str
+    reason: str
+    source_stamp_ns: int
+    source_frame: str
+    target_stamp_ns: Optional[int] = None
+    target_frame: str = ""
+    pose: Optional[np.ndarray] = None
+    covariance: Optional[np.ndarray] = None
+    confidence: float = 0.0
+    inlier_keypoints: int = 0
+    result: Any = None
+    detail: Optional[Confidence] = None
+    num_source_points: int = 0
+    num_target_points: int = 0
+    latency_ms: float = 0.0
+    timings_ms: dict = field(default_factory=dict)
+    odometry: Optional[OdometryState] = None
+
+    @property
+    def accepted(self) -> bool:
+        """True when a transform is published for this record."""
+        return self.status == ACCEPTED
+
+
+def voxel_indices(xyz: np.ndarray, cell: float) -> np.ndarray:
+    """Sorted row indices of the first point of every occupied ``cell``-sized voxel of (N, 3) ``xyz``."""
+    keys = np.floor((xyz - xyz.min(axis=0)) / cell).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return np.sort(first)
+
+
+def subsample(xyz: np.ndarray, max_points: int, method: str, rng: np.random.Generator) -> np.ndarray:
+    """(N, 3) -> (min(N, max_points), 3) rows of ``xyz`` (order kept); ``max_points`` 0 = unchanged."""
+    if max_points <= 0 or xyz.shape[0] <= max_points:
+        return xyz
+    if method == "voxel":
+        extent = float(np.max(xyz.max(axis=0) - xyz.min(axis=0)))
+        cell = extent / max_points ** (1.0 / 3.0) if extent > 0 else 1.0
+        for _ in range(40):  # grow the cell geometrically until the grid fits
+            kept = voxel_indices(xyz, cell)
+            if kept.shape[0] <= max_points:
+                return xyz[kept]
+            cell *= 1.25
+        xyz = xyz[kept]
+    keep = np.sort(rng.choice(xyz.shape[0], size=max_points, replace=False))
+    return xyz[keep]
+
+
+def _timings(result: Any) -> dict:
+    raw = getattr(result, "timings_ms", None) or {}
+    return {f"registrar/{k}": float(v) for k, v in dict(raw).items()}
+
+
+def cloud_from_msg(msg: Any, min_points: int = 1, received_ns: Optional[int] = None) -> Cloud:
+    """A PointCloud2 (rclpy or rosbags message) -> :class:`Cloud` of its finite points.
+
+    Raises ValueError (``msg_tools.errors.PointCloudFormatError`` for malformed messages,
+    RegistrationInputError for fewer than ``min_points`` finite points or a missing header)."""
+    from msg_tools.pointcloud2 import read_xyz
+
+    xyz = read_xyz(msg, skip_nans=True)
+    if xyz.shape[0] < min_points:
+        raise RegistrationInputError(f"{xyz.shape[0]} finite points (< min_points {min_points})")
+    try:
+        stamp = msg.header.stamp
+        return Cloud(xyz, int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec), str(msg.header.frame_id),
+                     received_ns)
+    except AttributeError as err:
+        raise RegistrationInputError(f"message has no header stamp / frame: {err}") from err
+
+
+class Pipeline:
+    """Registration with validation, subsampling, confidence and (optionally) odometry chaining.
+
+    registrar: anything with ``register(src (N,3), tgt (M,3), voxel_size=None)`` returning a
+    ``regtr_core.RegistrationResult``.
+    """
+
+    def __init__(self, registrar: Any, config: PipelineConfig = PipelineConfig()) -> None:
+        self.registrar = registrar
+        self.config = config
+        self._rng = np.random.default_rng(config.seed)
+        self.odometry = ScanOdometry(config.keyframe_min_translation, config.keyframe_min_rotation_deg,
+                                     config.odometry_fallback)
+
+    def reset(self) -> None:
+        """Forget the odometry state (reference scan, pose, velocity) and reseed subsampling."""
+        self.odometry.reset()
+        self._rng = np.random.default_rng(self.config.seed)
+
+    def prepare(self, cloud: Cloud) -> np.ndarray:
+        """Finite rows of ``cloud.xyz`` as (N, 3) float32, subsampled to ``max_points``.
+
+        Raises RegistrationInputError (empty, wrong shape, too few finite points)."""
+        xyz = np.asarray(cloud.xyz)
+        if xyz.ndim != 2 or xyz.shape[1] != 3 or xyz.dtype.kind != "f":
+            raise RegistrationInputError(f"cloud must be (N, 3) floats, got {xyz.shape} {xyz.dtype}")
+        xyz = xyz[np.isfinite(xyz).all(axis=1)].astype(np.float32, copy=False)
+        if xyz.shape[0] < self.config.min_points:
+            raise RegistrationInputError(
+                f"cloud in frame {cloud.frame_id!r} has {xyz.shape[0]} finite points "
+                f"(< min_points {self.config.min_points})")
+        return subsample(xyz, self.config.max_points, self.config.subsample, self._rng)
+
+    def _register(self, source: Cloud, target: Cloud, target_xyz: Optional[np.ndarray] = None
+                  ) -> tuple[RegistrationRecord, Optional[np.ndarray]]:
+        """Register ``source`` -> ``target``; ``target_xyz`` = already prepared target points.
+        Returns the record and the prepared source points (None when invalid)."""
+        t0 = time.perf_counter()
+        record = RegistrationRecord(INVALID, "", source.stamp_ns, source.frame_id,
+                                    target.stamp_ns, target.frame_id)
+        src = None
+        try:
+            src = self.prepare(source)
+            tgt = self.prepare(target) if target_xyz is None else target_xyz
+            record.num_source_points, record.num_target_points = src.shape[0], tgt.shape[0]
+            t1 = time.perf_counter()
+            voxel = self.config.voxel_size if self.config.voxel_size > 0 else None
+            result = self.registrar.register(src, tgt, voxel_size=voxel)
+            t2 = time.perf_counter()
+            pose = np.asarray(result.pose, dtype=np.float64)
+            detail = compute_confidence(
+                stack_correspondences(*(np.asarray(getattr(result, k)) for k in (
+                    "src_keypoints", "src_corr", "src_overlap", "tgt_keypoints", "tgt_corr", "tgt_overlap"))),
+                pose)
+        except ValueError as exc:  # RegistrationInputError and the registrar's other input errors
+            record.reason = f"invalid input: {exc}"
+            record.timings_ms = {"total": (time.perf_counter() - t0) * 1e3}
+            record.latency_ms = self._latency(record.timings_ms["total"], source, target)
+            return record, None
+        t3 = time.perf_counter()
+        record.pose, record.covariance, record.result, record.detail = pose, detail.covariance, result, detail
+        record.confidence, record.inlier_keypoints = detail.score, detail.inlier_keypoints
+        record.timings_ms = {"prepare": (t1 - t0) * 1e3, "register": (t2 - t1) * 1e3,
+                             "confidence": (t3 - t2) * 1e3, "total": (t3 - t0) * 1e3, **_timings(result)}
+        record.latency_ms = self._latency(record.timings_ms["total"], source, target)
+        cfg = self.config
+        if detail.score < cfg.min_confidence:
+            record.status, record.reason = REJECTED, (
+                f"confidence {detail.score:.3f} < min_confidence {cfg.min_confidence:.3f}")
+        elif detail.inlier_keypoints < cfg.min_inlier_keypoints:
+            record.status, record.reason = REJECTED, (
+                f"{detail.inlier_keypoints} confident keypoints < min_inlier_keypoints {cfg.min_inlier_keypoints}")
+        else:
+            record.status = ACCEPTED
+        return record, src
+
+    @staticmethod
+    def _latency(processing_ms: float, *clouds: Cloud) -> float:
+        arrivals = [c.received_ns for c in clouds if c.received_ns is not None]
+        if not arrivals:
+            return processing_ms
+        return (time.monotonic_ns() - max(arrivals)) * 1e-6
+
+    def register_pair(self, source: Cloud, target: Cloud) -> RegistrationRecord:
+        """Pair mode: register ``source`` -> ``target``; pose maps source-frame points into the target frame."""
+        return self._register(source, target)[0]
+
+    def odometry_step(self, scan: Cloud) -> RegistrationRecord:
+        """Odometry mode: register ``scan`` against the reference scan and chain (or hold / predict).
+
+        The first scan (or the first after :meth:`reset`) gives status "initial" with the identity
+        pose. A scan whose stamp is not after the reference's is invalid. ``record.odometry`` is set
+        for every non-invalid record; invalid scans leave the odometry state untouched.
+        """
+        ref = self.odometry.reference
+        if ref is None:
+            try:
+                xyz = self.prepare(scan)
+            except RegistrationInputError as exc:
+                return RegistrationRecord(INVALID, f"invalid input: {exc}", scan.stamp_ns, scan.frame_id)
+            state = self.odometry.initialize(scan.stamp_ns, (scan, xyz))
+            return RegistrationRecord(INITIAL, "", scan.stamp_ns, scan.frame_id, scan.stamp_ns, scan.frame_id,
+                                      pose=np.eye(4), num_source_points=xyz.shape[0], odometry=state)
+        ref_scan, ref_xyz = ref.payload
+        if scan.stamp_ns <= self.odometry.last.stamp_ns:
+            return RegistrationRecord(INVALID, f"stamp {scan.stamp_ns} not after the previous scan "
+                                      f"{self.odometry.last.stamp_ns}", scan.stamp_ns, scan.frame_id,
+                                      ref_scan.stamp_ns, ref_scan.frame_id)
+        record, xyz = self._register(scan, ref_scan, target_xyz=ref_xyz)
+        if record.status == ACCEPTED:
+            record.odometry = self.odometry.update(scan.stamp_ns, record.pose, (scan, xyz), record.covariance)
+        elif record.status == REJECTED:
+            record.odometry = self.odometry.reject(scan.stamp_ns)
+        return record

@@ -1,0 +1,281 @@
+"""The ``registrar`` node: a thin rclpy adapter over :mod:`regtr_ros.pipeline`.
+
+Run: ``ros2 run regtr_ros registrar`` or ``python -m regtr_ros.registrar_node [--ros-args ...]``.
+Topics, parameters, frames and the confidence rule: docs/NODE.md.
+
+Threads: the executor thread runs the subscription callbacks (convert + validate + pair + enqueue),
+the diagnostics timer and the reset service; one worker thread runs the registrations and publishes
+the results. Between them sits a one-slot queue holding only the newest pending job (older pending
+jobs are dropped and counted), so latency stays bounded when input outpaces the model.
+"""
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any, Optional
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rcl_interfaces.msg import SetParametersResult
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import PointCloud2
+from std_srvs.srv import Trigger
+
+from msg_tools.sync import ApproximateTimeSynchronizer
+from regtr_ros import messages
+from regtr_ros.diagnostics import Stats
+from regtr_ros.parameters import ParameterValueError, declare, load_registrar, pipeline_config, validate
+from regtr_ros.pipeline import INVALID, REJECTED, Cloud, Pipeline, cloud_from_msg
+
+LOG_THROTTLE_S = 2.0
+
+
+@dataclass
+class Job:
+    """One unit of work for the worker: a pair (pair mode) or a scan (odometry mode)."""
+
+    source: Cloud
+    target: Optional[Cloud]
+    generation: int
+
+
+class LatestSlot:
+    """Single-slot queue: :meth:`put` replaces a pending job (returns True when one was dropped)."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._job: Optional[Job] = None
+        self._closed = False
+
+    def put(self, job: Job) -> bool:
+        with self._cond:
+            dropped = self._job is not None
+            self._job = job
+            self._cond.notify()
+            return dropped
+
+    def take(self, timeout: float) -> Optional[Job]:
+        with self._cond:
+            if self._job is None and not self._closed:
+                self._cond.wait(timeout)
+            job, self._job = self._job, None
+            return job
+
+    def clear(self) -> bool:
+        with self._cond:
+            had, self._job = self._job is not None, None
+            return had
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+    def __len__(self) -> int:
+        return int(self._job is not None)
+
+
+class RegistrarNode(Node):
+    """See the module docstring and docs/NODE.md."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("registrar", **kwargs)
+        self.values = declare(self)
+        registrar, self.weights = load_registrar(self.values)
+        self.pipeline = Pipeline(registrar, pipeline_config(self.values))
+        self.mode = self.values["mode"]
+        self.stats = Stats()
+        self._lock = threading.Lock()
+        self._generation = 0
+        self._pipeline_generation = 0
+        self._slot = LatestSlot()
+        self._sync = self._new_sync()
+        self.outputs = messages.OutputBuilder(self.values["odom_frame"], self.values["base_frame"],
+                                              self.values["marker_min_overlap"])
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        qos_in = (qos_profile_sensor_data if self.values["qos_reliability"] == "best_effort"
+                  else QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self._outputs_pubs = {name: self.create_publisher(cls, f"~/{name}", 10)
+                              for name, cls in messages.output_types(self.mode).items()}
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.tf_broadcaster = None
+        if self.mode == "pair":
+            self.create_subscription(PointCloud2, "source/points", lambda m: self._on_pair_cloud(0, m), qos_in)
+            self.create_subscription(PointCloud2, "target/points", lambda m: self._on_pair_cloud(1, m), qos_in)
+        else:
+            self.create_subscription(PointCloud2, "points", self._on_scan, qos_in)
+            if self.values["publish_tf"]:
+                self.tf_broadcaster = self._make_tf_broadcaster()
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._worker = threading.Thread(target=self._work, name="registrar-worker", daemon=True)
+        self._running = True
+        self._worker.start()
+        self.get_logger().info(f"registrar ready: mode={self.mode}, weights={self.weights}, "
+                               f"device={registrar.device}")
+
+    # ------------------------------------------------------------------ set-up helpers
+    def _new_sync(self) -> ApproximateTimeSynchronizer:
+        return ApproximateTimeSynchronizer(self.values["sync_queue_size"], self.values["sync_slop"])
+
+    def _make_tf_broadcaster(self) -> Any:
+        try:
+            from tf2_ros import TransformBroadcaster
+        except ImportError:
+            self.get_logger().warning("tf2_ros is not importable: odom -> base is not broadcast on /tf")
+            return None
+        return TransformBroadcaster(self)
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        updates = {}
+        for p in params:
+            try:
+                updates[p.name] = validate(p.name, p.value)
+            except ParameterValueError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        merged = {**self.values, **updates}
+        try:
+            config = pipeline_config(merged)
+        except ValueError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        self.values = merged
+        self.pipeline.config = config  # read by the worker at its next job
+        self.outputs.marker_min_overlap = merged["marker_min_overlap"]
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ executor thread
+    def _to_cloud(self, msg: PointCloud2, what: str) -> Optional[Cloud]:
+        """Convert and validate a message; None (counted, logged) when it is unusable."""
+        received = time.monotonic_ns()
+        self.stats.count(f"received_{what}")
+        try:
+            return cloud_from_msg(msg, self.values["min_points"], received)
+        except Exception as err:  # noqa: BLE001 - any bad message is counted and skipped
+            self._bad_message(f"bad {what} message: {err}")
+            return None
+
+    def _bad_message(self, reason: str) -> None:
+        self.stats.count("bad_messages")
+        self.stats.reason(False, reason)
+        self.get_logger().warning(reason, throttle_duration_sec=LOG_THROTTLE_S)
+
+    def _enqueue(self, source: Cloud, target: Optional[Cloud]) -> None:
+        if self._slot.put(Job(source, target, self._generation)):
+            self.stats.count("queue_drops")
+
+    def _on_pair_cloud(self, index: int, msg: PointCloud2) -> None:
+        cloud = self._to_cloud(msg, ("source", "target")[index])
+        if cloud is None:
+            return
+        with self._lock:
+            before = sum(self._sync.stats.dropped)
+            try:
+                emitted = self._sync.add(index, (cloud.stamp_ns, cloud))
+            except ValueError as err:
+                self._bad_message(f"cannot pair message: {err}")
+                return
+            dropped = sum(self._sync.stats.dropped) - before
+        if dropped:
+            self.stats.count("sync_drops", dropped)
+        for source, target in emitted:
+            self._enqueue(source, target)
+
+    def _on_scan(self, msg: PointCloud2) -> None:
+        cloud = self._to_cloud(msg, "points")
+        if cloud is not None:
+            self._enqueue(cloud, None)
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            self._generation += 1
+            self._sync = self._new_sync()
+            cleared = self._slot.clear()
+        self.stats.count("resets")
+        response.success = True
+        response.message = f"cleared pairing queues{' and a pending job' if cleared else ''}" + \
+            (" and the odometry state" if self.mode == "odometry" else "")
+        self.get_logger().info(f"reset: {response.message}")
+        return response
+
+    def _publish_diagnostics(self) -> None:
+        level, message, values = self.stats.values([("mode", self.mode), ("weights", self.weights)],
+                                                   len(self._slot))
+        self.pub_diag.publish(messages.diagnostics_msg(
+            self.get_clock().now().nanoseconds, f"{self.get_name()}: registration", level, message, values,
+            hardware_id=self.get_fully_qualified_name()))
+
+    # ------------------------------------------------------------------ worker thread
+    def _work(self) -> None:
+        while self._running:
+            job = self._slot.take(timeout=0.2)
+            if job is None:
+                continue
+            try:
+                self._process(job)
+            except Exception as err:  # noqa: BLE001 - the worker must survive anything
+                self.stats.count("errors")
+                self.get_logger().error(f"registration failed: {type(err).__name__}: {err}",
+                                        throttle_duration_sec=LOG_THROTTLE_S)
+            self._publish_diagnostics()
+
+    def _process(self, job: Job) -> None:
+        if job.generation != self._generation:
+            return
+        if self._pipeline_generation != job.generation:
+            self.pipeline.reset()
+            self.outputs.reset()
+            self._pipeline_generation = job.generation
+        record = (self.pipeline.register_pair(job.source, job.target) if job.target is not None
+                  else self.pipeline.odometry_step(job.source))
+        if job.generation != self._generation:  # reset while registering: drop the result
+            return
+        self.stats.record(record)
+        if record.status in (INVALID, REJECTED):
+            self.get_logger().warning(f"{record.status} at source stamp {record.source_stamp_ns} ns: "
+                                      f"{record.reason}", throttle_duration_sec=LOG_THROTTLE_S)
+        for name, msg in self.outputs.build(record):
+            if name == "tf":
+                if self.tf_broadcaster is not None:
+                    self.tf_broadcaster.sendTransform(msg)
+            else:
+                self._outputs_pubs[name].publish(msg)
+
+    def shutdown(self) -> None:
+        """Stop the worker (waits for the current registration) and destroy the node."""
+        self._running = False
+        self._slot.close()
+        self._worker.join(timeout=30.0)
+        self.destroy_node()
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Console entry point ``registrar``; returns 0 on shutdown, 2 on invalid parameters or weights."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = RegistrarNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, FileNotFoundError, OSError) as err:  # parameters, checkpoint, config
+        print(f"registrar: {err}", file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            node.shutdown()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,64 @@
+"""Node parameters: the table, validation, config/registrar.yaml, the launch file, and refusal of
+invalid values at start-up (the node process exits with a clear message)."""
+import py_compile
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from regtr_ros.live import node_command, ros_env
+from regtr_ros.parameters import DEFAULTS, PARAMETERS, SPECS, ParameterValueError, pipeline_config, validate
+
+ROOT = Path(__file__).resolve().parents[1]
+ISSUE_PARAMETERS = {"checkpoint", "config", "device", "num_threads", "mode", "sync_slop", "sync_queue_size",
+                    "max_points", "voxel_size", "min_confidence", "min_inlier_keypoints", "odom_frame",
+                    "base_frame", "publish_tf", "qos_reliability", "marker_min_overlap",
+                    "keyframe_min_translation", "keyframe_min_rotation_deg"}
+
+
+def test_table_covers_the_interface():
+    assert ISSUE_PARAMETERS <= set(SPECS)
+    assert SPECS["mode"].default == "pair" and SPECS["qos_reliability"].default == "best_effort"
+    assert SPECS["odom_frame"].default == "odom" and SPECS["base_frame"].default == ""
+    assert set(SPECS["device"].choices) == {"cpu", "cuda", "auto"}
+    pipeline_config(DEFAULTS)  # defaults form a valid pipeline configuration
+
+
+def test_yaml_lists_every_parameter_with_defaults():
+    data = yaml.safe_load((ROOT / "regtr_ros" / "config" / "registrar.yaml").read_text())
+    params = data["registrar"]["ros__parameters"]
+    assert params == DEFAULTS
+    assert all(type(params[p.name]) is type(p.default) for p in PARAMETERS)
+
+
+def test_launch_file_compiles(tmp_path):
+    py_compile.compile(str(ROOT / "regtr_ros" / "launch" / "registrar.launch.py"),
+                       cfile=str(tmp_path / "launch.pyc"), doraise=True)
+
+
+@pytest.mark.parametrize("name,value", [("mode", "bogus"), ("device", "tpu"), ("min_confidence", 1.5),
+                                        ("sync_queue_size", 0), ("max_points", -1), ("publish_tf", "yes"),
+                                        ("sync_slop", "0.1"), ("nope", 1), ("odometry_fallback", "guess")])
+def test_validate_refuses(name, value):
+    with pytest.raises(ParameterValueError, match=name):
+        validate(name, value)
+
+
+def test_validate_accepts():
+    assert validate("sync_slop", 1) == 1.0 and isinstance(validate("sync_slop", 1), float)
+    assert validate("mode", "odometry") == "odometry"
+    assert validate("min_confidence", 1.0) == 1.0
+
+
+@pytest.mark.parametrize("override,needle", [("mode:=bogus", "mode"), ("sync_slop:=-1.0", "sync_slop"),
+                                             ("min_confidence:=2.0", "min_confidence"),
+                                             ("device:=tpu", "device"), ("sync_queue_size:=abc", "sync_queue_size")])
+def test_node_refuses_invalid_start_values(override, needle):
+    pytest.importorskip("rclpy")
+    name, _, raw = override.partition(":=")
+    cmd = node_command({}) + ["-p", override]
+    proc = subprocess.run(cmd, env=ros_env(), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert needle in proc.stderr and "registrar:" in proc.stderr
