@@ -1,0 +1,192 @@
+"""Produce docs/RESULTS_EVAL.md, docs/figures/eval_*.png and docs/README_RESULTS.md with the evaluation tools.
+
+    .venv/bin/python benchmarks/make_results.py [--checkpoint CK --config C] [--modelnet-limit 20]
+                                                [--work /tmp/regtr_results] [--shared ../shared]
+
+Runs, each as its own process (progress bars on stderr):
+1. ``regtr-compare`` with regtr, fpfh_ransac, icp, gicp (and kiss_icp in odometry mode) on the bundled
+   bags: bags/3dmatch_demo and bags/synthetic_pairs (pair mode, GT topic /ground_truth) and
+   bags/synthetic_sequence (odometry mode, GT from /tf); its per-method folders hold the full
+   ``regtr-eval`` reports (REGTR runs once per bag);
+2. ``regtr-compare`` on the shared 3DMatch / 3DLoMatch demo fragments (Predator protocol, partial: only
+   the demo pairs exist) and on the shared ModelNet airplane shapes (partial 0.7 and 0.5, first
+   ``--modelnet-limit`` test shapes; airplane is one of REGTR's *training* categories).
+Every number in the generated files comes from the tools' summary.json / comparison.json files; the
+README snippet is generated from the same files. Default weights: the bundled checkpoint.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Optional
+
+REPO = Path(__file__).resolve().parents[1]
+PAIR_METHODS = "regtr,fpfh_ransac,icp,gicp"
+ODOM_METHODS = "regtr,fpfh_ransac,icp,gicp,kiss_icp"
+
+
+def run_tool(module: str, args: list[str], env: dict[str, str]) -> None:
+    """Run ``python -m module args`` from the repository root; raise on failure."""
+    cmd = [sys.executable, "-m", module, *args]
+    print("+", " ".join(cmd), file=sys.stderr, flush=True)
+    subprocess.run(cmd, cwd=REPO, env=env, check=True)
+
+
+def load(path: Path) -> dict[str, Any]:
+    return json.loads(path.read_text())
+
+
+def machine() -> str:
+    """One line describing this machine and software."""
+    import torch
+
+    return (f"{platform.platform()}, {os.cpu_count()} CPU cores ({platform.processor() or platform.machine()}), "
+            f"Python {platform.python_version()}, torch {torch.__version__} (CPU, 2 threads)")
+
+
+def figure(src: Path, name: str, figures: Path) -> str:
+    """Copy a tool's PNG to <figures>/eval_<name>.png; returns its Markdown image link (relative to docs)."""
+    if not src.is_file():
+        return f"*(figure {src.name} not produced)*"
+    figures.mkdir(parents=True, exist_ok=True)
+    dst = figures / f"eval_{name}.png"
+    shutil.copyfile(src, dst)
+    return f"![{name}](figures/{dst.name})"
+
+
+def strip_title(markdown: str) -> str:
+    """Drop a tool report's first-level title (the section heading replaces it)."""
+    lines = markdown.splitlines()
+    return "\n".join(lines[1:] if lines and lines[0].startswith("# ") else lines).strip() + "\n"
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--checkpoint", help="REGTR weights (default: the bundled checkpoint)")
+    parser.add_argument("--config", help="preset / yaml for an official-layout checkpoint")
+    parser.add_argument("--shared", type=Path, default=Path(os.environ.get("REGTR_SHARED", REPO.parent / "shared")))
+    parser.add_argument("--work", type=Path, default=Path("/tmp/regtr_results"), help="raw tool outputs")
+    parser.add_argument("--modelnet-limit", type=int, default=20)
+    parser.add_argument("--docs", type=Path, default=REPO / "docs", help="where the Markdown files go")
+    parser.add_argument("--max-points", type=int, default=20000,
+                        help="node parameter max_points for the bags (e.g. 5000 for a quicker CPU run)")
+    args = parser.parse_args(argv)
+
+    env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="2")
+    model = (["--checkpoint", str(args.checkpoint)] if args.checkpoint else []) + \
+            (["--config", args.config] if args.config else []) + ["--device", "cpu", "-p", "num_threads=2"]
+    bench_model = [a for a in model if a not in ("-p", "num_threads=2")]
+    work, docs = args.work, args.docs
+    figures = docs / "figures"
+    if work.exists():
+        shutil.rmtree(work)
+    started = time.time()
+    bags = [("3dmatch_demo", "pair", ["--gt-topic", "/ground_truth"]),
+            ("synthetic_pairs", "pair", ["--gt-topic", "/ground_truth"]),
+            ("synthetic_sequence", "odometry", ["--gt-tf"])]
+    sections, readme_rows = [], []
+    for bag, mode, gt in bags:
+        path = REPO / "bags" / bag
+        if not path.exists():
+            print(f"skipping missing bag {path}", file=sys.stderr)
+            continue
+        common = [str(path), "--mode", mode, *gt, "-p", f"max_points={args.max_points}"]
+        run_tool("regtr_ros.cli.compare", [*common, *model, "--methods", ODOM_METHODS if mode == "odometry"
+                                           else PAIR_METHODS, "--out", str(work / "compare" / bag)], env)
+        cmp = work / "compare" / bag
+        ev = cmp / "regtr"  # regtr-compare writes each method's regtr-eval report (same runner and scoring)
+        figs = [figure(ev / "error_cdf.png", f"{bag}_errors", figures),
+                figure(ev / "latency.png", f"{bag}_latency", figures),
+                figure(cmp / "comparison_bars.png", f"{bag}_compare_bars", figures),
+                figure(cmp / "comparison_cdf.png", f"{bag}_compare_cdf", figures)]
+        if mode == "pair":
+            figs.append(figure(ev / "correspondence_errors.png", f"{bag}_correspondences", figures))
+        else:
+            figs += [figure(ev / "trajectory.png", f"{bag}_trajectory", figures),
+                     figure(cmp / "comparison_trajectory.png", f"{bag}_compare_trajectory", figures)]
+        methods = ODOM_METHODS if mode == "odometry" else PAIR_METHODS
+        sections.append(f"## Bag `bags/{bag}` ({mode} mode)\n\n"
+                        f"Command: `regtr-compare bags/{bag} --mode {mode} {' '.join(gt)} "
+                        f"-p max_points={args.max_points} --methods {methods} --out DIR`. Its `DIR/regtr/` report "
+                        "is what `regtr-eval` writes for the same options (same runner, scoring and files).\n\n### REGTR (regtr-eval report)\n\n"
+                        + strip_title((ev / "summary.md").read_text())
+                        + "\n### regtr-compare\n\n" + strip_title((cmp / "comparison.md").read_text())
+                        + "\n" + "\n".join(figs) + "\n")
+        readme_rows.append((f"bag {bag} ({mode})", load(cmp / "comparison.json")["methods"]))
+
+    conformance = args.shared / "conformance" / "data"
+    for bench in ("3DMatch", "3DLoMatch"):
+        if not conformance.is_dir():
+            break
+        out = work / "compare" / bench
+        run_tool("regtr_ros.cli.compare", [str(conformance), "--dataset", "3dmatch", "--benchmark", bench,
+                                           "--skip-missing", "--methods", PAIR_METHODS, *bench_model,
+                                           "--out", str(out)], env)
+        per_method = "".join(f"\n#### {m}\n\n" + strip_title((out / m / "summary.md").read_text())
+                             for m in PAIR_METHODS.split(",") if (out / m / "summary.md").is_file())
+        sections.append(f"## {bench} protocol on the shared demo fragments (partial)\n\n"
+                        f"Command: `regtr-compare {conformance} --dataset 3dmatch --benchmark {bench} --skip-missing "
+                        f"--methods {PAIR_METHODS}`. Only the demo fragments exist, so only the pairs of the info pkl "
+                        "whose two fragments are present are evaluated (not comparable to the paper's full "
+                        "benchmark).\n\n" + strip_title((out / "comparison.md").read_text()) + per_method + "\n"
+                        + figure(out / "comparison_bars.png", f"{bench}_compare_bars", figures) + "\n")
+        readme_rows.append((f"{bench} demo pairs", load(out / "comparison.json")["methods"]))
+
+    modelnet = args.shared / "data" / "modelnet_airplane_2048.npz"
+    for partial in (0.7, 0.5):
+        if not modelnet.is_file():
+            break
+        out = work / "compare" / f"modelnet_{partial}"
+        run_tool("regtr_ros.cli.compare", [str(modelnet), "--dataset", "modelnet", "--partial", str(partial),
+                                           "--categories", "all", "--limit", str(args.modelnet_limit),
+                                           "--methods", PAIR_METHODS, *bench_model, "--out", str(out)], env)
+        name = "ModelNet" if partial == 0.7 else "ModelLoNet"
+        sections.append(f"## {name} protocol (partial {partial}) on {args.modelnet_limit} airplane test shapes\n\n"
+                        f"Command: `regtr-compare {modelnet} --dataset modelnet --partial {partial} --categories all "
+                        f"--limit {args.modelnet_limit} --methods {PAIR_METHODS}`. Airplane is a training category "
+                        "of REGTR (modelnet40_half1); the paper evaluates on the other 20 categories.\n\n"
+                        + strip_title((out / "comparison.md").read_text()) + "\n"
+                        + figure(out / "comparison_cdf.png", f"modelnet_{partial}_compare_cdf", figures) + "\n")
+        readme_rows.append((f"{name} airplane ({args.modelnet_limit} shapes)",
+                            load(out / "comparison.json")["methods"]))
+
+    header = ("# Evaluation results (generated)\n\nGenerated by `benchmarks/make_results.py` "
+              f"on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} in {time.time() - started:.0f} s.\n\n"
+              f"Machine: {machine()}.\n\nWeights: {args.checkpoint or 'bundled regtr_core/weights/default.pth'}"
+              f"{' (config ' + args.config + ')' if args.config else ''}. Baseline parameters: "
+              "[BASELINES.md](BASELINES.md). Do not edit by hand: rerun the script.\n\n")
+    (docs / "RESULTS_EVAL.md").write_text(header + "\n".join(sections))
+    (docs / "README_RESULTS.md").write_text(readme_snippet(readme_rows))
+    print(f"wrote {docs / 'RESULTS_EVAL.md'}, {docs / 'README_RESULTS.md'} and {figures}/eval_*.png", file=sys.stderr)
+    return 0
+
+
+def readme_snippet(rows: list[tuple[str, list[dict[str, Any]]]]) -> str:
+    """README table: success rate % and median time per dataset and method (from comparison.json)."""
+    methods = list(dict.fromkeys(r["method"] for _, table in rows for r in table if "note" not in r))
+
+    def cell(table: list[dict], method: str) -> str:
+        row = next((r for r in table if r["method"] == method and "note" not in r), None)
+        if row is None:
+            return "–"
+        rate = "–" if row.get("success_rate") is None else f"{100 * row['success_rate']:.0f} %"
+        return f"{rate} / {row['time_ms_median']:.0f} ms" if row.get("time_ms_median") is not None else rate
+
+    lines = ["<!-- generated by benchmarks/make_results.py from docs/RESULTS_EVAL.md's runs; do not edit -->",
+             "| input | " + " | ".join(methods) + " |", "|---|" + "---|" * len(methods)]
+    lines += [f"| {name} | " + " | ".join(cell(table, m) for m in methods) + " |" for name, table in rows]
+    lines.append("\nCells: success rate / median time per pair or frame (CPU). Success: RRE < 15° and RTE < 0.3 m "
+                 "(bags; odometry per frame step), the 3DMatch criterion (3DMatch / 3DLoMatch), RRE < 10° and "
+                 "RTE < 0.1 (ModelNet). Details and figures: [docs/RESULTS_EVAL.md](docs/RESULTS_EVAL.md).")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

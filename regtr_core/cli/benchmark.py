@@ -1,0 +1,430 @@
+"""``regtr-benchmark``: the paper's evaluation protocols on the authors' data layouts (spec §12).
+
+    regtr-benchmark 3dmatch --root DIR --benchmark 3DMatch|3DLoMatch [--checkpoint CK] --out OUT
+    regtr-benchmark modelnet --data PATH --partial 0.7|0.5 [--checkpoint CK] --out OUT
+
+3DMatch / 3DLoMatch (Predator layout under ``--root``): fragments ``[indoor/]test/<scene>/cloud_bin_K.pth``,
+pair list ``test_<benchmark>_info.pkl`` (searched in ``3dmatch_info/``, the root, ``configs/indoor/``),
+``gt.log`` / ``gt.info`` per scene (searched in ``3dmatch_benchmarks/<benchmark>/``,
+``benchmarks/<benchmark>/``, ``configs/benchmarks/<benchmark>/``). Writes ``est.log`` per scene and
+reports registration recall (mean over scenes), RRE / RTE (mean over scenes of per-scene medians over
+successful pairs) and a per-scene table. With ``--skip-missing`` pairs whose fragments are absent are
+left out of numerator and denominator (labelled "partial").
+
+ModelNet (``--data`` = modelnet40_ply_hdf5_2048 folder, modelnet40_normal_resampled folder or an
+``.npz`` like ``shared/data/modelnet_airplane_2048.npz``): deterministic test pairs of the RPM-Net /
+REGTR chain with crop ``--partial`` (0.7 ModelNet, 0.5 ModelLoNet), categories = the second half of
+ModelNet40 by default; reports isotropic RRE / RTE (mean, RMSE), DCP-style errors and the modified
+Chamfer distance.
+
+Outputs in ``--out``: ``pairs.csv``, ``summary.json``, ``summary.md`` (+ ``<scene>/est.log`` for 3DMatch).
+Any method of :mod:`regtr_core.baselines` can be benchmarked with ``--method``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import pickle
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Optional, Sequence
+
+import numpy as np
+
+from regtr_core import metrics
+from regtr_core.baselines import PAIR_METHODS, PairMethod, make_pair_method
+
+BENCHMARKS = ("3DMatch", "3DLoMatch")
+MODELNET_PARTIALS = (0.7, 0.5)
+# spec §12 / the reference's DGR-style success (reported as a secondary number)
+DGR_RRE_DEG, DGR_RTE_M = 15.0, 0.3
+# ModelNet validation-style success used for the recall column (spec §11)
+MODELNET_RRE_DEG, MODELNET_RTE = 10.0, 0.1
+
+
+class BenchmarkDataError(ValueError):
+    """The benchmark data folder does not have the expected layout, or requested items are missing."""
+
+
+# ------------------------------------------------------------------------------------ reporting
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]], floatfmt: str = ".3f") -> str:
+    """GitHub Markdown table; floats formatted with ``floatfmt``, nan shown as '–'."""
+    def cell(v: Any) -> str:
+        if isinstance(v, (float, np.floating)):
+            return "–" if not np.isfinite(v) else format(float(v), floatfmt)
+        return str(v)
+
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def json_ready(value: Any) -> Any:
+    """Recursively convert numpy scalars/arrays and non-finite floats (-> None) for json.dump."""
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_ready(value.tolist())
+    if isinstance(value, (np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    return value
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Write dict rows (same keys) as CSV; floats with 6 significant digits."""
+    if not rows:
+        path.write_text("")
+        return
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f"{v:.6g}" if isinstance(v, (float, np.floating)) else v) for k, v in row.items()})
+
+
+def progress(iterable: Iterable[Any], total: int, desc: str, enabled: bool = True) -> Iterable[Any]:
+    """tqdm progress bar on stderr (plain iteration when disabled)."""
+    if not enabled:
+        return iterable
+    from tqdm import tqdm
+
+    return tqdm(iterable, total=total, desc=desc, unit="pair", file=sys.stderr)
+
+
+# --------------------------------------------------------------------------------------- method
+def build_method(name: str, checkpoint: Optional[str] = None, config: Optional[str] = None,
+                 device: str = "cpu", voxel_size: Optional[float] = None) -> PairMethod:
+    """A pair method by name; "regtr" loads ``checkpoint`` (None = bundled default) with ``config``
+    (preset name / yaml; needed for official-layout checkpoints)."""
+    if name == "regtr":
+        return make_pair_method("regtr", checkpoint=checkpoint, config=config, device=device, voxel_size=voxel_size)
+    return make_pair_method(name, voxel_size=voxel_size)
+
+
+# -------------------------------------------------------------------------------------- 3DMatch
+class _InfoUnpickler(pickle.Unpickler):
+    """Unpickler for the 3DMatch info pkl: rebuilds only dicts/lists of numpy arrays and scalars."""
+
+    _ALLOWED = {("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
+                ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
+                ("numpy", "ndarray"), ("numpy", "dtype")}
+
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) not in self._ALLOWED:
+            raise pickle.UnpicklingError(f"global '{module}.{name}' is not allowed in an info pkl")
+        return super().find_class(module, name)
+
+
+@dataclass(frozen=True)
+class FragmentPair:
+    """One benchmark pair: ``scene``, fragment indices, fragment paths, GT pose (4, 4) src -> tgt."""
+    scene: str
+    src_index: int
+    tgt_index: int
+    src_path: Path
+    tgt_path: Path
+    pose_gt: np.ndarray
+
+
+@dataclass(frozen=True)
+class ThreeDMatchLayout:
+    """Resolved paths: fragment root (holding ``test/<scene>/``), info pkl, folder of per-scene gt.log."""
+    fragments_root: Path
+    info_pkl: Path
+    gt_dir: Path
+
+
+def _first_existing(candidates: Sequence[Path], what: str) -> Path:
+    for path in candidates:
+        if path.exists():
+            return path
+    listing = "\n  ".join(str(p) for p in candidates)
+    raise BenchmarkDataError(f"{what} not found; looked at:\n  {listing}")
+
+
+def locate_3dmatch(root: Path, benchmark: str, info: Optional[Path] = None,
+                   gt_dir: Optional[Path] = None) -> ThreeDMatchLayout:
+    """Find the Predator-layout pieces under ``root`` (explicit ``info`` / ``gt_dir`` win)."""
+    if benchmark not in BENCHMARKS:
+        raise BenchmarkDataError(f"benchmark must be one of {BENCHMARKS}, got {benchmark!r}")
+    root = Path(root)
+    if not root.is_dir():
+        raise BenchmarkDataError(f"--root {root} is not a folder")
+    pkl_name = f"test_{benchmark}_info.pkl"
+    info_pkl = Path(info) if info else _first_existing(
+        [root / "3dmatch_info" / pkl_name, root / pkl_name, root / "configs" / "indoor" / f"{benchmark}.pkl",
+         root / "src" / "datasets" / "3dmatch" / pkl_name], f"{benchmark} info pkl")
+    gt = Path(gt_dir) if gt_dir else _first_existing(
+        [root / "3dmatch_benchmarks" / benchmark, root / "benchmarks" / benchmark,
+         root / "configs" / "benchmarks" / benchmark, root / "src" / "datasets" / "3dmatch" / "benchmarks" / benchmark],
+        f"{benchmark} gt.log folder")
+    fragments = _first_existing([root / "indoor", root / "data" / "indoor", root], "fragment folder (test/<scene>/)")
+    return ThreeDMatchLayout(fragments, info_pkl, gt)
+
+
+_BIN = re.compile(r"cloud_bin_(\d+)\.pth$")
+
+
+def load_info_pairs(layout: ThreeDMatchLayout) -> list[FragmentPair]:
+    """Pairs of the info pkl (``src``, ``tgt`` relative paths, ``rot`` (3,3), ``trans`` (3,1) src -> tgt)."""
+    try:
+        with open(layout.info_pkl, "rb") as f:
+            info = _InfoUnpickler(f).load()
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ValueError) as exc:
+        raise BenchmarkDataError(f"{layout.info_pkl}: cannot read info pkl ({exc})") from exc
+    if not isinstance(info, dict) or not {"src", "tgt", "rot", "trans"} <= set(info):
+        raise BenchmarkDataError(f"{layout.info_pkl}: expected a dict with src, tgt, rot, trans")
+    pairs = []
+    for src, tgt, rot, trans in zip(info["src"], info["tgt"], info["rot"], info["trans"]):
+        ms, mt = _BIN.search(str(src)), _BIN.search(str(tgt))
+        if ms is None or mt is None:
+            raise BenchmarkDataError(f"{layout.info_pkl}: unexpected fragment name {src!r} / {tgt!r}")
+        pose = np.eye(4)
+        pose[:3, :3], pose[:3, 3] = np.asarray(rot, dtype=np.float64), np.asarray(trans, dtype=np.float64).ravel()
+        pairs.append(FragmentPair(Path(str(src)).parent.name, int(ms.group(1)), int(mt.group(1)),
+                                  layout.fragments_root / str(src), layout.fragments_root / str(tgt), pose))
+    return pairs
+
+
+def _nanmean(values: Sequence[float]) -> float:
+    """Mean of the finite values (nan when there are none)."""
+    arr = np.asarray(values, dtype=np.float64)
+    arr = arr[np.isfinite(arr)]
+    return float(arr.mean()) if arr.size else float("nan")
+
+
+def _summarise_scenes(scene_results: dict[str, metrics.SceneResult], times: dict[str, list[float]]) -> dict[str, Any]:
+    per_scene = {}
+    for scene, res in scene_results.items():
+        dgr = metrics.registration_recall(res.rre_deg, res.rte, DGR_RRE_DEG, DGR_RTE_M)
+        per_scene[scene] = {"pairs": int(len(res.pairs)), "successes": int(res.success.sum()),
+                            "recall": res.recall, "rre_deg_median": res.median_rre_deg,
+                            "rte_m_median": res.median_rte, "dgr_recall": dgr,
+                            "time_ms_median": float(np.median(times[scene])) if times[scene] else float("nan")}
+    vals = list(per_scene.values())
+    return {
+        "registration_recall": float(np.mean([v["recall"] for v in vals])),
+        "rre_deg": _nanmean([v["rre_deg_median"] for v in vals]),
+        "rte_m": _nanmean([v["rte_m_median"] for v in vals]),
+        "dgr_recall": float(np.mean([v["dgr_recall"] for v in vals])),
+        "time_ms_median": float(np.median(np.concatenate(list(times.values())))) if any(times.values())
+        else float("nan"),
+        "per_scene": per_scene,
+    }
+
+
+def run_3dmatch(method: PairMethod, layout: ThreeDMatchLayout, out: Path, benchmark: str,
+                skip_missing: bool = False, limit: Optional[int] = None, scenes: Optional[Sequence[str]] = None,
+                show_progress: bool = True) -> dict[str, Any]:
+    """Register every info-pkl pair with ``method``, write ``<scene>/est.log`` + ``pairs.csv`` under
+    ``out`` and return the summary dict (see module docstring)."""
+    from regtr_core.pointcloud_io import load_points
+
+    pairs = load_info_pairs(layout)
+    if scenes:
+        pairs = [p for p in pairs if p.scene in set(scenes)]
+    missing = [p for p in pairs if not (p.src_path.is_file() and p.tgt_path.is_file())]
+    if missing and not skip_missing:
+        raise BenchmarkDataError(f"{len(missing)} of {len(pairs)} pairs lack fragments (first: {missing[0].src_path}); "
+                                 "pass --skip-missing to evaluate the available ones (partial result)")
+    absent = {id(p) for p in missing}
+    pairs = [p for p in pairs if id(p) not in absent][:limit]
+    if not pairs:
+        raise BenchmarkDataError(f"no pair of {layout.info_pkl} has its fragments under {layout.fragments_root}")
+    rows, est = [], {}
+    for pair in progress(pairs, len(pairs), f"{benchmark} {method.name}", show_progress):
+        pose, ms = method.register(load_points(pair.src_path), load_points(pair.tgt_path))
+        est.setdefault(pair.scene, []).append((pair, pose, ms))
+    scene_results, times = {}, {}
+    for scene, items in sorted(est.items()):
+        gt_log, gt_info = layout.gt_dir / scene / "gt.log", layout.gt_dir / scene / "gt.info"
+        gt, info = metrics.read_gt_log(gt_log), metrics.read_gt_info(gt_info)
+        est_pairs = np.array([[p.tgt_index, p.src_index] for p, _, _ in items])
+        est_poses = np.stack([pose for _, pose, _ in items])
+        (out / scene).mkdir(parents=True, exist_ok=True)
+        metrics.write_est_log(out / scene / "est.log", est_pairs, est_poses, gt.num_fragments)
+        res = metrics.evaluate_3dmatch_scene(gt, info, est_pairs, est_poses, missing="skip" if skip_missing else "fail")
+        scene_results[scene], times[scene] = res, [ms for _, _, ms in items]
+        lookup = {(int(i), int(j)): k for k, (i, j) in enumerate(res.pairs)}
+        for pair, pose, ms in items:
+            k = lookup.get((pair.tgt_index, pair.src_index))
+            # errors against gt.log when the pair is evaluated (as the summary), else against the pkl pose
+            rre = res.rre_deg[k] if k is not None else metrics.relative_rotation_error(pair.pose_gt, pose)
+            rte = res.rte[k] if k is not None else metrics.relative_translation_error(pair.pose_gt, pose)
+            rows.append({"scene": scene, "src": pair.src_index, "tgt": pair.tgt_index,
+                         "rre_deg": float(rre), "rte_m": float(rte),
+                         "evaluated": k is not None,
+                         "rmse_proxy_m2": float(res.error[k]) if k is not None else float("nan"),
+                         "success": bool(res.success[k]) if k is not None else False, "time_ms": ms})
+    write_csv(out / "pairs.csv", rows)
+    summary = {"benchmark": benchmark, "method": method.name, "pairs_evaluated": len(pairs),
+               "pairs_missing_fragments": len(missing), "partial": bool(missing),
+               "criterion": "x^T Omega x / Omega_00 <= 0.2^2 (gt.info), first gt.log pair ignored",
+               **_summarise_scenes(scene_results, times)}
+    return summary
+
+
+def format_3dmatch(summary: dict[str, Any]) -> str:
+    """summary.md text for :func:`run_3dmatch`."""
+    partial = (f"\n**Partial**: {summary['pairs_evaluated']} pairs evaluated, {summary['pairs_missing_fragments']} "
+               "pairs without fragments left out of numerator and denominator.\n" if summary["partial"] else "")
+    rows = [(s, v["pairs"], v["successes"], 100 * v["recall"], v["rre_deg_median"], v["rte_m_median"],
+             100 * v["dgr_recall"], v["time_ms_median"]) for s, v in summary["per_scene"].items()]
+    rows.append(("**mean**", sum(v["pairs"] for v in summary["per_scene"].values()),
+                 sum(v["successes"] for v in summary["per_scene"].values()), 100 * summary["registration_recall"],
+                 summary["rre_deg"], summary["rte_m"], 100 * summary["dgr_recall"], summary["time_ms_median"]))
+    table = markdown_table(["scene", "pairs", "ok", "RR %", "RRE ° (median)", "RTE m (median)",
+                            f"RR % (RRE<{DGR_RRE_DEG:g}°, RTE<{DGR_RTE_M:g} m)", "time ms"], rows)
+    return (f"# {summary['benchmark']} — {summary['method']}\n\nCriterion: {summary['criterion']}; RR = mean of "
+            f"scene recalls, RRE/RTE = mean over scenes of medians over successful pairs.\n{partial}\n{table}")
+
+
+# -------------------------------------------------------------------------------------- ModelNet
+def modelnet_categories(spec: str) -> Optional[list[str]]:
+    """``half2`` (test categories, default), ``half1``, ``all`` (None) or a comma-separated list."""
+    from regtr_core.datasets.modelnet import MODELNET40_HALF1
+
+    if spec == "all":
+        return None
+    if spec == "half1":
+        return list(MODELNET40_HALF1)
+    if spec == "half2":
+        return [c for c in MODELNET40_ALL if c not in MODELNET40_HALF1]
+    return [c.strip() for c in spec.split(",") if c.strip()]
+
+
+MODELNET40_ALL = (
+    "airplane bathtub bed bench bookshelf bottle bowl car chair cone cup curtain desk door dresser flower_pot "
+    "glass_box guitar keyboard lamp laptop mantel monitor night_stand person piano plant radio range_hood sink "
+    "sofa stairs stool table tent toilet tv_stand vase wardrobe xbox").split()
+
+
+def run_modelnet(method: PairMethod, data: Path, partial: float, out: Path, categories: str = "half2",
+                 limit: Optional[int] = None, show_progress: bool = True) -> dict[str, Any]:
+    """Evaluate ``method`` on deterministic ModelNet test pairs (see module docstring)."""
+    from regtr_core.datasets import build_dataset
+
+    if partial not in MODELNET_PARTIALS:
+        raise BenchmarkDataError(f"--partial must be one of {MODELNET_PARTIALS}, got {partial}")
+    if not Path(data).exists():
+        raise BenchmarkDataError(f"--data {data} does not exist")
+    try:
+        dataset = build_dataset("modelnet", root=data, split="test", categories=modelnet_categories(categories),
+                                max_shapes=limit, p_keep=partial)
+    except ValueError as exc:
+        raise BenchmarkDataError(str(exc)) from exc
+    if len(dataset) == 0:
+        raise BenchmarkDataError(f"no test shapes of categories {categories!r} in {data} "
+                                 "(use --categories all for single-category files)")
+    rows, gts, ests = [], [], []
+    for index in progress(range(len(dataset)), len(dataset), f"ModelNet p={partial} {method.name}", show_progress):
+        item = dataset[index]
+        pose, ms = method.register(item["src_xyz"], item["tgt_xyz"])
+        err_r, err_t = metrics.isotropic_errors(item["pose"], pose)
+        cd = metrics.modified_chamfer(item["src_xyz"], item["tgt_xyz"], item["raw"], item["pose"], pose)
+        rows.append({"name": item["name"], "rre_deg": float(err_r), "rte": float(err_t), "chamfer": cd, "time_ms": ms})
+        gts.append(item["pose"])
+        ests.append(pose)
+    dcp = metrics.dcp_errors(np.stack(gts), np.stack(ests))
+    for row, *vals in zip(rows, dcp["r_mae"], dcp["t_mae"]):
+        row["dcp_r_mae_deg"], row["dcp_t_mae"] = vals
+    write_csv(out / "pairs.csv", rows)
+    rre, rte = np.array([r["rre_deg"] for r in rows]), np.array([r["rte"] for r in rows])
+    return {
+        "benchmark": f"ModelNet partial {partial}", "method": method.name, "pairs_evaluated": len(rows),
+        "categories": categories, "data": str(data),
+        "rre_deg_mean": float(rre.mean()), "rre_deg_rmse": float(np.sqrt(np.mean(rre**2))),
+        "rte_mean": float(rte.mean()), "rte_rmse": float(np.sqrt(np.mean(rte**2))),
+        "chamfer_mean": float(np.mean([r["chamfer"] for r in rows])),
+        "dcp_r_rmse_deg": float(np.sqrt(np.mean(dcp["r_mse"]))), "dcp_r_mae_deg": float(np.mean(dcp["r_mae"])),
+        "dcp_t_rmse": float(np.sqrt(np.mean(dcp["t_mse"]))), "dcp_t_mae": float(np.mean(dcp["t_mae"])),
+        "recall": metrics.registration_recall(rre, rte, MODELNET_RRE_DEG, MODELNET_RTE),
+        "time_ms_median": float(np.median([r["time_ms"] for r in rows])),
+    }
+
+
+def format_modelnet(summary: dict[str, Any]) -> str:
+    """summary.md text for :func:`run_modelnet`."""
+    s = summary
+    table = markdown_table(
+        ["pairs", "RRE ° mean", "RRE ° RMSE", "RTE mean", "RTE RMSE", "CD", "DCP r MAE °", "DCP t MAE",
+         f"recall (RRE<{MODELNET_RRE_DEG:g}°, RTE<{MODELNET_RTE:g})", "time ms"],
+        [(s["pairs_evaluated"], s["rre_deg_mean"], s["rre_deg_rmse"], s["rte_mean"], s["rte_rmse"], s["chamfer_mean"],
+          s["dcp_r_mae_deg"], s["dcp_t_mae"], 100 * s["recall"], s["time_ms_median"])], floatfmt=".4g")
+    return (f"# {s['benchmark']} — {s['method']}\n\nData: `{s['data']}`, categories: {s['categories']}. Isotropic "
+            "errors of T_gt^-1 T_est; CD = modified Chamfer distance (squared, spec §12).\n\n" + table)
+
+
+# ---------------------------------------------------------------------------------------- CLI
+def write_reports(out: Path, summary: dict[str, Any], markdown: str) -> None:
+    """Write ``summary.json`` and ``summary.md`` into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(json_ready(summary), indent=2) + "\n")
+    (out / "summary.md").write_text(markdown)
+
+
+def add_method_arguments(parser: argparse.ArgumentParser) -> None:
+    """--checkpoint / --config / --device / --voxel-size (shared with regtr-compare)."""
+    parser.add_argument("--checkpoint", help="REGTR checkpoint (default: the bundled weights)")
+    parser.add_argument("--config", help="preset name or yaml for official-layout checkpoints (3dmatch, modelnet)")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--voxel-size", type=float, default=None,
+                        help="voxel size passed to the method (default: each method's automatic choice)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="regtr-benchmark", description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="dataset", required=True)
+    p3 = sub.add_parser("3dmatch", help="3DMatch / 3DLoMatch (Predator protocol)")
+    p3.add_argument("--root", required=True, type=Path)
+    p3.add_argument("--benchmark", choices=BENCHMARKS, default="3DMatch")
+    p3.add_argument("--info", type=Path, help="explicit info pkl")
+    p3.add_argument("--gt-dir", type=Path, help="explicit folder of <scene>/gt.log, gt.info")
+    p3.add_argument("--scenes", nargs="*", help="evaluate only these scenes")
+    p3.add_argument("--skip-missing", action="store_true", help="leave out pairs whose fragments are absent")
+    pm = sub.add_parser("modelnet", help="ModelNet40 / ModelLoNet partial-to-partial")
+    pm.add_argument("--data", required=True, type=Path)
+    pm.add_argument("--partial", type=float, choices=MODELNET_PARTIALS, default=0.7)
+    pm.add_argument("--categories", default="half2", help="half2 (default, test categories), half1, all, or a,b,c")
+    for p in (p3, pm):
+        p.add_argument("--method", choices=sorted(PAIR_METHODS), default="regtr")
+        add_method_arguments(p)
+        p.add_argument("--limit", type=int, help="evaluate only the first N pairs / shapes")
+        p.add_argument("--out", required=True, type=Path)
+        p.add_argument("--no-progress", action="store_true")
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point; returns 0, or 2 with a one-line error for bad data / arguments."""
+    args = build_parser().parse_args(argv)
+    try:
+        method = build_method(args.method, args.checkpoint, args.config, args.device, args.voxel_size)
+        args.out.mkdir(parents=True, exist_ok=True)
+        if args.dataset == "3dmatch":
+            layout = locate_3dmatch(args.root, args.benchmark, args.info, args.gt_dir)
+            summary = run_3dmatch(method, layout, args.out, args.benchmark, args.skip_missing, args.limit,
+                                  args.scenes, not args.no_progress)
+            text = format_3dmatch(summary)
+        else:
+            summary = run_modelnet(method, args.data, args.partial, args.out, args.categories, args.limit,
+                                   not args.no_progress)
+            text = format_modelnet(summary)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"regtr-benchmark: error: {exc}", file=sys.stderr)
+        return 2
+    write_reports(args.out, summary, text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,100 @@
+"""Baseline methods (regtr_core.baselines) on small real inputs: the ModelNet demo cloud and a synthetic room."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from regtr_core import metrics as m
+from regtr_core.baselines import (PairwiseOdometry, UnknownMethodError, make_odometry_method,
+                                  make_pair_method)
+from regtr_core.baselines.base import auto_voxel_size
+from regtr_core.errors import RegistrationInputError
+
+
+def make_pose(euler_deg, trans) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_euler("xyz", euler_deg, degrees=True).as_matrix()
+    out[:3, 3] = trans
+    return out
+
+
+@pytest.fixture(scope="module")
+def modelnet_cloud(shared_dir: Path) -> np.ndarray:
+    import open3d as o3d
+
+    pcd = o3d.io.read_point_cloud(str(shared_dir / "conformance/data/modelnet_demo_data/modelnet_test_2_1.ply"))
+    return np.asarray(pcd.points)
+
+
+def room(seed: int = 0, n: int = 6000) -> np.ndarray:
+    """Points on the walls, floor and ceiling of a 20 x 10 x 4 m room plus two pillars (world frame)."""
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(size=(n, 3)) * [20, 10, 4] - [10, 5, 0]
+    face = rng.integers(0, 6, size=n)
+    u[face == 0, 0], u[face == 1, 0] = -10, 10
+    u[face == 2, 1], u[face == 3, 1] = -5, 5
+    u[face == 4, 2], u[face == 5, 2] = 0, 4
+    ang = rng.uniform(0, 2 * np.pi, size=800)
+    pillars = np.column_stack([np.cos(ang) * 0.5 + np.where(np.arange(800) % 2, 3, -4),
+                               np.sin(ang) * 0.5 + np.where(np.arange(800) % 2, 2, -1.5),
+                               rng.uniform(0, 4, size=800)])
+    return np.vstack([u, pillars])
+
+
+def test_auto_voxel_size_scales(modelnet_cloud):
+    v = auto_voxel_size(modelnet_cloud)
+    assert 0.03 < v < 0.2
+    assert auto_voxel_size(modelnet_cloud * 10) == pytest.approx(10 * v, rel=0.05)
+
+
+@pytest.mark.parametrize("name, euler, max_rre", [("fpfh_ransac", (40, 20, 10), 3.0),
+                                                   ("icp", (6, 3, 2), 2.0), ("gicp", (6, 3, 2), 2.0)])
+def test_pair_methods_recover_known_pose(modelnet_cloud, name, euler, max_rre):
+    gt = make_pose(euler, (0.05, -0.03, 0.02))
+    src = m.transform_points(m.invert_poses(gt), modelnet_cloud)
+    pose, ms = make_pair_method(name).register(src, modelnet_cloud)
+    assert pose.shape == (4, 4) and ms > 0
+    assert m.relative_rotation_error(gt, pose) < max_rre
+    assert m.relative_translation_error(gt, pose) < 0.05
+
+
+def test_pair_method_rejects_bad_input(modelnet_cloud):
+    icp = make_pair_method("icp")
+    with pytest.raises(RegistrationInputError):
+        icp.register(np.zeros((3, 3)), modelnet_cloud)
+    with pytest.raises(RegistrationInputError):
+        icp.register(modelnet_cloud[:, :2], modelnet_cloud)
+
+
+def test_registry_errors():
+    with pytest.raises(UnknownMethodError, match="available"):
+        make_pair_method("nope")
+    with pytest.raises(UnknownMethodError, match="odometry only"):
+        make_pair_method("kiss_icp")
+    assert isinstance(make_odometry_method("icp"), PairwiseOdometry)
+
+
+@pytest.mark.parametrize("name", ["kiss_icp", "gicp"])
+def test_odometry_methods_follow_a_straight_path(name):
+    world = room()
+    poses = [make_pose((0, 0, 2 * k), (0.3 * k, 0.05 * k, 0)) for k in range(8)]
+    method = make_odometry_method(name, voxel_size=0.3)
+    method.reset()
+    est = []
+    for k, p in enumerate(poses):
+        scan = m.transform_points(m.invert_poses(p), world)
+        pose, ms = method.step(scan, 0.1 * k)
+        est.append(pose)
+    est = np.stack(est)
+    np.testing.assert_allclose(est[0], np.eye(4), atol=1e-9)
+    assert m.relative_translation_error(poses[-1], est[-1]) < 0.1
+    assert m.relative_rotation_error(poses[-1], est[-1]) < 1.0
+
+
+def test_regtr_method_plumbing(conformance_weights, modelnet_cloud):
+    pytest.importorskip("regtr_core.registrar")
+    method = make_pair_method("regtr", checkpoint=str(conformance_weights("modelnet")), config="modelnet")
+    pose, ms = method.register(modelnet_cloud, modelnet_cloud)
+    assert pose.shape == (4, 4) and np.isfinite(pose).all() and ms > 0
+    assert method.last_result is not None
