@@ -1,0 +1,144 @@
+"""KPConv encoder (spec §4): ``simple``, ``resnetb`` and ``resnetb_strided`` blocks with per-cloud
+instance normalisation and LeakyReLU(0.1), stacked by :class:`KPFEncoder`.
+
+All blocks take ``(x, pyramid, offsets)`` (``offsets`` a per-forward ``OffsetCache``) where ``pyramid`` follows the ``Pyramid`` contract of
+``regtr_core.preprocess`` (``points``, ``neighbors``, ``pools``, ``lengths`` per level).
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from regtr_core.config import RegTRConfig
+from regtr_core.kpconv import KPConv, OffsetCache
+
+_SLOPE = 0.1
+_EPS = 1e-5
+# Floats per (chunk, W, C) max-pool gather (about 1 MB, cache-resident).
+_POOL_CHUNK_ELEMS = 1 << 18
+
+
+def instance_norm(x: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+    """Normalise (n, C) stacked features per cloud segment and channel (no affine, biased var).
+
+    ``lengths`` (S,) int64 gives the rows of each cloud; this is the authors' "batch norm" with
+    ``use_batch_norm: True`` (InstanceNorm1d, eps 1e-5, statistics in train and eval mode).
+    """
+    # batch_norm without running statistics on one cloud's rows == instance norm of that cloud
+    return torch.cat([F.batch_norm(p, None, None, training=True, eps=_EPS)
+                      for p in torch.split(x, [int(v) for v in lengths], 0)], 0)
+
+
+class UnaryBlock(nn.Module):
+    """Linear (no bias) -> per-cloud instance norm -> LeakyReLU (omitted when ``relu=False``)."""
+
+    def __init__(self, in_dim: int, out_dim: int, relu: bool = True) -> None:
+        super().__init__()
+        self.mlp = nn.Linear(in_dim, out_dim, bias=False)
+        self.relu = relu
+
+    def forward(self, x: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        """x (n, in_dim) -> (n, out_dim), normalised over the segments ``lengths``."""
+        x = instance_norm(self.mlp(x), lengths)
+        return F.leaky_relu(x, _SLOPE, inplace=True) if self.relu else x
+
+
+class SimpleBlock(nn.Module):
+    """KPConv(C_in -> out_dim/2) at level ``level`` -> instance norm -> LeakyReLU."""
+
+    def __init__(self, in_dim: int, out_dim: int, level: int, config: RegTRConfig) -> None:
+        super().__init__()
+        self.level = level
+        self.KPConv = KPConv(in_dim, out_dim // 2, config.conv_radius_at(level), config.kp_extent_at(level))
+
+    def forward(self, x: torch.Tensor, pyramid: Any, offsets: OffsetCache) -> torch.Tensor:
+        """x (n_l, C_in) level-l features -> (n_l, out_dim/2)."""
+        pts, nbrs = pyramid.points[self.level], pyramid.neighbors[self.level]
+        x = self.KPConv(pts, pts, nbrs, x, offsets.get(pts, pts, nbrs))
+        return F.leaky_relu(instance_norm(x, pyramid.lengths[self.level]), _SLOPE, inplace=True)
+
+
+class ResnetBottleneckBlock(nn.Module):
+    """Bottleneck residual block; ``strided`` convolves level l onto level l+1 through ``pools[l]``.
+
+    unary1 (C_in -> D/4) -> KPConv (D/4 -> D/4) -> IN -> LReLU -> unary2 (D/4 -> D, no ReLU);
+    shortcut = features (max-pooled over ``pools[l]`` when strided), through a no-ReLU unary when
+    C_in != D; output LReLU(x + shortcut).
+    """
+
+    def __init__(self, in_dim: int, out_dim: int, level: int, config: RegTRConfig, strided: bool) -> None:
+        super().__init__()
+        self.level, self.strided = level, strided
+        mid = out_dim // 4
+        self.unary1 = UnaryBlock(in_dim, mid) if in_dim != mid else None
+        self.KPConv = KPConv(mid, mid, config.conv_radius_at(level), config.kp_extent_at(level))
+        self.unary2 = UnaryBlock(mid, out_dim, relu=False)
+        self.unary_shortcut = UnaryBlock(in_dim, out_dim, relu=False) if in_dim != out_dim else None
+
+    def forward(self, x: torch.Tensor, pyramid: Any, offsets: OffsetCache) -> torch.Tensor:
+        """x (n_l, C_in) level-l features -> (n_l, D), or (n_{l+1}, D) when strided."""
+        l = self.level
+        in_len = pyramid.lengths[l]
+        out_l = l + 1 if self.strided else l
+        out_len = pyramid.lengths[out_l]
+        nbrs = pyramid.pools[l] if self.strided else pyramid.neighbors[l]
+        h = self.unary1(x, in_len) if self.unary1 is not None else x
+        q_pts, s_pts = pyramid.points[out_l], pyramid.points[l]
+        h = self.KPConv(q_pts, s_pts, nbrs, h, offsets.get(q_pts, s_pts, nbrs))
+        h = F.leaky_relu(instance_norm(h, out_len), _SLOPE, inplace=True)
+        h = self.unary2(h, out_len)
+        shortcut = max_pool(x, nbrs) if self.strided else x
+        if self.unary_shortcut is not None:
+            shortcut = self.unary_shortcut(shortcut, out_len)
+        return F.leaky_relu(h + shortcut, _SLOPE, inplace=True)
+
+
+def max_pool(x: torch.Tensor, pool_inds: torch.Tensor) -> torch.Tensor:
+    """Max of x (N, C) over each row of pool_inds (n, W); shadow index N reads a zero row.
+
+    Rows are processed in cache-sized chunks so the (chunk, W, C) gather never hits main memory.
+    """
+    n, width = pool_inds.shape
+    c = x.shape[1]
+    x_pad = torch.cat([x, x.new_zeros((1, c))], 0)
+    chunk = max(1, _POOL_CHUNK_ELEMS // (width * c))
+    out = [x_pad.index_select(0, pool_inds[s:s + chunk].reshape(-1)).view(-1, width, c).amax(1)
+           for s in range(0, n, chunk)]
+    return torch.cat(out, 0) if out else x.new_zeros((0, c))
+
+
+class KPFEncoder(nn.Module):
+    """Stack of encoder blocks following ``config.architecture`` (spec §4.3).
+
+    Channel rule: ``out_dim`` starts at ``first_feats_dim``; a ``simple`` block outputs out_dim/2,
+    the others out_dim; after a strided block the level increases and out_dim doubles.
+    ``out_channels`` is the width of the last block (coarsest level).
+    """
+
+    def __init__(self, config: RegTRConfig) -> None:
+        super().__init__()
+        blocks: list[nn.Module] = []
+        in_dim, out_dim, level = config.in_feats_dim, config.first_feats_dim, 0
+        for name in config.architecture:
+            if name == "simple":
+                blocks.append(SimpleBlock(in_dim, out_dim, level, config))
+                in_dim = out_dim // 2
+            else:
+                strided = name == "resnetb_strided"
+                blocks.append(ResnetBottleneckBlock(in_dim, out_dim, level, config, strided))
+                in_dim = out_dim
+                if strided:
+                    level += 1
+                    out_dim *= 2
+        self.encoder_blocks = nn.ModuleList(blocks)
+        self.out_channels = in_dim
+
+    def forward(self, x: torch.Tensor, pyramid: Any) -> torch.Tensor:
+        """x (n_0, in_feats_dim) level-0 features -> (n_L, out_channels) coarsest-level features."""
+        offsets = OffsetCache()  # neighbour geometry shared by the convs of a level
+        for block in self.encoder_blocks:
+            x = block(x, pyramid, offsets)
+        return x

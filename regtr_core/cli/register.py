@@ -1,0 +1,108 @@
+"""``regtr-register``: register two point-cloud files with REGTR and print the 4x4 pose.
+
+    regtr-register SRC TGT [--checkpoint CK] [--config NAME|YAML] [--device cpu|cuda|auto]
+                   [--voxel-size V] [--json OUT]
+
+SRC and TGT: .ply, .pcd, .npy, .npz or 3DMatch .pth fragments (``regtr_core.pointcloud_io``).
+Without ``--checkpoint`` the bundled model (``Registrar.default``) is used; an official-layout
+checkpoint needs ``--config`` (preset name ``3dmatch`` / ``modelnet`` or a yaml file).
+The printed pose maps SRC points into the TGT frame (``x_tgt = R x_src + t``), in the files'
+units.  Exit codes: 0 success, 2 unusable input (file, checkpoint, config, point cloud).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from regtr_core.errors import PointCloudFileError
+from regtr_core.pointcloud_io import SUFFIXES, load_points
+
+EXIT_BAD_INPUT = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Argument parser of ``regtr-register``."""
+    parser = argparse.ArgumentParser(
+        prog="regtr-register",
+        description="Register SRC onto TGT with REGTR; prints the 4x4 pose (SRC -> TGT) and timings.")
+    parser.add_argument("src", type=Path, help=f"source cloud ({', '.join(SUFFIXES)})")
+    parser.add_argument("tgt", type=Path, help="target cloud (same formats)")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help="checkpoint file (our format or the official one); default: bundled model")
+    parser.add_argument("--config", default=None,
+                        help="preset name (3dmatch, modelnet) or yaml file; needed for official checkpoints")
+    parser.add_argument("--device", default="cpu", choices=("cpu", "cuda", "auto"), help="torch device")
+    parser.add_argument("--voxel-size", type=float, default=None,
+                        help="first voxel size in the files' units; rescales the input so that it "
+                             "matches the model's first_subsampling_dl (default: model's own rule)")
+    parser.add_argument("--json", type=Path, default=None, metavar="OUT",
+                        help="also write pose, timings and keypoint counts to this JSON file")
+    return parser
+
+
+def format_pose(pose: np.ndarray) -> str:
+    """4x4 matrix, one row per line, fixed-point with 6 decimals."""
+    return "\n".join(" ".join(f"{v: .6f}" for v in row) for row in pose)
+
+
+def _run(args: argparse.Namespace) -> dict[str, Any]:
+    from regtr_core.registrar import Registrar  # torch import only once the arguments are valid
+
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    src = load_points(args.src)
+    tgt = load_points(args.tgt)
+    timings["read_files"] = (time.perf_counter() - t0) * 1e3
+    t0 = time.perf_counter()
+    if args.checkpoint is None:
+        if args.config is not None:
+            raise ValueError("--config applies to --checkpoint only (the bundled model carries its own config)")
+        registrar = Registrar.default(device=args.device)
+    else:
+        if not args.checkpoint.is_file():
+            raise ValueError(f"checkpoint {args.checkpoint} does not exist")
+        registrar = Registrar.from_checkpoint(args.checkpoint, config=args.config, device=args.device)
+    timings["load_model"] = (time.perf_counter() - t0) * 1e3
+    result = registrar.register(src, tgt, voxel_size=args.voxel_size)
+    timings.update({k: float(v) for k, v in result.timings_ms.items()})
+    return {
+        "src": str(args.src), "tgt": str(args.tgt),
+        "checkpoint": str(args.checkpoint) if args.checkpoint is not None else "bundled",
+        "device": str(registrar.device),
+        "num_points": [int(src.shape[0]), int(tgt.shape[0])],
+        "num_keypoints": [int(result.src_keypoints.shape[0]), int(result.tgt_keypoints.shape[0])],
+        "scale": float(result.scale),
+        "pose": np.asarray(result.pose, dtype=np.float64).tolist(),
+        "timings_ms": timings,
+    }
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point; returns the exit code (0 ok, 2 bad input)."""
+    args = build_parser().parse_args(argv)
+    try:
+        report = _run(args)
+    except (PointCloudFileError, ValueError, FileNotFoundError) as exc:
+        # PointCloudFileError, RegistrationInputError and CheckpointMismatchError are ValueErrors
+        print(f"regtr-register: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"pose (source -> target), {report['num_keypoints'][0]} / {report['num_keypoints'][1]} keypoints:")
+    print(format_pose(np.asarray(report["pose"])))
+    print("timings [ms]: " + ", ".join(f"{k} {v:.1f}" for k, v in report["timings_ms"].items()))
+    if args.json is not None:
+        try:
+            args.json.write_text(json.dumps(report, indent=2) + "\n")
+        except OSError as exc:
+            print(f"regtr-register: error: cannot write {args.json}: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

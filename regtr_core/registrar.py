@@ -1,0 +1,194 @@
+"""Public registration API: :class:`Registrar` and :class:`RegistrationResult`.
+
+``Registrar.register`` follows the paper's pipeline, one sibling module per step:
+preprocess (``regtr_core.preprocess.build_pyramid``) -> KPConv backbone -> transformer
+cross-encoder -> correspondence decoder -> weighted Kabsch (``regtr_core.model.RegTR`` steps).
+"""
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator, Mapping, Optional, Union
+
+import numpy as np
+import torch
+
+from regtr_core.checkpoint import ConfigLike, load_checkpoint
+from regtr_core.config import RegTRConfig
+from regtr_core.errors import RegistrationInputError
+from regtr_core.model import RegTR
+from regtr_core.preprocess import build_pyramid
+
+DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "default.pth"
+# Kabsch needs at least 3 correspondences; fewer coarsest-level points per cloud cannot give a pose.
+MIN_KEYPOINTS = 3
+
+
+@dataclass
+class RegistrationResult:
+    """Result of one registration; lengths in the caller's units (metres).
+
+    pose (4, 4) float64 maps source points into the target frame (``x_t = R x_s + t``).
+    src_keypoints (N', 3) float32 coarsest-level source points (source frame); src_corr (N', 3)
+    their predicted positions in the target frame; src_overlap (N',) float32 overlap probabilities
+    in [0, 1] (last transformer layer).  tgt_* likewise with tgt_corr in the source frame.
+    timings_ms: 'preprocess', 'backbone', 'transformer', 'decode', 'pose', 'total'.
+    scale: factor s applied to the input before the network (1.0 = raw input).
+    """
+
+    pose: np.ndarray
+    src_keypoints: np.ndarray
+    src_corr: np.ndarray
+    src_overlap: np.ndarray
+    tgt_keypoints: np.ndarray
+    tgt_corr: np.ndarray
+    tgt_overlap: np.ndarray
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    scale: float = 1.0
+
+
+def resolve_device(device: Union[str, torch.device]) -> torch.device:
+    """``"auto"`` -> cuda when available else cpu; anything else as ``torch.device``."""
+    if str(device) == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    dev = torch.device(device)
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda' requested but CUDA is not available (use 'cpu' or 'auto')")
+    return dev
+
+
+def validate_cloud(points: Any, name: str) -> np.ndarray:
+    """(N, 3) finite real coordinates -> float32 numpy array; ``RegistrationInputError`` otherwise."""
+    if isinstance(points, torch.Tensor):
+        points = points.detach().cpu().numpy()
+    try:
+        arr = np.asarray(points)
+    except (ValueError, TypeError) as exc:
+        raise RegistrationInputError(f"{name} is not an (N, 3) array of coordinates: {exc}") from None
+    if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise RegistrationInputError(f"{name} must hold real numbers (float or int), got dtype {arr.dtype}")
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise RegistrationInputError(f"{name} must have shape (N, 3) (x, y, z per row), got {arr.shape}")
+    if arr.shape[0] == 0:
+        raise RegistrationInputError(f"{name} is empty (0 points)")
+    if arr.shape[0] < MIN_KEYPOINTS:
+        raise RegistrationInputError(f"{name} has {arr.shape[0]} points; at least {MIN_KEYPOINTS} are needed")
+    bad = ~np.isfinite(arr).all(1)
+    if bad.any():
+        raise RegistrationInputError(f"{name} has {int(bad.sum())} rows with NaN or infinite coordinates "
+                                     f"(first at row {int(np.argmax(bad))}); drop them before registering")
+    return np.ascontiguousarray(arr, dtype=np.float32)
+
+
+class Registrar:
+    """Pairwise REGTR registration with a loaded model.
+
+    Input scale: with ``voxel_size=v`` the clouds are multiplied by ``s = first_subsampling_dl / v``
+    before the network; with ``voxel_size=None`` and checkpoint metadata
+    ``input_scaling = {"mode": "auto", "coarse_voxel": c, "target_coarse_points": k}``
+    ``s = regtr_core.scale.estimate_scale(src, tgt, c, k)``; otherwise (official presets) s = 1.
+    Outputs are mapped back to the input units (translation and points divided by s).
+    """
+
+    def __init__(self, model: RegTR, config: RegTRConfig, metadata: Optional[Mapping[str, Any]] = None,
+                 device: Union[str, torch.device] = "cpu") -> None:
+        self.device = resolve_device(device)
+        self.model = model.to(self.device).eval()
+        self.config = config
+        self.metadata = dict(metadata or {})
+
+    @classmethod
+    def from_checkpoint(cls, path: Union[str, Path], config: ConfigLike = None,
+                        device: Union[str, torch.device] = "cpu") -> "Registrar":
+        """Load a checkpoint (our format, or the official one with ``config`` = preset / yaml path)."""
+        dev = resolve_device(device)
+        loaded = load_checkpoint(path, config=config, device=dev)
+        return cls(loaded.model, loaded.config, loaded.metadata, dev)
+
+    @classmethod
+    def default(cls, device: Union[str, torch.device] = "cpu") -> "Registrar":
+        """The bundled model ``regtr_core/weights/default.pth`` (our format)."""
+        if not DEFAULT_WEIGHTS.is_file():
+            raise FileNotFoundError(f"bundled weights {DEFAULT_WEIGHTS} are not installed; use "
+                                    f"Registrar.from_checkpoint(<path>, config=...) with your own checkpoint")
+        return cls.from_checkpoint(DEFAULT_WEIGHTS, device=device)
+
+    # ------------------------------------------------------------------ scale
+    def input_scale(self, src: np.ndarray, tgt: np.ndarray, voxel_size: Optional[float]) -> float:
+        """Factor s applied to the input coordinates (see class docstring)."""
+        if voxel_size is not None:
+            v = float(voxel_size)
+            if not (np.isfinite(v) and v > 0):
+                raise RegistrationInputError(f"voxel_size must be a positive number, got {voxel_size!r}")
+            return self.config.first_subsampling_dl / v
+        rule = self.metadata.get("input_scaling")
+        if rule and rule.get("mode") == "auto":
+            from regtr_core.scale import estimate_scale
+            return float(estimate_scale(src, tgt, rule["coarse_voxel"], rule["target_coarse_points"]))
+        return 1.0
+
+    # ------------------------------------------------------------------ registration
+    def register(self, src_xyz: Any, tgt_xyz: Any, voxel_size: Optional[float] = None) -> RegistrationResult:
+        """Register ``src_xyz`` (N, 3) onto ``tgt_xyz`` (M, 3) (array-likes, metres).
+
+        Raises ``RegistrationInputError`` for unusable input (empty, too few points, NaN/inf,
+        wrong shape or dtype, too sparse for the network's coarsest level).
+        """
+        timings: dict[str, float] = {}
+        t_start = time.perf_counter()
+        with torch.inference_mode():
+            with self._timed(timings, "preprocess"):
+                src = validate_cloud(src_xyz, "src_xyz")
+                tgt = validate_cloud(tgt_xyz, "tgt_xyz")
+                scale = self.input_scale(src, tgt, voxel_size)
+                stacked = torch.from_numpy(np.concatenate([src, tgt]) * np.float32(scale) if scale != 1.0
+                                           else np.concatenate([src, tgt]))
+                pyramid = build_pyramid(stacked, [len(src), len(tgt)], **self.config.pyramid_kwargs())
+                self._check_coarse(pyramid, scale)
+                pyramid = pyramid.to(self.device)
+            with self._timed(timings, "backbone"):
+                enc = self.model.encode(pyramid)
+            with self._timed(timings, "transformer"):
+                state = self.model.cross_encode(enc, pyramid, batch_size=1)
+            with self._timed(timings, "decode"):
+                src_coor, src_logit, tgt_coor, tgt_logit = self.model.decode(state, last_only=True)
+            with self._timed(timings, "pose"):
+                pose34 = self.model.estimate_pose(state, src_coor, src_logit, tgt_coor, tgt_logit)[-1, 0]
+                pose = np.eye(4)
+                pose[:3, :] = pose34.double().cpu().numpy()
+                pose[:3, 3] /= scale
+        timings["total"] = (time.perf_counter() - t_start) * 1e3
+
+        def points(t: torch.Tensor) -> np.ndarray:
+            return (t.float().cpu().numpy() / np.float32(scale)).astype(np.float32)
+
+        return RegistrationResult(
+            pose=pose,
+            src_keypoints=points(state.src_xyz[:, 0]), src_corr=points(src_coor[-1, :, 0]),
+            src_overlap=torch.sigmoid(src_logit[-1, :, 0, 0]).cpu().numpy().astype(np.float32),
+            tgt_keypoints=points(state.tgt_xyz[:, 0]), tgt_corr=points(tgt_coor[-1, :, 0]),
+            tgt_overlap=torch.sigmoid(tgt_logit[-1, :, 0, 0]).cpu().numpy().astype(np.float32),
+            timings_ms=timings, scale=float(scale))
+
+    def _check_coarse(self, pyramid: Any, scale: float) -> None:
+        counts = [int(v) for v in pyramid.lengths[-1]]
+        if min(counts) < MIN_KEYPOINTS:
+            voxel = 2 * self.config.conv_radius_at(self.config.num_layers - 2) / self.config.conv_radius \
+                if self.config.num_layers > 1 else self.config.first_subsampling_dl
+            raise RegistrationInputError(
+                f"clouds reduce to {counts[0]} (src) / {counts[1]} (tgt) points at the network's coarsest "
+                f"level (voxel {voxel / scale:.4g} input units); at least {MIN_KEYPOINTS} each are needed. "
+                f"The cloud is too small or too sparse for this model: pass a smaller voxel_size or use a "
+                f"model configured for this scale")
+
+    @contextmanager
+    def _timed(self, timings: dict[str, float], key: str) -> Iterator[None]:
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        t0 = time.perf_counter()
+        yield
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        timings[key] = (time.perf_counter() - t0) * 1e3

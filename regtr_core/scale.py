@@ -1,0 +1,133 @@
+"""Automatic input-scale estimation for models trained at one fixed scale.
+
+A REGTR model sees the world through its voxel pyramid: trained at one scale, it expects about
+the same number of coarsest-level points (keypoints) per cloud as during training.  For inputs
+in other units or of other sizes (a LiDAR sweep of 100 m, a table-top scan of 1 m) we therefore
+rescale both clouds by one factor ``s`` before registration (and undo it on the translation).
+
+Rule (documented contract, used when a checkpoint's metadata holds
+``input_scaling = {"mode": "auto", "coarse_voxel": v, "target_coarse_points": n}``):
+
+    count(s) = mean over the two clouds of the number of occupied cells of the voxel grid of
+               size v laid over the scaled cloud s·P (grid origin at the cloud's minimum corner,
+               cell = floor((s·p − min(s·P)) / v) per axis, float64);
+    s*       = the factor with count(s*) ≈ n, found by bracketing and bisection on log s.
+
+count(s) grows with s (roughly like s² for surfaces), from 1 (everything in one cell) to the
+number of distinct points; the search stops when count is within 1 % of n (or the bracket is
+narrower than 0.1 %); it needs a handful of voxel counts (a few ms for 3DMatch-size clouds).
+Both clouds get the same factor, so their relative geometry is kept.
+
+This is one voxelisation at v, not the pyramid's cascade, so n is not exactly the keypoint count:
+choose v (e.g. the voxel that builds the coarsest level) and set n to the mean of
+:func:`occupied_voxels` over the training clouds at v, which makes s ≈ 1 on training-like input.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from regtr_core.errors import RegistrationInputError
+
+_REL_TOL = 0.01
+_BRACKET_TOL = 1e-3
+_MAX_STEPS = 60
+_MAX_CELLS = 1e15  # cells per axis beyond which int64 voxel keys could overflow
+
+
+def _as_cloud(points: object, name: str) -> np.ndarray:
+    """(N, 3) float64 copy of points shifted to its minimum corner; raise on bad input."""
+    if hasattr(points, "detach"):  # torch tensor, without importing torch here
+        points = points.detach().cpu().numpy()
+    arr = np.asarray(points, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] == 0:
+        raise RegistrationInputError(f"{name} must be a non-empty (N, 3) array, got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise RegistrationInputError(f"{name} contains NaN or infinite coordinates")
+    return arr - arr.min(axis=0)
+
+
+def occupied_voxels(points: object, voxel: float) -> int:
+    """Occupied cells of a voxel grid of edge ``voxel`` over one (N, 3) cloud (the rule above, s = 1)."""
+    if not (math.isfinite(voxel) and voxel > 0):
+        raise ValueError(f"voxel must be a positive number, got {voxel}")
+    return _occupied(_as_cloud(points, "points"), 1.0, voxel)
+
+
+def _occupied(shifted: np.ndarray, scale: float, voxel: float) -> int:
+    """Number of occupied voxels of size ``voxel`` for ``scale * shifted`` (shifted >= 0)."""
+    cells = np.floor(shifted * (scale / voxel)).astype(np.int64)
+    dims = cells.max(axis=0) + 1
+    n_cells = float(np.prod(dims.astype(np.float64)))
+    if n_cells >= 2.0 ** 62:
+        return int(np.unique(cells, axis=0).shape[0])
+    keys = cells[:, 0] + dims[0] * (cells[:, 1] + dims[1] * cells[:, 2])
+    if n_cells <= 8 * keys.size:  # small grid: occupancy mask instead of a sort
+        mask = np.zeros(int(n_cells), dtype=bool)
+        mask[keys] = True
+        return int(np.count_nonzero(mask))
+    return int(np.unique(keys).size)
+
+
+def estimate_scale(points_src: object, points_tgt: object, coarse_voxel: float,
+                   target_coarse_points: int) -> float:
+    """Factor s so that the clouds multiplied by s hold about ``target_coarse_points`` occupied
+    voxels of size ``coarse_voxel`` per cloud (mean of the two; see the module docstring).
+
+    points_src, points_tgt: (N, 3) / (M, 3) arrays or tensors, any common frame and unit.
+    coarse_voxel: voxel edge in the model's training units (> 0).
+    target_coarse_points: wanted occupied voxels per cloud (>= 1).
+    Returns s > 0 (multiply the input coordinates by s; divide the estimated translation by s).
+    Raises RegistrationInputError when the clouds have fewer (distinct) points than the target
+    (no scale can reach it) or the input is malformed; ValueError for bad parameters.
+    """
+    if not (math.isfinite(coarse_voxel) and coarse_voxel > 0):
+        raise ValueError(f"coarse_voxel must be a positive number, got {coarse_voxel}")
+    if int(target_coarse_points) < 1:
+        raise ValueError(f"target_coarse_points must be >= 1, got {target_coarse_points}")
+    target = float(target_coarse_points)
+    clouds = (_as_cloud(points_src, "points_src"), _as_cloud(points_tgt, "points_tgt"))
+    if (clouds[0].shape[0] + clouds[1].shape[0]) / 2.0 < target:
+        raise RegistrationInputError(
+            f"the clouds have {clouds[0].shape[0]} and {clouds[1].shape[0]} points, fewer on average than "
+            f"the {target_coarse_points} coarse points the model expects; no input scale reaches that")
+    extent = max(float(c.max()) for c in clouds)
+    if extent == 0.0:  # every point identical: one voxel at any scale
+        if target > 1:
+            raise RegistrationInputError("all points are identical (one distinct point); no input scale "
+                                         f"reaches {target_coarse_points} coarse points")
+        return 1.0
+
+    def count(scale: float) -> float:
+        return (_occupied(clouds[0], scale, coarse_voxel) + _occupied(clouds[1], scale, coarse_voxel)) / 2.0
+
+    # bracket [lo, hi] with count(lo) <= target <= count(hi)
+    lo = coarse_voxel / extent  # whole cloud within a few cells
+    c_lo = count(lo)
+    while c_lo > target:
+        lo /= 16.0
+        c_lo = count(lo)
+    hi, c_hi = lo, c_lo
+    while c_hi < target:
+        if hi * extent / coarse_voxel > _MAX_CELLS:  # every distinct point has its own cell by now
+            raise RegistrationInputError(
+                f"the clouds have too few distinct points (about {c_hi:.0f} per cloud) for the "
+                f"{target_coarse_points} coarse points the model expects; no input scale reaches that")
+        hi *= 16.0
+        c_hi = count(hi)
+    # bisection on log s, the split placed by log-log interpolation (count ~ s^dim), kept inside
+    # the central 80 % of the bracket so that the bracket always shrinks
+    for _ in range(_MAX_STEPS):
+        if abs(c_lo - target) <= _REL_TOL * target:
+            return lo
+        if abs(c_hi - target) <= _REL_TOL * target or hi / lo < 1.0 + _BRACKET_TOL:
+            return hi
+        frac = math.log(target / c_lo) / math.log(c_hi / c_lo) if c_hi > c_lo else 0.5
+        mid = lo * (hi / lo) ** min(0.9, max(0.1, frac))
+        c_mid = count(mid)
+        if c_mid < target:
+            lo, c_lo = mid, c_mid
+        else:
+            hi, c_hi = mid, c_mid
+    return math.sqrt(lo * hi)

@@ -1,0 +1,71 @@
+"""Weighted Kabsch (spec §9): exact recovery of known transforms, weighting, reflection fix."""
+import math
+
+import numpy as np
+import torch
+
+from regtr_core.kabsch import pose_from_correspondences, weighted_kabsch
+
+
+def _random_pose(rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return torch.tensor(r), torch.tensor(rng.uniform(-2, 2, size=3))
+
+
+def test_recovers_known_transform_batched():
+    rng = np.random.default_rng(0)
+    poses = [_random_pose(rng) for _ in range(5)]
+    a = torch.tensor(rng.normal(size=(5, 50, 3)))
+    b = torch.stack([a[i] @ r.T + t for i, (r, t) in enumerate(poses)])
+    est = weighted_kabsch(a, b)
+    for i, (r, t) in enumerate(poses):
+        assert torch.allclose(est[i, :, :3], r, atol=1e-10)
+        assert torch.allclose(est[i, :, 3], t, atol=1e-10)
+
+
+def test_weights_select_inliers():
+    rng = np.random.default_rng(1)
+    r, t = _random_pose(rng)
+    a = torch.tensor(rng.normal(size=(40, 3)))
+    b = a @ r.T + t
+    b[:10] += torch.tensor(rng.normal(scale=5.0, size=(10, 3)))  # outliers
+    w = torch.ones(40, dtype=torch.float64)
+    w[:10] = 0.0
+    est = weighted_kabsch(a, b, w)
+    assert torch.allclose(est[:, :3], r, atol=1e-10) and torch.allclose(est[:, 3], t, atol=1e-10)
+    assert not torch.allclose(weighted_kabsch(a, b)[:, :3], r, atol=1e-3)
+
+
+def test_weights_scale_invariant_and_zero_sum_is_finite():
+    rng = np.random.default_rng(2)
+    a = torch.tensor(rng.normal(size=(30, 3)))
+    b = torch.tensor(rng.normal(size=(30, 3)))
+    w = torch.tensor(rng.uniform(size=30))
+    assert torch.allclose(weighted_kabsch(a, b, w), weighted_kabsch(a, b, 0.5 * w), atol=1e-10)
+    assert torch.isfinite(weighted_kabsch(a, b, torch.zeros(30, dtype=torch.float64))).all()
+
+
+def test_reflection_is_fixed():
+    rng = np.random.default_rng(3)
+    a = torch.tensor(rng.normal(size=(20, 3)))
+    b = a * torch.tensor([1.0, 1.0, -1.0], dtype=torch.float64)  # mirror image: best fit is a reflection
+    r = weighted_kabsch(a, b)[:, :3]
+    assert math.isclose(float(torch.det(r)), 1.0, abs_tol=1e-10)
+    assert torch.allclose(r @ r.T, torch.eye(3, dtype=torch.float64), atol=1e-10)
+
+
+def test_both_directions_are_combined():
+    rng = np.random.default_rng(4)
+    r, t = _random_pose(rng)
+    src = torch.tensor(rng.normal(size=(25, 3)))
+    tgt = torch.tensor(rng.normal(size=(17, 3)))
+    src_w = src @ r.T + t  # source points in the target frame
+    tgt_w = (tgt - t) @ r  # target points in the source frame
+    pose = pose_from_correspondences(src, src_w, torch.ones(25, dtype=torch.float64),
+                                     tgt, tgt_w, torch.ones(17, dtype=torch.float64))
+    assert torch.allclose(pose[:, :3], r, atol=1e-10) and torch.allclose(pose[:, 3], t, atol=1e-10)
