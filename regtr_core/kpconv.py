@@ -116,17 +116,17 @@ class KPConv(nn.Module):
             # Shadow entries have zero influence, so any real row can stand in for the zero row.
             gather_inds = flat_inds.clamp(max=max(x.shape[0] - 1, 0))
             kp = self.kernel_points
-            kp_aug = torch.cat([-2.0 * kp.T, kp.new_ones((1, k)), (kp * kp).sum(1)[None]], 0)  # (5, K)
+            # (5, K) so that offsets @ kp_aug = |y - k|^2 / sigma^2
+            kp_aug = torch.cat([-2.0 * kp.T, kp.new_ones((1, k)), (kp * kp).sum(1)[None]], 0) / self.kp_extent ** 2
         w_flat = self.weights.reshape(k * c_in, self.out_channels)
-        inv_extent = 1.0 / self.kp_extent
         out, pending, pending_rows = [], [], 0
         chunk = max(1, _CHUNK_ELEMS // (width * max(k, c_in)))
         for start in range(0, n, chunk):
             stop = min(n, start + chunk)
             c = stop - start
             with torch.no_grad():  # geometry only: points and frozen kernel points
-                infl = (offsets[start * width:stop * width] @ kp_aug).view(c, width, k)  # squared distances
-                infl.clamp_(min=0.0).sqrt_().mul_(-inv_extent).add_(1.0).clamp_(min=0.0)  # (c, W, K)
+                dist = (offsets[start * width:stop * width] @ kp_aug).view(c, width, k)  # (|y - k| / sigma)^2
+                infl = torch.rsub(dist.clamp_(min=0.0).sqrt_().clamp_(max=1.0), 1.0)  # max(0, 1 - |y - k| / sigma)
             nbr_x = x.index_select(0, gather_inds[start * width:stop * width]).view(c, width, c_in)
             pending.append(torch.bmm(infl.transpose(1, 2), nbr_x).view(c, k * c_in))  # (c, K * C_in)
             pending_rows += c

@@ -159,6 +159,9 @@ class Registrar:
                 pose = np.eye(4)
                 pose[:3, :] = pose34.double().cpu().numpy()
                 pose[:3, 3] /= scale
+        if not np.isfinite(pose).all():
+            raise RegistrationInputError("the network produced a non-finite pose for this pair (degenerate "
+                                         "geometry or a broken checkpoint); no pose is returned")
         timings["total"] = (time.perf_counter() - t_start) * 1e3
 
         def points(t: torch.Tensor) -> np.ndarray:
