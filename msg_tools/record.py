@@ -19,7 +19,6 @@ Command line (regenerates ``bags/3dmatch_demo``)::
 from __future__ import annotations
 
 import argparse
-import pickle
 from pathlib import Path
 from typing import Any, Iterable, Optional, Sequence, Union
 
@@ -119,46 +118,20 @@ def write_sequence_bag(out: PathLike, scans: Iterable[Any], poses: Iterable[np.n
     return count
 
 
-class _InfoUnpickler(pickle.Unpickler):
-    """Unpickler for the 3DMatch info pickles: numpy arrays, dtypes, scalars and plain containers only.
-
-    (The .pth fragments are read by ``regtr_core.pointcloud_io``, whose unpickler refuses scalars.)"""
-
-    _ALLOWED = {("numpy", "ndarray"), ("numpy", "dtype"), ("_codecs", "encode"),
-                ("numpy.core.multiarray", "_reconstruct"), ("numpy.core.multiarray", "scalar"),
-                ("numpy._core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "scalar")}
-
-    def find_class(self, module: str, name: str) -> Any:
-        if (module, name) not in self._ALLOWED:
-            raise pickle.UnpicklingError(f"refusing to load {module}.{name}")
-        if module == "numpy.core.multiarray":
-            module = "numpy._core.multiarray"
-        return super().find_class(module, name)
-
-
-def load_info_pickle(path: Path) -> dict:
-    """A 3DMatch info pickle (dict with 'src', 'tgt', 'rot', 'trans', 'overlap'), loaded safely."""
-    try:
-        with open(path, "rb") as f:
-            info = _InfoUnpickler(f).load()
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ValueError) as err:
-        raise BagError(f"cannot read {path}: {err}") from err
-    if not isinstance(info, dict) or not {"src", "tgt", "rot", "trans"} <= set(info):
-        raise BagError(f"{path}: not a 3DMatch info pickle")
-    return info
-
-
 def demo_pairs(shared: PathLike) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """The three 3DMatch demo pairs: (src (N,3) float32, tgt (M,3) float32, T_src_to_tgt 4x4)."""
     from regtr_core.errors import PointCloudFileError
-    from regtr_core.pointcloud_io import load_points  # numpy-only reader with a restricted unpickler
+    from regtr_core.pointcloud_io import load_info_pickle, load_points  # numpy-only, restricted unpicklers
 
     data = Path(shared) / "conformance" / "data"
     infos: dict = {}
     pairs = []
     for scene, src_bin, tgt_bin, info_name, entry in DEMO_PAIRS:
-        if info_name not in infos:
-            infos[info_name] = load_info_pickle(data / "3dmatch_info" / info_name)
+        try:
+            if info_name not in infos:
+                infos[info_name] = load_info_pickle(data / "3dmatch_info" / info_name)
+        except PointCloudFileError as err:
+            raise BagError(str(err)) from err
         info = infos[info_name]
         listed_src, listed_tgt = info["src"][entry], info["tgt"][entry]
         if not (listed_src.endswith(f"{scene}/cloud_bin_{tgt_bin}.pth")

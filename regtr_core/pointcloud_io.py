@@ -59,6 +59,53 @@ def load_points(path: Union[str, Path]) -> np.ndarray:
     return _xyz(array, path)
 
 
+def load_info_pickle(path: Union[str, Path]) -> dict[str, Any]:
+    """Read a 3DMatch / Predator ``*_info.pkl`` safely.
+
+    Returns the pickled dict: ``src``, ``tgt`` (relative fragment paths), ``rot`` (K, 3, 3),
+    ``trans`` (K, 3, 1) mapping each listed src fragment into the listed tgt frame, ``overlap``.
+    Only dicts, lists, strings, numpy arrays and numpy scalars can be rebuilt; any other global
+    is refused.  Raises PointCloudFileError for a missing, foreign or malformed file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise PointCloudFileError(f"{path}: no such 3DMatch info file")
+    try:
+        info = _InfoUnpickler(io.BytesIO(path.read_bytes()), encoding="latin1").load()
+    except (pickle.UnpicklingError, EOFError, AttributeError, TypeError, IndexError, ValueError) as exc:
+        raise PointCloudFileError(f"{path}: not a readable 3DMatch info pickle ({exc})") from exc
+    if not isinstance(info, dict) or not {"src", "tgt", "rot", "trans"} <= set(info):
+        raise PointCloudFileError(f"{path}: expected a dict with src, tgt, rot, trans")
+    return info
+
+
+def _numpy_scalar(dtype: np.dtype, data: bytes = b"") -> Any:
+    """Stand-in for ``numpy.core.multiarray.scalar``: a numpy scalar from its raw bytes."""
+    if dtype.hasobject:
+        raise pickle.UnpicklingError("object scalars are not allowed in a 3DMatch info file")
+    return np.frombuffer(data, dtype=dtype, count=1)[0] if data else dtype.type(0)
+
+
+_INFO_GLOBALS: dict[tuple[str, str], Any] = {
+    ("numpy.core.multiarray", "_reconstruct"): _reconstruct,
+    ("numpy._core.multiarray", "_reconstruct"): _reconstruct,
+    ("numpy.core.multiarray", "scalar"): _numpy_scalar,
+    ("numpy._core.multiarray", "scalar"): _numpy_scalar,
+    ("numpy", "ndarray"): np.ndarray,
+    ("numpy", "dtype"): np.dtype,
+}
+
+
+class _InfoUnpickler(pickle.Unpickler):
+    """Rebuilds containers, strings, numpy arrays and numpy scalars; refuses every other global."""
+
+    def find_class(self, module: str, name: str) -> Any:
+        try:
+            return _INFO_GLOBALS[(module, name)]
+        except KeyError:
+            raise pickle.UnpicklingError(f"global '{module}.{name}' is not allowed in a 3DMatch info file") from None
+
+
 def _xyz(array: Any, path: Path) -> np.ndarray:
     """Columns 0-2 of a numeric (N, >=3) array as float32; raise PointCloudFileError otherwise."""
     if not isinstance(array, np.ndarray):

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from regtr_core.errors import PointCloudFileError
-from regtr_core.pointcloud_io import load_points
+from regtr_core.pointcloud_io import load_info_pickle, load_points
 
 LEGACY_MAGIC = 0x1950A86A20F9469CFC6C
 SYS_INFO = {"protocol_version": 1001, "little_endian": True, "type_sizes": {"short": 2, "int": 4, "long": 4}}
@@ -205,3 +205,23 @@ def test_module_does_not_import_torch():
     code = "import sys, regtr_core.pointcloud_io; assert 'torch' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[1],
                    env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+
+
+def test_real_info_pickle(shared_dir):
+    info = load_info_pickle(shared_dir / "conformance" / "data" / "3dmatch_info" / "test_3DMatch_info.pkl")
+    assert {"src", "tgt", "rot", "trans"} <= set(info)
+    assert np.asarray(info["rot"]).shape[1:] == (3, 3)
+    assert len(info["src"]) == len(info["tgt"]) == len(info["rot"])
+
+
+def test_malicious_info_pickle_is_refused(tmp_path):
+    class Evil:
+        def __reduce__(self):
+            return (os.system, ("echo owned",))
+
+    path = tmp_path / "evil_info.pkl"
+    path.write_bytes(pickle.dumps({"src": [Evil()], "tgt": [], "rot": [], "trans": []}))
+    with pytest.raises(PointCloudFileError, match="not allowed"):
+        load_info_pickle(path)
+    with pytest.raises(PointCloudFileError, match="no such"):
+        load_info_pickle(tmp_path / "absent.pkl")

@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import pickle
 import re
 import sys
 from dataclasses import dataclass
@@ -36,6 +35,8 @@ import numpy as np
 
 from regtr_core import metrics
 from regtr_core.baselines import PAIR_METHODS, PairMethod, make_pair_method
+from regtr_core.errors import PointCloudFileError
+from regtr_core.pointcloud_io import load_info_pickle
 
 BENCHMARKS = ("3DMatch", "3DLoMatch")
 MODELNET_PARTIALS = (0.7, 0.5)
@@ -109,19 +110,6 @@ def build_method(name: str, checkpoint: Optional[str] = None, config: Optional[s
 
 
 # -------------------------------------------------------------------------------------- 3DMatch
-class _InfoUnpickler(pickle.Unpickler):
-    """Unpickler for the 3DMatch info pkl: rebuilds only dicts/lists of numpy arrays and scalars."""
-
-    _ALLOWED = {("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
-                ("numpy.core.multiarray", "scalar"), ("numpy._core.multiarray", "scalar"),
-                ("numpy", "ndarray"), ("numpy", "dtype")}
-
-    def find_class(self, module: str, name: str) -> Any:
-        if (module, name) not in self._ALLOWED:
-            raise pickle.UnpicklingError(f"global '{module}.{name}' is not allowed in an info pkl")
-        return super().find_class(module, name)
-
-
 @dataclass(frozen=True)
 class FragmentPair:
     """One benchmark pair: ``scene``, fragment indices, fragment paths, GT pose (4, 4) src -> tgt."""
@@ -175,12 +163,9 @@ _BIN = re.compile(r"cloud_bin_(\d+)\.pth$")
 def load_info_pairs(layout: ThreeDMatchLayout) -> list[FragmentPair]:
     """Pairs of the info pkl (``src``, ``tgt`` relative paths, ``rot`` (3,3), ``trans`` (3,1) src -> tgt)."""
     try:
-        with open(layout.info_pkl, "rb") as f:
-            info = _InfoUnpickler(f).load()
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ValueError) as exc:
-        raise BenchmarkDataError(f"{layout.info_pkl}: cannot read info pkl ({exc})") from exc
-    if not isinstance(info, dict) or not {"src", "tgt", "rot", "trans"} <= set(info):
-        raise BenchmarkDataError(f"{layout.info_pkl}: expected a dict with src, tgt, rot, trans")
+        info = load_info_pickle(layout.info_pkl)
+    except PointCloudFileError as exc:
+        raise BenchmarkDataError(str(exc)) from exc
     pairs = []
     for src, tgt, rot, trans in zip(info["src"], info["tgt"], info["rot"], info["trans"]):
         ms, mt = _BIN.search(str(src)), _BIN.search(str(tgt))

@@ -12,67 +12,19 @@ truncation to 30 000 points, random src/tgt swap. GT overlap radius 0.0375 m.
 """
 from __future__ import annotations
 
-import io
-import pickle
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, Optional
 
 import numpy as np
 import torch
 
 from regtr_core.datasets import register_dataset
 from regtr_core.datasets.transforms import make_pose, paper_augment, with_overlap
-from regtr_core.pointcloud_io import load_points
+from regtr_core.pointcloud_io import load_info_pickle, load_points
 
-try:  # numpy >= 2
-    from numpy._core.multiarray import _reconstruct
-except ImportError:  # pragma: no cover - numpy 1.x
-    from numpy.core.multiarray import _reconstruct
-
-__all__ = ["ThreeDMatchPairs", "load_info"]
+__all__ = ["ThreeDMatchPairs"]
 
 OVERLAP_RADIUS = 0.0375
-
-
-def _scalar(dtype: np.dtype, data: bytes = b"") -> Any:
-    """``numpy.core.multiarray.scalar`` replacement: a numpy scalar from its raw bytes."""
-    if dtype.hasobject:
-        raise pickle.UnpicklingError("object scalars are not allowed in a 3DMatch info file")
-    return np.frombuffer(data, dtype=dtype, count=1)[0] if data else dtype.type(0)
-
-
-_INFO_GLOBALS: dict[tuple[str, str], Callable[[], Any]] = {
-    ("numpy.core.multiarray", "_reconstruct"): lambda: _reconstruct,
-    ("numpy._core.multiarray", "_reconstruct"): lambda: _reconstruct,
-    ("numpy.core.multiarray", "scalar"): lambda: _scalar,
-    ("numpy._core.multiarray", "scalar"): lambda: _scalar,
-    ("numpy", "ndarray"): lambda: np.ndarray,
-    ("numpy", "dtype"): lambda: np.dtype,
-}
-
-
-class _InfoUnpickler(pickle.Unpickler):
-    """Rebuilds dicts / lists / strings / numpy arrays and scalars; refuses every other global."""
-
-    def find_class(self, module: str, name: str) -> Any:
-        factory = _INFO_GLOBALS.get((module, name))
-        if factory is None:
-            raise pickle.UnpicklingError(f"global '{module}.{name}' is not allowed in a 3DMatch info file")
-        return factory()
-
-
-def load_info(path: str | Path) -> dict[str, Any]:
-    """Read a Predator ``*_info.pkl``; raises ``ValueError`` for a missing/foreign/malformed file."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"3DMatch info file {path} does not exist")
-    try:
-        info = _InfoUnpickler(io.BytesIO(path.read_bytes()), encoding="latin1").load()
-    except (pickle.UnpicklingError, EOFError, AttributeError, TypeError, IndexError, ValueError) as exc:
-        raise ValueError(f"{path}: not a readable 3DMatch info pickle ({exc})") from exc
-    if not isinstance(info, dict) or not {"src", "tgt", "rot", "trans"} <= set(info):
-        raise ValueError(f"{path}: expected a dict with src/tgt/rot/trans")
-    return info
 
 
 @register_dataset("3dmatch")
@@ -88,7 +40,7 @@ class ThreeDMatchPairs(torch.utils.data.Dataset):
     def __init__(self, root: str | Path, info: str | Path, *, augment: bool = False, skip_missing: bool = False,
                  overlap_radius: float = OVERLAP_RADIUS, max_points: Optional[int] = 30000, seed: int = 0) -> None:
         self.root = Path(root)
-        data = load_info(info)
+        data = load_info_pickle(info)
         entries = list(zip(data["src"], data["tgt"], data["rot"], data["trans"],
                            data.get("overlap", [np.nan] * len(data["src"]))))
         present = [e for e in entries if (self.root / e[0]).is_file() and (self.root / e[1]).is_file()]
