@@ -19,7 +19,7 @@ from regtr_core.checkpoint import ConfigLike, load_checkpoint
 from regtr_core.config import RegTRConfig
 from regtr_core.errors import RegistrationInputError
 from regtr_core.model import RegTR
-from regtr_core.preprocess import build_pyramid
+from regtr_core.preprocess import build_pyramid, grid_subsample
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "default.pth"
 # Kabsch needs at least 3 correspondences; fewer coarsest-level points per cloud cannot give a pose.
@@ -89,6 +89,8 @@ class Registrar:
     before the network; with ``voxel_size=None`` and checkpoint metadata
     ``input_scaling = {"mode": "auto", "coarse_voxel": c, "target_coarse_points": k}``
     ``s = regtr_core.scale.estimate_scale(src, tgt, c, k)``; otherwise (official presets) s = 1.
+    When that metadata also has ``input_voxel`` the scaled clouds are grid-subsampled with it
+    (see :meth:`network_input`).
     Outputs are mapped back to the input units (translation and points divided by s).
     """
 
@@ -129,6 +131,19 @@ class Registrar:
             return float(estimate_scale(src, tgt, rule["coarse_voxel"], rule["target_coarse_points"]))
         return 1.0
 
+    def network_input(self, cloud: np.ndarray, scale: float) -> np.ndarray:
+        """(N, 3) float32 input cloud -> the network's level-0 points (network units, input frame).
+
+        Multiplies by ``scale``; a checkpoint whose metadata ``input_scaling`` has ``input_voxel``
+        (the grid its training clouds were downsampled with, network units) gets the same grid
+        subsampling here, so raw dense sweeps look like the training data. Official presets: as is.
+        """
+        scaled = cloud * np.float32(scale) if scale != 1.0 else cloud
+        input_voxel = (self.metadata.get("input_scaling") or {}).get("input_voxel")
+        if input_voxel:
+            scaled = grid_subsample(scaled, float(input_voxel)).cpu().numpy()
+        return np.ascontiguousarray(scaled, dtype=np.float32)
+
     # ------------------------------------------------------------------ registration
     def register(self, src_xyz: Any, tgt_xyz: Any, voxel_size: Optional[float] = None) -> RegistrationResult:
         """Register ``src_xyz`` (N, 3) onto ``tgt_xyz`` (M, 3) (array-likes, metres).
@@ -143,9 +158,9 @@ class Registrar:
                 src = validate_cloud(src_xyz, "src_xyz")
                 tgt = validate_cloud(tgt_xyz, "tgt_xyz")
                 scale = self.input_scale(src, tgt, voxel_size)
-                stacked = torch.from_numpy(np.concatenate([src, tgt]) * np.float32(scale) if scale != 1.0
-                                           else np.concatenate([src, tgt]))
-                pyramid = build_pyramid(stacked, [len(src), len(tgt)], **self.config.pyramid_kwargs())
+                src_net, tgt_net = (self.network_input(cloud, scale) for cloud in (src, tgt))
+                stacked = torch.from_numpy(np.concatenate([src_net, tgt_net]))
+                pyramid = build_pyramid(stacked, [len(src_net), len(tgt_net)], **self.config.pyramid_kwargs())
                 self._check_coarse(pyramid, scale)
                 pyramid = pyramid.to(self.device)
             with self._timed(timings, "backbone"):

@@ -127,3 +127,18 @@ def test_auto_scale_from_metadata(tmp_path, clouds):
     for res, factor in ((small, 1), (big, 10)):  # outputs are back in input units
         assert res.src_keypoints.min() >= -1e-4 * factor and res.src_keypoints.max() <= factor * (1 + 1e-4)
     assert reg.register(src, tgt, voxel_size=cfg.first_subsampling_dl).scale == 1.0  # explicit wins
+
+
+def test_input_voxel_from_metadata_subsamples_the_network_input(tmp_path, clouds):
+    cfg = RegTRConfig.from_dict(TINY)
+    torch.manual_seed(1)
+    meta = {"input_scaling": {"mode": "auto", "coarse_voxel": 0.1, "target_coarse_points": 100, "input_voxel": 0.05}}
+    reg = Registrar.from_checkpoint(save_checkpoint(tmp_path / "voxel.pth", RegTR(cfg), cfg, meta))
+    src, _ = clouds
+    scale = 2.0
+    level0 = reg.network_input(src, scale)
+    assert level0.dtype == np.float32 and level0.shape[1] == 3
+    assert len(level0) < len(src)  # one barycentre per occupied 0.05 voxel of the scaled cloud
+    keys = np.floor(level0 / 0.05)
+    assert len(np.unique(keys, axis=0)) == len(level0)
+    assert (level0.min(0) >= (src * scale).min(0) - 1e-5).all()
