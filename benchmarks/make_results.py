@@ -12,7 +12,8 @@ Runs, each as its own process (progress bars on stderr):
    the demo pairs exist) and on the shared ModelNet airplane shapes (partial 0.7 and 0.5, first
    ``--modelnet-limit`` test shapes; airplane is one of REGTR's *training* categories).
 Every number in the generated files comes from the tools' summary.json / comparison.json files; the
-README snippet is generated from the same files. Default weights: the bundled checkpoint.
+README snippet (docs/README_RESULTS.md, also written between the results markers of README.md) is
+generated from the same files. Default weights: the bundled checkpoint.
 """
 from __future__ import annotations
 
@@ -163,9 +164,24 @@ def main(argv: Optional[list[str]] = None) -> int:
               f"{' (config ' + args.config + ')' if args.config else ''}. Baseline parameters: "
               "[BASELINES.md](BASELINES.md). Do not edit by hand: rerun the script.\n\n")
     (docs / "RESULTS_EVAL.md").write_text(header + "\n".join(sections))
-    (docs / "README_RESULTS.md").write_text(readme_snippet(readme_rows))
+    snippet = readme_snippet(readme_rows)
+    (docs / "README_RESULTS.md").write_text(snippet)
+    insert_into_readme(REPO / "README.md", snippet)
     print(f"wrote {docs / 'RESULTS_EVAL.md'}, {docs / 'README_RESULTS.md'} and {figures}/eval_*.png", file=sys.stderr)
     return 0
+
+
+README_BEGIN, README_END = "<!-- results:begin -->", "<!-- results:end -->"
+
+
+def insert_into_readme(readme: Path, snippet: str) -> None:
+    """Replace the README's text between the results markers with ``snippet``."""
+    text = readme.read_text()
+    if README_BEGIN not in text or README_END not in text:
+        raise SystemExit(f"{readme}: results markers {README_BEGIN} / {README_END} not found")
+    head, rest = text.split(README_BEGIN, 1)
+    tail = rest.split(README_END, 1)[1]
+    readme.write_text(f"{head}{README_BEGIN}\n{snippet}{README_END}{tail}")
 
 
 def readme_snippet(rows: list[tuple[str, list[dict[str, Any]]]]) -> str:
