@@ -49,7 +49,7 @@ train:
   log_every: 25
   num_workers: 1
   threads: 1
-  stop_at_utc: "2026-12-14T21:08:00Z"
+  stop_at_utc: "2026-12-14T21:21:00Z"
 export:
   path: regtr_core/weights/default.pth
   metadata:
