@@ -30,7 +30,6 @@ setup(
     ],
     install_requires=read_requirements("requirements.txt"),
     extras_require={"test": read_requirements("requirements-test.txt")},
-    tests_require=read_requirements("requirements-test.txt"),
     zip_safe=False,
     entry_points={
         "console_scripts": [
