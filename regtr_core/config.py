@@ -204,19 +204,26 @@ def _flatten(tree: Mapping[str, Any]) -> dict[str, Any]:
     return flat
 
 
+def read_yaml_mapping(path: Union[str, Path], what: str) -> Mapping[str, Any]:
+    """The top-level mapping of the yaml file ``path``; ValueError naming ``what`` when the file is
+    missing or holds something else."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} {path} does not exist")
+    with open(path) as f:
+        tree = yaml.safe_load(f)
+    if not isinstance(tree, Mapping):
+        raise ValueError(f"{what} {path} does not hold a mapping")
+    return tree
+
+
 def load_yaml(path: Union[str, Path]) -> RegTRConfig:
     """Read an authors'-style yaml config (flat or with nested sections).
 
     A top-level ``preset: <name>`` key starts from that preset and overrides the keys given.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"config file {path} does not exist")
-    with open(path) as f:
-        tree = yaml.safe_load(f)
-    if not isinstance(tree, Mapping):
-        raise ValueError(f"config file {path} does not hold a mapping")
-    flat = _flatten(tree)
+    flat = _flatten(read_yaml_mapping(path, "config file"))
     base = flat.pop("preset", None)
     if base is not None and base not in PRESETS:
         raise ValueError(f"{path}: unknown preset {base!r}; available: {sorted(PRESETS)}")

@@ -25,9 +25,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Mapping, Optional
 
-import yaml
 
-from regtr_core.config import PRESETS, RegTRConfig
+from regtr_core.config import PRESETS, RegTRConfig, read_yaml_mapping
 
 __all__ = ["TrainSettings", "RunConfig", "parse_run_config", "load_run_config"]
 
@@ -138,11 +137,4 @@ def parse_run_config(tree: Mapping[str, Any]) -> RunConfig:
 
 def load_run_config(path: str | Path) -> RunConfig:
     """Read and validate a run yaml file."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"run config {path} does not exist")
-    with open(path) as f:
-        tree = yaml.safe_load(f)
-    if not isinstance(tree, Mapping):
-        raise ValueError(f"run config {path} does not hold a mapping")
-    return parse_run_config(tree)
+    return parse_run_config(read_yaml_mapping(path, "run config"))
