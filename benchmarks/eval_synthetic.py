@@ -5,9 +5,8 @@ Pairs: ``synthetic_mix`` items with seeds from 2 000 000 (training uses 0.., val
 half indoor depth fragments, half outdoor LiDAR sweeps, regimes consecutive / low overlap (10-40 %)
 / general (30-100 %), in metres.
 
-REGTR input: both clouds voxel-downsampled at ``input_voxel / s`` metres, where s is the checkpoint's
-automatic input scale (``metadata["input_scaling"]``) -- the density the model was trained at -- then
-``Registrar.register`` (which re-estimates s). Latency = downsampling + register, CPU, 2 threads.
+REGTR input: the raw clouds into ``Registrar.register``, which applies the checkpoint's automatic input
+scale and training input voxel (``metadata["input_scaling"]``). Latency = register, CPU, 2 threads.
 FPFH + RANSAC: ``regtr_core.baselines.fpfh_ransac.FpfhRansac`` defaults (voxel = auto_voxel_size,
 normals 2v, FPFH 5v, mutual filter, inlier 1.5v, 100k iterations, confidence 0.999).
 
@@ -30,9 +29,7 @@ import torch
 from tqdm import tqdm
 
 from regtr_core.metrics import relative_rotation_error, relative_translation_error
-from regtr_core.preprocess import grid_subsample
 from regtr_core.registrar import Registrar
-from regtr_core.scale import estimate_scale
 from regtr_core.training.synthetic_mix import SyntheticMix
 
 REPO = Path(__file__).resolve().parents[1]
@@ -45,16 +42,6 @@ def regime_of(name: str) -> str:
     if name.endswith("consecutive"):
         return "consecutive"
     return "low" if "(0.1, 0.4)" in name else "general"
-
-
-def regtr_input(reg: Registrar, src: np.ndarray, tgt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Clouds downsampled to the model's training density (see module docstring)."""
-    rule = reg.metadata.get("input_scaling") or {}
-    if "input_voxel" not in rule:
-        return src, tgt
-    s = estimate_scale(src, tgt, rule["coarse_voxel"], rule["target_coarse_points"])
-    voxel = float(rule["input_voxel"]) / s
-    return grid_subsample(src, voxel).numpy(), grid_subsample(tgt, voxel).numpy()
 
 
 def evaluate(checkpoint: Optional[str], n_pairs: int, baseline: bool) -> list[dict]:
@@ -72,8 +59,7 @@ def evaluate(checkpoint: Optional[str], n_pairs: int, baseline: bool) -> list[di
         kind, regime = pair["kind"], regime_of(pair["name"])
         results = []
         t0 = time.perf_counter()
-        src, tgt = regtr_input(reg, pair["src_xyz"], pair["tgt_xyz"])
-        est = reg.register(src, tgt).pose
+        est = reg.register(pair["src_xyz"], pair["tgt_xyz"]).pose
         results.append(("regtr", est, (time.perf_counter() - t0) * 1e3))
         if fpfh is not None:
             est_f, ms = fpfh.register(pair["src_xyz"], pair["tgt_xyz"])
