@@ -7,8 +7,13 @@ half indoor depth fragments, half outdoor LiDAR sweeps, regimes consecutive / lo
 
 REGTR input: the raw clouds into ``Registrar.register``, which applies the checkpoint's automatic input
 scale and training input voxel (``metadata["input_scaling"]``). Latency = register, CPU, 2 threads.
+Rows: ``regtr`` = ``register()`` as shipped (Kabsch pose + the checkpoint's ICP refinement),
+``regtr_coarse`` = the network's Kabsch pose alone (``refine=False``; same call, so its latency is the
+register time without the refine stage).
 FPFH + RANSAC: ``regtr_core.baselines.fpfh_ransac.FpfhRansac`` defaults (voxel = auto_voxel_size,
-normals 2v, FPFH 5v, mutual filter, inlier 1.5v, 100k iterations, confidence 0.999).
+normals 2v, FPFH 5v, mutual filter, inlier 1.5v, 100k iterations, confidence 0.999); ``fpfh_ransac+icp``
+adds the point-to-plane ICP baseline (``regtr_core.baselines.icp.PointToPlaneIcp`` defaults) from its pose,
+so both pipelines get a local refinement.
 
 Success (registration recall): indoor RRE < 15 deg and RTE < 0.3 m (3DMatch/DGR style);
 outdoor RRE < 5 deg and RTE < 2 m (KITTI protocol of Predator / GeoTransformer).
@@ -47,11 +52,12 @@ def regime_of(name: str) -> str:
 def evaluate(checkpoint: Optional[str], n_pairs: int, baseline: bool) -> list[dict]:
     """One row per (pair, method): kind, regime, rre, rte, ms, success."""
     reg = Registrar.from_checkpoint(checkpoint) if checkpoint else Registrar.default()
-    fpfh = None
+    fpfh = icp = None
     if baseline:
         from regtr_core.baselines.fpfh_ransac import FpfhRansac
+        from regtr_core.baselines.icp import PointToPlaneIcp
 
-        fpfh = FpfhRansac()
+        fpfh, icp = FpfhRansac(), PointToPlaneIcp()
     pairs = SyntheticMix(n_pairs, seed_offset=TEST_SEED_OFFSET)
     rows = []
     for i in tqdm(range(n_pairs), desc="eval_synthetic", dynamic_ncols=True):
@@ -59,11 +65,15 @@ def evaluate(checkpoint: Optional[str], n_pairs: int, baseline: bool) -> list[di
         kind, regime = pair["kind"], regime_of(pair["name"])
         results = []
         t0 = time.perf_counter()
-        est = reg.register(pair["src_xyz"], pair["tgt_xyz"]).pose
-        results.append(("regtr", est, (time.perf_counter() - t0) * 1e3))
-        if fpfh is not None:
-            est_f, ms = fpfh.register(pair["src_xyz"], pair["tgt_xyz"])
-            results.append(("fpfh_ransac", est_f, ms))
+        res = reg.register(pair["src_xyz"], pair["tgt_xyz"])
+        ms = (time.perf_counter() - t0) * 1e3
+        results.append(("regtr", res.pose, ms))
+        results.append(("regtr_coarse", res.coarse_pose, ms - res.timings_ms.get("refine", 0.0)))
+        if fpfh is not None and icp is not None:
+            est_f, ms_f = fpfh.register(pair["src_xyz"], pair["tgt_xyz"])
+            results.append(("fpfh_ransac", est_f, ms_f))
+            est_i, ms_i = icp.register(pair["src_xyz"], pair["tgt_xyz"], init=est_f)
+            results.append(("fpfh_ransac+icp", est_i, ms_f + ms_i))
         for method, est, ms in results:
             rre = float(relative_rotation_error(pair["pose"], est))
             rte = float(relative_translation_error(pair["pose"], est))
@@ -73,12 +83,16 @@ def evaluate(checkpoint: Optional[str], n_pairs: int, baseline: bool) -> list[di
     return rows
 
 
+def method_order(rows: list[dict]) -> list[str]:
+    """Methods in first-seen order (REGTR rows first, as :func:`evaluate` appends them)."""
+    return list(dict.fromkeys(r["method"] for r in rows))
+
+
 def table(rows: list[dict]) -> str:
     """Markdown table: recall / median RRE / median RTE / mean latency per method, kind and regime."""
     lines = ["| method | kind | regime | pairs | recall | median RRE (deg) | median RTE (m) | mean latency (ms) |",
              "|---|---|---|---|---|---|---|---|"]
-    methods = sorted({r["method"] for r in rows}, key=lambda m: m != "regtr")
-    for method in methods:
+    for method in method_order(rows):
         for kind in ("indoor", "outdoor", "all"):
             for regime in ("consecutive", "low", "general", "all"):
                 sel = [r for r in rows if r["method"] == method and kind in (r["kind"], "all")
@@ -99,7 +113,7 @@ def plot(rows: list[dict], out_dir: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    methods = sorted({r["method"] for r in rows}, key=lambda m: m != "regtr")
+    methods = method_order(rows)
     groups = [(k, g) for k in ("indoor", "outdoor") for g in ("consecutive", "low", "general")]
     fig, ax = plt.subplots(figsize=(10, 4))
     width = 0.8 / len(methods)

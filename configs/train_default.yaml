@@ -54,4 +54,6 @@ export:
   path: regtr_core/weights/default.pth
   metadata:
     input_scaling: {mode: auto, coarse_voxel: 0.2, target_coarse_points: 256, input_voxel: 0.07}
+    # Registrar polishes the Kabsch pose with point-to-plane ICP on the level-0 clouds (network units)
+    refinement: {method: point_to_plane, max_distance: 0.4, min_distance: 0.07, iterations: 15}
     training_data: "procedural synthetic pairs (regtr_core.synthetic), configs/train_default.yaml"

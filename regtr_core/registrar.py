@@ -20,6 +20,7 @@ from regtr_core.config import RegTRConfig
 from regtr_core.errors import RegistrationInputError
 from regtr_core.model import RegTR
 from regtr_core.preprocess import build_pyramid, grid_subsample
+from regtr_core.refine import point_to_plane_icp
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "default.pth"
 # Kabsch needs at least 3 correspondences; fewer coarsest-level points per cloud cannot give a pose.
@@ -34,8 +35,11 @@ class RegistrationResult:
     src_keypoints (N', 3) float32 coarsest-level source points (source frame); src_corr (N', 3)
     their predicted positions in the target frame; src_overlap (N',) float32 overlap probabilities
     in [0, 1] (last transformer layer).  tgt_* likewise with tgt_corr in the source frame.
-    timings_ms: 'preprocess', 'backbone', 'transformer', 'decode', 'pose', 'total'.
+    timings_ms: 'preprocess', 'backbone', 'transformer', 'decode', 'pose', 'refine' (only when
+    refinement ran), 'total'.
     scale: factor s applied to the input before the network (1.0 = raw input).
+    coarse_pose (4, 4) float64: the network's own weighted-Kabsch pose; equals ``pose`` unless the
+    ICP refinement (:mod:`regtr_core.refine`) ran and improved it (``refined``).
     """
 
     pose: np.ndarray
@@ -47,6 +51,8 @@ class RegistrationResult:
     tgt_overlap: np.ndarray
     timings_ms: dict[str, float] = field(default_factory=dict)
     scale: float = 1.0
+    coarse_pose: Optional[np.ndarray] = None
+    refined: bool = False
 
 
 def resolve_device(device: Union[str, torch.device]) -> torch.device:
@@ -92,6 +98,12 @@ class Registrar:
     When that metadata also has ``input_voxel`` the scaled clouds are grid-subsampled with it
     (see :meth:`network_input`).
     Outputs are mapped back to the input units (translation and points divided by s).
+
+    Refinement: when the metadata holds ``refinement = {"method": "point_to_plane", "max_distance":
+    a, "min_distance": b, "iterations": n}`` (network units) the Kabsch pose is polished by robust
+    point-to-plane ICP on the network's level-0 clouds (:mod:`regtr_core.refine`); ``register(...,
+    refine=False)`` skips it, ``refine=True`` forces it (defaults ``8·dl`` / ``1.5·dl`` / 15 with
+    ``dl = first_subsampling_dl`` when the metadata has none).  Official presets: off by default.
     """
 
     def __init__(self, model: RegTR, config: RegTRConfig, metadata: Optional[Mapping[str, Any]] = None,
@@ -144,13 +156,27 @@ class Registrar:
             scaled = grid_subsample(scaled, float(input_voxel)).cpu().numpy()
         return np.ascontiguousarray(scaled, dtype=np.float32)
 
+    def refinement(self, refine: Optional[bool]) -> Optional[dict[str, Any]]:
+        """ICP settings (network units) for ``register(..., refine=refine)``, or None for no ICP."""
+        stored = self.metadata.get("refinement")
+        if refine is False or (refine is None and not stored):
+            return None
+        dl = self.config.first_subsampling_dl
+        settings = {"max_distance": 8.0 * dl, "min_distance": 1.5 * dl, "iterations": 15}
+        settings.update({k: v for k, v in (stored or {}).items() if k in settings})
+        return settings
+
     # ------------------------------------------------------------------ registration
-    def register(self, src_xyz: Any, tgt_xyz: Any, voxel_size: Optional[float] = None) -> RegistrationResult:
+    def register(self, src_xyz: Any, tgt_xyz: Any, voxel_size: Optional[float] = None,
+                 refine: Optional[bool] = None) -> RegistrationResult:
         """Register ``src_xyz`` (N, 3) onto ``tgt_xyz`` (M, 3) (array-likes, metres).
 
+        voxel_size: explicit level-0 voxel (input units) instead of the automatic scale;
+        refine: ICP refinement of the Kabsch pose (None = as the checkpoint's metadata says).
         Raises ``RegistrationInputError`` for unusable input (empty, too few points, NaN/inf,
         wrong shape or dtype, too sparse for the network's coarsest level).
         """
+        icp = self.refinement(refine)
         timings: dict[str, float] = {}
         t_start = time.perf_counter()
         with torch.inference_mode():
@@ -171,12 +197,18 @@ class Registrar:
                 src_coor, src_logit, tgt_coor, tgt_logit = self.model.decode(state, last_only=True)
             with self._timed(timings, "pose"):
                 pose34 = self.model.estimate_pose(state, src_coor, src_logit, tgt_coor, tgt_logit)[-1, 0]
-                pose = np.eye(4)
-                pose[:3, :] = pose34.double().cpu().numpy()
-                pose[:3, 3] /= scale
-        if not np.isfinite(pose).all():
-            raise RegistrationInputError("the network produced a non-finite pose for this pair (degenerate "
-                                         "geometry or a broken checkpoint); no pose is returned")
+                net_pose = np.eye(4)
+                net_pose[:3, :] = pose34.double().cpu().numpy()
+            if not np.isfinite(net_pose).all():
+                raise RegistrationInputError("the network produced a non-finite pose for this pair (degenerate "
+                                             "geometry or a broken checkpoint); no pose is returned")
+            refined_pose, refined = net_pose, False
+            if icp is not None:
+                with self._timed(timings, "refine"):
+                    fit = point_to_plane_icp(src_net, tgt_net, net_pose, icp["max_distance"],
+                                             icp["min_distance"], int(icp["iterations"]))
+                refined_pose, refined = fit.pose, fit.accepted
+        coarse_pose, pose = (self._to_input_units(p, scale) for p in (net_pose, refined_pose))
         timings["total"] = (time.perf_counter() - t_start) * 1e3
 
         def points(t: torch.Tensor) -> np.ndarray:
@@ -188,7 +220,14 @@ class Registrar:
             src_overlap=torch.sigmoid(src_logit[-1, :, 0, 0]).cpu().numpy().astype(np.float32),
             tgt_keypoints=points(state.tgt_xyz[:, 0]), tgt_corr=points(tgt_coor[-1, :, 0]),
             tgt_overlap=torch.sigmoid(tgt_logit[-1, :, 0, 0]).cpu().numpy().astype(np.float32),
-            timings_ms=timings, scale=float(scale))
+            timings_ms=timings, scale=float(scale), coarse_pose=coarse_pose, refined=refined)
+
+    @staticmethod
+    def _to_input_units(pose: np.ndarray, scale: float) -> np.ndarray:
+        """(4, 4) pose in network units -> input units (translation divided by the input scale)."""
+        out = pose.copy()
+        out[:3, 3] /= scale
+        return out
 
     def _check_coarse(self, pyramid: Any, scale: float) -> None:
         counts = [int(v) for v in pyramid.lengths[-1]]

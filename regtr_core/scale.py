@@ -15,7 +15,8 @@ Rule (documented contract, used when a checkpoint's metadata holds
 
 count(s) grows with s (roughly like s² for surfaces), from 1 (everything in one cell) to the
 number of distinct points; the search stops when count is within 1 % of n (or the bracket is
-narrower than 0.1 %); it needs a handful of voxel counts (a few ms for 3DMatch-size clouds).
+narrower than 0.1 %).  A pilot solve on strided subsets (at most 16 384 points per cloud) brackets
+s* within 10 %, so the full clouds need only a few counts (~20 ms for two 120k-point sweeps).
 Both clouds get the same factor, so their relative geometry is kept.
 
 This is one voxelisation at v, not the pyramid's cascade, so n is not exactly the keypoint count:
@@ -25,6 +26,7 @@ choose v (e.g. the voxel that builds the coarsest level) and set n to the mean o
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 
@@ -34,6 +36,8 @@ _REL_TOL = 0.01
 _BRACKET_TOL = 1e-3
 _MAX_STEPS = 60
 _MAX_CELLS = 1e15  # cells per axis beyond which int64 voxel keys could overflow
+_PILOT_POINTS = 16384  # points per cloud of the pilot solve
+_PILOT_MARGIN = 1.1  # the full-cloud bracket starts at pilot / margin and grows by the margin
 
 
 def _as_cloud(points: object, name: str) -> np.ndarray:
@@ -57,7 +61,7 @@ def occupied_voxels(points: object, voxel: float) -> int:
 
 def _occupied(shifted: np.ndarray, scale: float, voxel: float) -> int:
     """Number of occupied voxels of size ``voxel`` for ``scale * shifted`` (shifted >= 0)."""
-    cells = np.floor(shifted * (scale / voxel)).astype(np.int64)
+    cells = (shifted * (scale / voxel)).astype(np.int64)  # truncation = floor, as shifted >= 0
     dims = cells.max(axis=0) + 1
     n_cells = float(np.prod(dims.astype(np.float64)))
     if n_cells >= 2.0 ** 62:
@@ -99,25 +103,35 @@ def estimate_scale(points_src: object, points_tgt: object, coarse_voxel: float,
                                          f"reaches {target_coarse_points} coarse points")
         return 1.0
 
-    def count(scale: float) -> float:
-        return (_occupied(clouds[0], scale, coarse_voxel) + _occupied(clouds[1], scale, coarse_voxel)) / 2.0
+    pilots = tuple(c[::-(-c.shape[0] // _PILOT_POINTS)] for c in clouds)
 
-    # bracket [lo, hi] with count(lo) <= target <= count(hi)
-    lo = coarse_voxel / extent  # whole cloud within a few cells
+    def counter(pair: tuple[np.ndarray, np.ndarray]) -> Callable[[float], float]:
+        return lambda scale: (_occupied(pair[0], scale, coarse_voxel) + _occupied(pair[1], scale, coarse_voxel)) / 2.0
+
+    # a pilot solve on strided subsets (cheap: the count of a few hundred coarse cells barely
+    # depends on the density) puts a tight bracket around the solution on the full clouds
+    pilot = _solve(counter(pilots), target, coarse_voxel / extent, 16.0, extent / coarse_voxel)
+    return _solve(counter(clouds), target, pilot / _PILOT_MARGIN, _PILOT_MARGIN, extent / coarse_voxel)
+
+
+def _solve(count: Callable[[float], float], target: float, start: float, factor: float,
+           cells_per_unit_scale: float) -> float:
+    """Scale s with ``count(s)`` within 1 % of ``target``: bracket from ``start`` in steps of
+    ``factor``, then bisection on log s placed by log-log interpolation (count ~ s^dim)."""
+    lo = start
     c_lo = count(lo)
     while c_lo > target:
-        lo /= 16.0
+        lo /= factor
         c_lo = count(lo)
     hi, c_hi = lo, c_lo
     while c_hi < target:
-        if hi * extent / coarse_voxel > _MAX_CELLS:  # every distinct point has its own cell by now
+        if hi * cells_per_unit_scale > _MAX_CELLS:  # every distinct point has its own cell by now
             raise RegistrationInputError(
                 f"the clouds have too few distinct points (about {c_hi:.0f} per cloud) for the "
-                f"{target_coarse_points} coarse points the model expects; no input scale reaches that")
-        hi *= 16.0
+                f"{target:.0f} coarse points the model expects; no input scale reaches that")
+        hi *= factor
         c_hi = count(hi)
-    # bisection on log s, the split placed by log-log interpolation (count ~ s^dim), kept inside
-    # the central 80 % of the bracket so that the bracket always shrinks
+    # the split is kept inside the central 80 % of the bracket so that the bracket always shrinks
     for _ in range(_MAX_STEPS):
         if abs(c_lo - target) <= _REL_TOL * target:
             return lo

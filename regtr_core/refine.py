@@ -1,0 +1,112 @@
+"""Optional local refinement of a REGTR pose: robust point-to-plane ICP on the network's input clouds.
+
+REGTR's pose is one weighted Kabsch fit of coarsest-level correspondences, so its precision is a
+fraction of the coarsest voxel (metres for a LiDAR sweep at a few hundred keypoints).  Models whose
+checkpoint metadata asks for it (the bundled default) therefore polish the pose with a few
+point-to-plane ICP iterations on the level-0 clouds the network already saw; the official presets
+never do (conformance), and ``Registrar.register(..., refine=False)`` turns it off.
+
+Algorithm (all lengths in the network's units, so one setting serves every input scale):
+
+* target normals: PCA of each target point's ``NORMAL_NEIGHBOURS`` nearest neighbours;
+* ``iterations`` Gauss-Newton steps; step ``i`` pairs every transformed source point with its nearest
+  target point within ``d_i`` (``d`` shrinks geometrically from ``max_distance`` to ``min_distance``),
+  weights the point-to-plane residual ``r = n . (T p - q)`` with a Geman-McClure kernel of scale
+  ``d_i / 3`` and solves the damped 6x6 normal equations (rotation first, small-angle update);
+* the refined pose is kept only when it explains more of the source than the initial pose
+  (:func:`inlier_fraction` at ``min_distance``); otherwise the initial pose is returned unchanged.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+NORMAL_NEIGHBOURS = 8
+_DAMPING = 1e-6
+
+
+@dataclass(frozen=True)
+class RefineResult:
+    """pose (4, 4) float64 source -> target (refined, or the initial pose when refinement did not
+    help); accepted: whether the refined pose was kept; fitness_before / fitness_after: fraction of
+    source points with a target point within ``min_distance`` under the initial / refined pose."""
+
+    pose: np.ndarray
+    accepted: bool
+    fitness_before: float
+    fitness_after: float
+
+
+def target_normals(tree: cKDTree, tgt: np.ndarray) -> np.ndarray:
+    """(M, 3) float64 unit normals of the (M, 3) target points from their k-NN covariance."""
+    k = min(NORMAL_NEIGHBOURS, len(tgt))
+    _, idx = tree.query(tgt, k=k)
+    nbrs = tgt[idx.reshape(len(tgt), k)]
+    centred = nbrs - nbrs.mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", centred, centred)
+    _, vecs = np.linalg.eigh(cov)
+    return vecs[:, :, 0]
+
+
+def inlier_fraction(tree: cKDTree, src: np.ndarray, pose: np.ndarray, distance: float) -> float:
+    """Fraction of (N, 3) source points that land within ``distance`` of a target point under pose."""
+    moved = src @ pose[:3, :3].T + pose[:3, 3]
+    dist, _ = tree.query(moved, k=1, distance_upper_bound=distance)
+    return float(np.isfinite(dist).mean())
+
+
+def _small_rotation(omega: np.ndarray) -> np.ndarray:
+    """Rodrigues rotation matrix of the rotation vector ``omega`` (3,)."""
+    angle = float(np.linalg.norm(omega))
+    if angle < 1e-12:
+        return np.eye(3)
+    axis = omega / angle
+    skew = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * skew @ skew
+
+
+def point_to_plane_icp(src: np.ndarray, tgt: np.ndarray, init: np.ndarray, max_distance: float,
+                       min_distance: float, iterations: int = 15) -> RefineResult:
+    """Refine ``init`` (4, 4) source -> target with robust point-to-plane ICP.
+
+    src (N, 3) source frame, tgt (M, 3) target frame (same units as the distances);
+    max_distance / min_distance: correspondence gate of the first / last iteration (> 0).
+    Clouds too small to fit normals and a pose (fewer than 6 source or ``NORMAL_NEIGHBOURS`` target
+    points) return ``init`` unchanged with ``accepted=False``.
+    """
+    if not (max_distance > 0 and min_distance > 0):
+        raise ValueError(f"ICP distances must be positive, got {max_distance}, {min_distance}")
+    src64 = np.asarray(src, dtype=np.float64)
+    tgt64 = np.asarray(tgt, dtype=np.float64)
+    init = np.asarray(init, dtype=np.float64)
+    if len(src64) < 6 or len(tgt64) < NORMAL_NEIGHBOURS:
+        return RefineResult(pose=init.copy(), accepted=False, fitness_before=0.0, fitness_after=0.0)
+    tree = cKDTree(tgt64)
+    normals = target_normals(tree, tgt64)
+    gates = np.geomspace(max_distance, min_distance, max(1, iterations))
+    pose = init.copy()
+    for gate in gates:
+        moved = src64 @ pose[:3, :3].T + pose[:3, 3]
+        dist, idx = tree.query(moved, k=1, distance_upper_bound=gate)
+        found = np.isfinite(dist)
+        if found.sum() < 6:
+            break
+        p, q, n = moved[found], tgt64[idx[found]], normals[idx[found]]
+        residual = np.einsum("ij,ij->i", n, p - q)
+        kernel = gate / 3.0
+        weight = kernel ** 2 / (kernel + residual ** 2) ** 2
+        jac = np.concatenate([np.cross(p, n), n], axis=1)  # d r / d (omega, t)
+        hessian = (jac * weight[:, None]).T @ jac
+        gradient = (jac * weight[:, None]).T @ residual
+        step = np.linalg.solve(hessian + _DAMPING * np.trace(hessian) * np.eye(6), -gradient)
+        update = np.eye(4)
+        update[:3, :3] = _small_rotation(step[:3])
+        update[:3, 3] = step[3:]
+        pose = update @ pose
+    before = inlier_fraction(tree, src64, init, min_distance)
+    after = inlier_fraction(tree, src64, pose, min_distance)
+    accepted = bool(np.isfinite(pose).all() and after > before)
+    return RefineResult(pose=pose if accepted else init.copy(), accepted=accepted,
+                        fitness_before=before, fitness_after=after)
