@@ -17,8 +17,8 @@ from regtr_core.kpconv import KPConv, OffsetCache
 
 _SLOPE = 0.1
 _EPS = 1e-5
-# Floats per (chunk, W, C) max-pool gather (about 1 MB, cache-resident).
-_POOL_CHUNK_ELEMS = 1 << 18
+# Floats per (chunk, W, C) max-pool gather (4 MB, L2-sized).
+_POOL_CHUNK_ELEMS = 1 << 20
 
 
 def instance_norm(x: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
@@ -26,10 +26,16 @@ def instance_norm(x: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
 
     ``lengths`` (S,) int64 gives the rows of each cloud; this is the authors' "batch norm" with
     ``use_batch_norm: True`` (InstanceNorm1d, eps 1e-5, statistics in train and eval mode).
+    Without autograd the rows of ``x`` (a fresh intermediate) are normalised in place.
     """
-    # batch_norm without running statistics on one cloud's rows == instance norm of that cloud
-    return torch.cat([F.batch_norm(p, None, None, training=True, eps=_EPS)
-                      for p in torch.split(x, [int(v) for v in lengths], 0)], 0)
+    segments = torch.split(x, [int(v) for v in lengths], 0)
+    if torch.is_grad_enabled() and x.requires_grad:
+        # batch_norm without running statistics on one cloud's rows == instance norm of that cloud
+        return torch.cat([F.batch_norm(p, None, None, training=True, eps=_EPS) for p in segments], 0)
+    for seg in segments:  # two-pass: centre, then the mean square of the centred rows
+        seg.sub_(seg.mean(0))
+        seg.mul_(torch.mul(seg, seg).mean(0).add_(_EPS).rsqrt_())
+    return x
 
 
 class UnaryBlock(nn.Module):

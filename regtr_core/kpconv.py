@@ -32,8 +32,8 @@ KERNEL_15_CENTER = torch.tensor([
 ], dtype=torch.float64)
 
 _SHADOW_COORD = 1e6
-# Floats per (chunk, W, max(K, C_in)) intermediate: keeps each chunk's tensors cache-resident.
-_CHUNK_ELEMS = 1 << 18
+# Floats per (chunk, W, max(K, C_in)) intermediate: keeps each chunk's tensors in the L2 cache.
+_CHUNK_ELEMS = 1 << 20
 # Rows per (rows, K * C_in) x (K * C_in, C_out) projection GEMM (amortises reading the weights).
 _PROJ_ROWS = 2048
 
@@ -119,22 +119,34 @@ class KPConv(nn.Module):
             # (5, K) so that offsets @ kp_aug = |y - k|^2 / sigma^2
             kp_aug = torch.cat([-2.0 * kp.T, kp.new_ones((1, k)), (kp * kp).sum(1)[None]], 0) / self.kp_extent ** 2
         w_flat = self.weights.reshape(k * c_in, self.out_channels)
-        out, pending, pending_rows = [], [], 0
         chunk = max(1, _CHUNK_ELEMS // (width * max(k, c_in)))
-        for start in range(0, n, chunk):
-            stop = min(n, start + chunk)
-            c = stop - start
-            with torch.no_grad():  # geometry only: points and frozen kernel points
-                dist = (offsets[start * width:stop * width] @ kp_aug).view(c, width, k)  # (|y - k| / sigma)^2
-                infl = torch.rsub(dist.clamp_(min=0.0).sqrt_().clamp_(max=1.0), 1.0)  # max(0, 1 - |y - k| / sigma)
-            nbr_x = x.index_select(0, gather_inds[start * width:stop * width]).view(c, width, c_in)
-            pending.append(torch.bmm(infl.transpose(1, 2), nbr_x).view(c, k * c_in))  # (c, K * C_in)
-            pending_rows += c
-            if pending_rows >= _PROJ_ROWS or stop == n:  # project many rows per pass over the weights
-                out.append((pending[0] if len(pending) == 1 else torch.cat(pending, 0)) @ w_flat)
-                pending, pending_rows = [], 0
-        out_t = (out[0] if len(out) == 1 else torch.cat(out, 0)) if out else x.new_zeros((0, self.out_channels))
-        return out_t / num[:, None]
+        block_rows = max(chunk, _PROJ_ROWS // chunk * chunk)  # projection blocks of whole chunks
+        differentiable = torch.is_grad_enabled() and (x.requires_grad or self.weights.requires_grad)
+        out = x.new_empty((n, self.out_channels))
+        blocks = []
+        weighted = None if differentiable else x.new_empty((min(n, block_rows), k, c_in))
+        for b_start in range(0, n, block_rows):
+            b_stop = min(n, b_start + block_rows)
+            parts = []
+            for start in range(b_start, b_stop, chunk):
+                stop = min(b_stop, start + chunk)
+                c = stop - start
+                with torch.no_grad():  # geometry only: points and frozen kernel points
+                    dist = (offsets[start * width:stop * width] @ kp_aug).view(c, width, k)  # (|y - k| / sigma)^2
+                    infl = torch.rsub(dist.clamp_(min=0.0).sqrt_().clamp_(max=1.0), 1.0)  # max(0, 1 - |y - k| / sigma)
+                nbr_x = x.index_select(0, gather_inds[start * width:stop * width]).view(c, width, c_in)
+                if weighted is None:
+                    parts.append(torch.bmm(infl.transpose(1, 2), nbr_x))  # (c, K, C_in)
+                else:  # inference: write into the block buffer, no concatenation
+                    torch.bmm(infl.transpose(1, 2), nbr_x, out=weighted[start - b_start:stop - b_start])
+            rows = b_stop - b_start
+            if weighted is None:  # one GEMM per block amortises reading the weights
+                blocks.append(torch.cat(parts, 0).view(rows, k * c_in) @ w_flat)
+            else:
+                torch.mm(weighted[:rows].view(rows, k * c_in), w_flat, out=out[b_start:b_stop])
+        if blocks:
+            out = torch.cat(blocks, 0)
+        return out / num[:, None]
 
     def extra_repr(self) -> str:
         return (f"{self.in_channels}->{self.out_channels}, radius={self.radius:.4g}, "

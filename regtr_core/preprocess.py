@@ -1,7 +1,7 @@
 """KPConv point pyramid for REGTR: grid subsampling, radius neighbours, pooling tables (spec §2).
 
-Everything is computed on the CPU with numpy + scipy's ``cKDTree`` in float32 exactly as the
-authors' CPU preprocessor (spec §2.2, §2.3); results are returned as torch tensors on the device
+Everything is computed on the CPU with numpy + Open3D's fixed-radius search in float32 exactly as
+the authors' CPU preprocessor (spec §2.2, §2.3); results are returned as torch tensors on the device
 of the input.  Coordinates are in input units (metres for the official presets), frames are
 untouched (level 0 is the raw input).
 
@@ -15,30 +15,28 @@ Neighbour tables (spec §2.3), per cloud only (never across the stacked clouds):
 * width = min(limit, largest neighbour count of the call); missing entries hold the shadow index
   = number of support points of the call; indices are global rows of the stacked support array.
 
-Candidates come from a KD-tree k-nearest query (k slightly above the limit, radius slightly
-inflated), are then filtered and ordered by one packed int64 key per candidate
-(f32 d² bits, tie-break rank), fully vectorised.  The clouds of a call are processed in parallel
-threads, as many as ``torch.get_num_threads()``.
+Candidates come from Open3D's hybrid search (the k nearest supports within a slightly inflated
+radius, k slightly above the limit; a voxel-hash index, ~2.5x faster than a KD-tree here), are then
+filtered and ordered by one packed int64 key per candidate
+(f32 d² bits, tie-break rank), fully vectorised.  The clouds of a call are processed one after the
+other (threads per cloud only contend with Open3D's own).
 """
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Callable, Sequence, TypeVar, Union
+from typing import Sequence, Union
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
 
 from regtr_core.errors import RegistrationInputError
 
 ArrayLike = Union[np.ndarray, torch.Tensor]
-T = TypeVar("T")
 
 TIE_RULES = ("canonical", "index")
 
-# Candidate search uses float64 Euclidean distances up to r·(1 + _INFLATE); the exact f32 test
-# d² < r² is applied afterwards.  f32 rounding moves d² by a few ulp (~1e-7 relative).
+# Candidate search uses Open3D's f32 squared distances up to (r·(1 + _INFLATE))²; the exact f32
+# test d² < r² is applied afterwards.  f32 rounding moves d² by a few ulp (~1e-7 relative).
 _INFLATE = 1e-4
 # Candidates fetched per query beyond the limit at first (rows that need more are fetched again,
 # see _SupportIndex.neighbors).
@@ -150,7 +148,7 @@ class _SupportIndex:
     """Search structure over ONE cloud's support points (reused by several queries).
 
     supports: (m, 3) float32, rows ``offset .. offset+m-1`` of a stacked array whose empty-slot
-    (shadow) index is ``shadow``.  Holds the KD-tree, the x/y/z columns with a NaN sentinel row m,
+    (shadow) index is ``shadow``.  Holds the Open3D search index, the x/y/z columns with a NaN sentinel row m,
     the tie-break rank of every support (``rank[m] = m``) and the global row of every rank
     (``global_row[m] = shadow``).
     """
@@ -158,7 +156,8 @@ class _SupportIndex:
     def __init__(self, supports: np.ndarray, tie_rule: str, offset: int, shadow: int) -> None:
         m = supports.shape[0]
         self.size = m
-        self.tree = cKDTree(supports)
+        self.supports = np.ascontiguousarray(supports, dtype=np.float32)
+        self._search: tuple[float, object] | None = None  # (radius, open3d hybrid index)
         self.cols = tuple(np.append(supports[:, axis], np.float32(np.nan)) for axis in range(3))
         if tie_rule == "canonical":
             order = np.lexsort((supports[:, 2], supports[:, 1], supports[:, 0]))
@@ -186,12 +185,27 @@ class _SupportIndex:
         keys.sort(axis=1)
         return keys
 
-    def neighbors(self, q: np.ndarray, radius: float, limit: int, workers: int) -> np.ndarray:
+    def candidates(self, q: np.ndarray, k: int, search_r: float) -> tuple[np.ndarray, np.ndarray]:
+        """The k nearest supports within ``search_r`` of each (n, 3) f32 query: (n, k) int64 rows
+        (m = missing) and the (n,) float64 distance of the k-th one (inf when fewer were found)."""
+        import open3d.core as o3c  # imported on first use: it takes ~0.6 s
+
+        if self._search is None or self._search[0] != search_r:
+            index = o3c.nns.NearestNeighborSearch(o3c.Tensor(self.supports))
+            index.hybrid_index(search_r)
+            self._search = (search_r, index)
+        rows, d2, found = (t.numpy() for t in self._search[1].hybrid_search(
+            o3c.Tensor(np.ascontiguousarray(q, dtype=np.float32)), search_r, k))
+        cand = np.where(rows >= 0, rows, self.size).astype(np.int64, copy=False)
+        last = np.where(found >= k, np.sqrt(d2[:, -1].astype(np.float64)), np.inf)
+        return last, cand
+
+    def neighbors(self, q: np.ndarray, radius: float, limit: int) -> np.ndarray:
         """Nearest-first neighbours: (n, w) int64 global support rows, shadow in empty slots,
         w = min(limit, largest neighbour count of these queries).
 
-        q: (n, 3) f32 queries of the same cloud.  Candidates are the k nearest supports by
-        float64 distance within a slightly inflated radius, then filtered and ordered by the
+        q: (n, 3) f32 queries of the same cloud.  Candidates are the k nearest supports
+        (:meth:`candidates`) within a slightly inflated radius, then filtered and ordered by the
         exact f32 rule.  A row is final once all its in-range supports were fetched, or once its
         limit-th f32 d² is clearly below the distance of the last fetched candidate (no unfetched
         support can reach or tie it); other rows are fetched again with twice as many candidates.
@@ -202,35 +216,24 @@ class _SupportIndex:
         search_r = float(r32) * (1.0 + _INFLATE)
         k = min(limit + _EXTRA_CANDIDATES, m)
         width = min(limit, k)
-        dist, cand = self.tree.query(q, k=k, distance_upper_bound=search_r, workers=workers)
-        keys = self.sorted_keys(q, cand.reshape(n, k), r2)
+        last, cand = self.candidates(q, k, search_r)
+        keys = self.sorted_keys(q, cand, r2)
         out = np.full((n, limit), _EMPTY_HI | m, dtype=np.int64)
         out[:, :width] = keys[:, :width]
         rows = np.arange(n)
         while k < m:
             kth_d2 = (keys[:, width - 1] >> 32).astype(np.uint32).view(np.float32)  # NaN if empty
-            last = dist.reshape(rows.size, k)[:, -1]
             unsure = np.isfinite(last) & ~(kth_d2.astype(np.float64) < last * last * (1.0 - 1e-5))
             rows = rows[unsure]
             if not rows.size:
                 break
             k = min(2 * k, m)
             width = min(limit, k)
-            dist, cand = self.tree.query(q[rows], k=k, distance_upper_bound=search_r, workers=workers)
-            keys = self.sorted_keys(q[rows], cand.reshape(rows.size, k), r2)
+            last, cand = self.candidates(q[rows], k, search_r)
+            keys = self.sorted_keys(q[rows], cand, r2)
             out[rows, :width] = keys[:, :width]
         width = int(np.count_nonzero((out < _EMPTY_HI).any(axis=0)))  # rows are sorted
         return self.global_row[out[:, :width] & 0xFFFFFFFF]
-
-
-def _map_clouds(task: Callable[..., T], items: Sequence, workers: int) -> list[T]:
-    """``[task(*item, workers=w) for item in items]``, the clouds run in parallel threads when
-    there are several clouds and threads (KD-tree queries and numpy kernels release the GIL)."""
-    if workers > 1 and len(items) > 1:
-        with ThreadPoolExecutor(max_workers=min(workers, len(items))) as pool:
-            per_task = max(1, workers // len(items))
-            return list(pool.map(lambda item: task(*item, workers=per_task), items))
-    return [task(*item, workers=workers) for item in items]
 
 
 def _stack_tables(tables: list[np.ndarray], shadow: int) -> np.ndarray:
@@ -252,11 +255,6 @@ def _offsets(lengths: Sequence[int]) -> list[int]:
 def _split(points: np.ndarray, lengths: np.ndarray) -> list[np.ndarray]:
     """Stacked (N, 3) array -> list of per-cloud views."""
     return np.split(points, np.cumsum(lengths)[:-1])
-
-
-def _num_workers() -> int:
-    """Threads to use: torch's intra-op thread count (the Registrar's setting)."""
-    return max(1, torch.get_num_threads())
 
 
 def radius_neighbors(queries: ArrayLike, supports: ArrayLike, q_lengths: Sequence[int],
@@ -285,11 +283,11 @@ def radius_neighbors(queries: ArrayLike, supports: ArrayLike, q_lengths: Sequenc
 
     shadow = s.shape[0]
 
-    def task(q_c: np.ndarray, s_c: np.ndarray, offset: int, workers: int) -> np.ndarray:
-        return _SupportIndex(s_c, tie_rule, offset, shadow).neighbors(q_c, float(radius), int(limit), workers)
+    def task(q_c: np.ndarray, s_c: np.ndarray, offset: int) -> np.ndarray:
+        return _SupportIndex(s_c, tie_rule, offset, shadow).neighbors(q_c, float(radius), int(limit))
 
     items = list(zip(_split(q, ql), _split(s, sl), _offsets(sl)))
-    tables = _map_clouds(task, items, _num_workers())
+    tables = [task(*item) for item in items]
     return torch.from_numpy(_stack_tables(tables, shadow)).to(_device_of(queries))
 
 
@@ -310,14 +308,14 @@ def _cloud_levels(points: np.ndarray, dls: Sequence[float]) -> list[np.ndarray]:
 
 
 def _cloud_tables(levels: list[np.ndarray], offsets: list[int], shadows: list[int], radii: Sequence[float],
-                  limits: Sequence[int], tie_rule: str, workers: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+                  limits: Sequence[int], tie_rule: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Neighbour and pooling tables of ONE cloud (global rows): offsets / shadows per level."""
     neighbors, pools = [], []
     for level, (radius, limit) in enumerate(zip(radii, limits)):
         index = _SupportIndex(levels[level], tie_rule, offsets[level], shadows[level])
-        neighbors.append(index.neighbors(levels[level], radius, limit, workers))
+        neighbors.append(index.neighbors(levels[level], radius, limit))
         if level + 1 < len(levels):
-            pools.append(index.neighbors(levels[level + 1], radius, limit, workers))
+            pools.append(index.neighbors(levels[level + 1], radius, limit))
     return neighbors, pools
 
 
@@ -343,14 +341,13 @@ def build_pyramid(points: ArrayLike, lengths: Sequence[int], *, first_subsamplin
     radii = [_level_radius(first_subsampling_dl, conv_radius, level) for level in range(num_layers)]
     dls = [2.0 * r / conv_radius for r in radii[:-1]]
     limits = [int(v) for v in neighborhood_limits[:num_layers]]
-    workers = _num_workers()
     clouds = [_cloud_levels(p, dls) for p in _split(pts, lens)]
     level_lens = [np.array([c[level].shape[0] for c in clouds], dtype=np.int64) for level in range(num_layers)]
     level_pts = [pts] + [np.concatenate([c[level] for c in clouds]) for level in range(1, num_layers)]
     offsets = [_offsets(n) for n in level_lens]  # [level][cloud]
     shadows = [int(n.sum()) for n in level_lens]
     items = [(levels, [o[c] for o in offsets], shadows, radii, limits, tie_rule) for c, levels in enumerate(clouds)]
-    tables = _map_clouds(_cloud_tables, items, workers)
+    tables = [_cloud_tables(*item) for item in items]
     neighbors = [_stack_tables([t[0][level] for t in tables], shadows[level]) for level in range(num_layers)]
     pools = [_stack_tables([t[1][level] for t in tables], shadows[level]) for level in range(num_layers - 1)]
 

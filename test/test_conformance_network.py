@@ -138,7 +138,9 @@ def test_batched_forward_equals_single(direct):
         for key in ("src_kp", "tgt_kp", "src_kp_warped", "tgt_kp_warped", "src_overlap", "tgt_overlap",
                     "src_feat", "tgt_feat", "src_feat_un", "src_feat_enc"):
             assert torch.allclose(both[key][b], one[key][0], atol=1e-5), key
-        assert torch.allclose(both["pose"][:, b], one["pose"][:, 0], atol=1e-5)
+        # float32 Kabsch over an untrained model's near-uniform overlap weights turns the 1e-7
+        # differences of batched GEMMs into up to ~2e-5 on the pose
+        assert torch.allclose(both["pose"][:, b], one["pose"][:, 0], atol=1e-4)
 
 
 def test_backward_pass_reaches_all_trainable_weights():
