@@ -46,6 +46,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("max_points", 20000, "subsample clouds with more points to this many (0 = never)", 0, INT_MAX),
     ParamSpec("subsample", "random", "subsampling above max_points", choices=("random", "voxel")),
     ParamSpec("voxel_size", 0.0, "input voxel size given to the registrar (0 = its own choice)", 0.0, 1e6),
+    ParamSpec("refine", "auto", "ICP refinement of the network's pose: auto (as the checkpoint says; on for the "
+              "bundled model), on or off", choices=("auto", "on", "off")),
     ParamSpec("min_points", 16, "clouds with fewer finite points are rejected as invalid", 1, INT_MAX),
     ParamSpec("min_confidence", 0.3, "reject results with a lower confidence (docs/COVARIANCE.md)", 0.0, 1.0),
     ParamSpec("min_inlier_keypoints", 5, "reject results with fewer confident keypoints", 0, INT_MAX),
@@ -88,7 +90,7 @@ def validate(name: str, value: Any) -> Any:
 
 def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
     """The :class:`PipelineConfig` of a full parameter mapping."""
-    keys = ("max_points", "subsample", "voxel_size", "min_points", "min_confidence", "min_inlier_keypoints",
+    keys = ("max_points", "subsample", "voxel_size", "refine", "min_points", "min_confidence", "min_inlier_keypoints",
             "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback")
     return PipelineConfig(**{k: values[k] for k in keys})
 

@@ -31,6 +31,7 @@ from regtr_core.odometry import FALLBACKS, OdometryState, ScanOdometry
 ACCEPTED, REJECTED, INVALID, INITIAL = "accepted", "rejected", "invalid", "initial"
 SUBSAMPLE_METHODS = ("random", "voxel")
 MODES = ("pair", "odometry")
+REFINE_MODES = ("auto", "on", "off")
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,8 @@ class PipelineConfig:
     max_points: clouds with more points are subsampled to at most this many (0 = never);
     subsample: "random" (uniform, seeded) or "voxel" (one point per cell of the smallest grid that
     fits, then random if still above); voxel_size: passed to ``Registrar.register`` (0 = the
-    registrar's own choice); min_points: fewer finite points than this -> invalid;
+    registrar's own choice); refine: "auto" (as the checkpoint says), "on" or "off" — the
+    registrar's ICP refinement of its Kabsch pose; min_points: fewer finite points than this -> invalid;
     min_confidence, min_inlier_keypoints: acceptance rule; keyframe_* and odometry_fallback:
     see regtr_core.odometry; seed: random subsampling seed (results are reproducible).
     """
@@ -59,6 +61,7 @@ class PipelineConfig:
     max_points: int = 20000
     subsample: str = "random"
     voxel_size: float = 0.0
+    refine: str = "auto"
     min_points: int = 16
     min_confidence: float = 0.3
     min_inlier_keypoints: int = 5
@@ -72,6 +75,7 @@ class PipelineConfig:
             (self.max_points >= 0, "max_points must be >= 0"),
             (self.subsample in SUBSAMPLE_METHODS, f"subsample must be one of {SUBSAMPLE_METHODS}"),
             (self.voxel_size >= 0.0, "voxel_size must be >= 0"),
+            (self.refine in REFINE_MODES, f"refine must be one of {REFINE_MODES}"),
             (self.min_points >= 1, "min_points must be >= 1"),
             (0.0 <= self.min_confidence <= 1.0, "min_confidence must be in [0, 1]"),
             (self.min_inlier_keypoints >= 0, "min_inlier_keypoints must be >= 0"),
@@ -174,7 +178,7 @@ def cloud_from_msg(msg: Any, min_points: int = 1, received_ns: Optional[int] = N
 class Pipeline:
     """Registration with validation, subsampling, confidence and (optionally) odometry chaining.
 
-    registrar: anything with ``register(src (N,3), tgt (M,3), voxel_size=None)`` returning a
+    registrar: anything with ``register(src (N,3), tgt (M,3), voxel_size=None[, refine=bool])`` returning a
     ``regtr_core.RegistrationResult``.
     """
 
@@ -217,8 +221,10 @@ class Pipeline:
             tgt = self.prepare(target) if target_xyz is None else target_xyz
             record.num_source_points, record.num_target_points = src.shape[0], tgt.shape[0]
             t1 = time.perf_counter()
-            voxel = self.config.voxel_size if self.config.voxel_size > 0 else None
-            result = self.registrar.register(src, tgt, voxel_size=voxel)
+            cfg = self.config
+            voxel = cfg.voxel_size if cfg.voxel_size > 0 else None
+            refine = {} if cfg.refine == "auto" else {"refine": cfg.refine == "on"}
+            result = self.registrar.register(src, tgt, voxel_size=voxel, **refine)
             t2 = time.perf_counter()
             pose = np.asarray(result.pose, dtype=np.float64)
             detail = compute_confidence(
@@ -236,7 +242,6 @@ class Pipeline:
         record.timings_ms = {"prepare": (t1 - t0) * 1e3, "register": (t2 - t1) * 1e3,
                              "confidence": (t3 - t2) * 1e3, "total": (t3 - t0) * 1e3, **_timings(result)}
         record.latency_ms = self._latency(record.timings_ms["total"], source, target)
-        cfg = self.config
         if detail.score < cfg.min_confidence:
             record.status, record.reason = REJECTED, (
                 f"confidence {detail.score:.3f} < min_confidence {cfg.min_confidence:.3f}")

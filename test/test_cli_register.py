@@ -95,6 +95,18 @@ def test_voxel_size_at_model_scale_changes_nothing(tmp_path, data, conformance_w
     assert np.allclose(a["pose"], b["pose"], atol=1e-6) and b["scale"] == pytest.approx(1.0)
 
 
+def test_refine_flag_runs_or_skips_icp(tmp_path, data, conformance_weights):
+    demo = data / "modelnet_demo_data"
+    args = [str(demo / "modelnet_test_2_0.ply"), str(demo / "modelnet_test_2_1.ply"),
+            "--checkpoint", str(conformance_weights("modelnet")), "--config", "modelnet"]
+    assert main(args + ["--json", str(tmp_path / "auto.json")]) == 0  # official preset: no ICP
+    assert main(args + ["--refine", "on", "--json", str(tmp_path / "on.json")]) == 0
+    auto, on = (json.loads((tmp_path / n).read_text()) for n in ("auto.json", "on.json"))
+    assert auto["pose"] == auto["coarse_pose"] and not auto["refined"] and "refine" not in auto["timings_ms"]
+    assert "refine" in on["timings_ms"] and np.allclose(on["coarse_pose"], auto["pose"], atol=1e-6)
+    assert_rigid(np.array(on["pose"]))
+
+
 # --------------------------------------------------------------------------------------------
 # error paths: message on stderr, exit code 2, no traceback
 

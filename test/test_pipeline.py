@@ -131,3 +131,13 @@ def test_cloud_from_msg(clouds):
     msg.point_step = 7
     with pytest.raises(PointCloudFormatError):
         cloud_from_msg(msg, 16)
+
+
+def test_refine_parameter_reaches_the_registrar(registrar, clouds):
+    src, tgt = clouds
+    auto = Pipeline(registrar, OPEN).register_pair(Cloud(src, 0, "s"), Cloud(tgt, 0, "t"))
+    forced = Pipeline(registrar, PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, refine="on")
+                      ).register_pair(Cloud(src, 0, "s"), Cloud(tgt, 0, "t"))
+    assert "registrar/refine" not in auto.timings_ms and "registrar/refine" in forced.timings_ms
+    with pytest.raises(ValueError, match="refine"):
+        PipelineConfig(refine="maybe")

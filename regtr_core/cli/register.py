@@ -1,7 +1,7 @@
 """``regtr-register``: register two point-cloud files with REGTR and print the 4x4 pose.
 
     regtr-register SRC TGT [--checkpoint CK] [--config NAME|YAML] [--device cpu|cuda|auto]
-                   [--voxel-size V] [--json OUT]
+                   [--voxel-size V] [--refine auto|on|off] [--json OUT]
 
 SRC and TGT: .ply, .pcd, .npy, .npz or 3DMatch .pth fragments (``regtr_core.pointcloud_io``).
 Without ``--checkpoint`` the bundled model (``Registrar.default``) is used; an official-layout
@@ -41,6 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--voxel-size", type=float, default=None,
                         help="first voxel size in the files' units; rescales the input so that it "
                              "matches the model's first_subsampling_dl (default: model's own rule)")
+    parser.add_argument("--refine", default="auto", choices=("auto", "on", "off"),
+                        help="ICP refinement of the network's Kabsch pose (auto: as the checkpoint says; "
+                             "on for the bundled model, off for official checkpoints)")
     parser.add_argument("--json", type=Path, default=None, metavar="OUT",
                         help="also write pose, timings and keypoint counts to this JSON file")
     return parser
@@ -69,7 +72,8 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
             raise ValueError(f"checkpoint {args.checkpoint} does not exist")
         registrar = Registrar.from_checkpoint(args.checkpoint, config=args.config, device=args.device)
     timings["load_model"] = (time.perf_counter() - t0) * 1e3
-    result = registrar.register(src, tgt, voxel_size=args.voxel_size)
+    refine = None if args.refine == "auto" else args.refine == "on"
+    result = registrar.register(src, tgt, voxel_size=args.voxel_size, refine=refine)
     timings.update({k: float(v) for k, v in result.timings_ms.items()})
     return {
         "src": str(args.src), "tgt": str(args.tgt),
@@ -79,6 +83,8 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
         "num_keypoints": [int(result.src_keypoints.shape[0]), int(result.tgt_keypoints.shape[0])],
         "scale": float(result.scale),
         "pose": np.asarray(result.pose, dtype=np.float64).tolist(),
+        "coarse_pose": np.asarray(result.coarse_pose, dtype=np.float64).tolist(),
+        "refined": bool(result.refined),
         "timings_ms": timings,
     }
 

@@ -24,6 +24,8 @@ registrar:
     subsample: "random"
     # input voxel size given to the registrar (0 = its own choice) [0 .. 1e+06]
     voxel_size: 0.0
+    # ICP refinement of the network's pose: auto (as the checkpoint says; on for the bundled model), on or off [auto, on, off]
+    refine: "auto"
     # clouds with fewer finite points are rejected as invalid [1 .. 2.14748e+09]
     min_points: 16
     # reject results with a lower confidence (docs/COVARIANCE.md) [0 .. 1]
