@@ -15,8 +15,8 @@ Rule (documented contract, used when a checkpoint's metadata holds
 
 count(s) grows with s (roughly like s² for surfaces), from 1 (everything in one cell) to the
 number of distinct points; the search stops when count is within 1 % of n (or the bracket is
-narrower than 0.1 %).  A pilot solve on strided subsets (at most 16 384 points per cloud) brackets
-s* within 10 %, so the full clouds need only a few counts (~20 ms for two 120k-point sweeps).
+narrower than 0.1 %).  A pilot solve on strided subsets (at most 16 384 points per cloud) starts
+the full-cloud search within ~15 %, so the full clouds need two to four counts.
 Both clouds get the same factor, so their relative geometry is kept.
 
 This is one voxelisation at v, not the pyramid's cascade, so n is not exactly the keypoint count:
@@ -37,7 +37,6 @@ _BRACKET_TOL = 1e-3
 _MAX_STEPS = 60
 _MAX_CELLS = 1e15  # cells per axis beyond which int64 voxel keys could overflow
 _PILOT_POINTS = 16384  # points per cloud of the pilot solve
-_PILOT_MARGIN = 1.1  # the full-cloud bracket starts at pilot / margin and grows by the margin
 
 
 def _as_cloud(points: object, name: str) -> np.ndarray:
@@ -110,36 +109,47 @@ def estimate_scale(points_src: object, points_tgt: object, coarse_voxel: float,
 
     # a pilot solve on strided subsets (cheap: the count of a few hundred coarse cells barely
     # depends on the density) puts a tight bracket around the solution on the full clouds
-    pilot = _solve(counter(pilots), target, coarse_voxel / extent, 16.0, extent / coarse_voxel)
-    return _solve(counter(clouds), target, pilot / _PILOT_MARGIN, _PILOT_MARGIN, extent / coarse_voxel)
+    pilot = _solve(counter(pilots), target, coarse_voxel / extent, extent / coarse_voxel)
+    return _solve(counter(clouds), target, pilot, extent / coarse_voxel)
 
 
-def _solve(count: Callable[[float], float], target: float, start: float, factor: float,
-           cells_per_unit_scale: float) -> float:
-    """Scale s with ``count(s)`` within 1 % of ``target``: bracket from ``start`` in steps of
-    ``factor``, then bisection on log s placed by log-log interpolation (count ~ s^dim)."""
-    lo = start
-    c_lo = count(lo)
-    while c_lo > target:
-        lo /= factor
-        c_lo = count(lo)
-    hi, c_hi = lo, c_lo
-    while c_hi < target:
-        if hi * cells_per_unit_scale > _MAX_CELLS:  # every distinct point has its own cell by now
-            raise RegistrationInputError(
-                f"the clouds have too few distinct points (about {c_hi:.0f} per cloud) for the "
-                f"{target:.0f} coarse points the model expects; no input scale reaches that")
-        hi *= factor
-        c_hi = count(hi)
+def _solve(count: Callable[[float], float], target: float, start: float, cells_per_unit_scale: float) -> float:
+    """Scale s with ``count(s)`` within 1 % of ``target``.
+
+    Bracketing: from ``start``, steps of ``sqrt(target / count)`` (count ~ s^2 for surfaces; 2 %
+    overshoot, at most x16) until one scale below and one above the target are known, returning
+    as soon as a count is close enough; then bisection on log s placed by log-log interpolation.
+    """
+    def close(c: float) -> bool:
+        return abs(c - target) <= _REL_TOL * target
+
+    below: tuple[float, float] | None = None
+    above: tuple[float, float] | None = None
+    scale = start
+    while below is None or above is None:
+        c = count(scale)
+        if close(c):
+            return scale
+        if c < target:
+            below = (scale, c)
+            if scale * cells_per_unit_scale > _MAX_CELLS:  # every distinct point has its own cell by now
+                raise RegistrationInputError(
+                    f"the clouds have too few distinct points (about {c:.0f} per cloud) for the "
+                    f"{target:.0f} coarse points the model expects; no input scale reaches that")
+        else:
+            above = (scale, c)
+        step = math.sqrt(target / max(c, 1.0)) * (1.02 if c < target else 0.98)
+        scale *= min(16.0, max(1.0 / 16.0, step))
+    (lo, c_lo), (hi, c_hi) = below, above
     # the split is kept inside the central 80 % of the bracket so that the bracket always shrinks
     for _ in range(_MAX_STEPS):
-        if abs(c_lo - target) <= _REL_TOL * target:
-            return lo
-        if abs(c_hi - target) <= _REL_TOL * target or hi / lo < 1.0 + _BRACKET_TOL:
+        if hi / lo < 1.0 + _BRACKET_TOL:
             return hi
         frac = math.log(target / c_lo) / math.log(c_hi / c_lo) if c_hi > c_lo else 0.5
         mid = lo * (hi / lo) ** min(0.9, max(0.1, frac))
         c_mid = count(mid)
+        if close(c_mid):
+            return mid
         if c_mid < target:
             lo, c_lo = mid, c_mid
         else:
