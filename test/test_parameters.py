@@ -2,7 +2,6 @@
 invalid values at start-up (the node process exits with a clear message)."""
 import py_compile
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
