@@ -4,8 +4,9 @@
 Pairs (conformance README §7): 3DMatch redkitchen 0->5, hotel3 8->15, home_at 38->41 (preset
 ``3dmatch``) and ModelNet 2_0->2_1, 630_0->630_1 (preset ``modelnet``), with the synthetic
 conformance weights (seed 1234; timing does not depend on the values).  Protocol: ``--warmup``
-runs, then the median of ``--runs`` runs per stage (wall clock) and of the process CPU time of
-the whole call (all threads; independent of other jobs' load); the whole measurement is repeated
+runs, then the median (``--stat min``: the minimum) of ``--runs`` runs per stage (wall clock) and
+of the process CPU time of the whole call (all threads; independent of other jobs' load); the
+whole measurement is repeated
 ``--repeat`` times (the machine is shared: compare the passes and the load average).  For the two
 pairs with conformance vectors the final pose is checked against ``<case>_canonical.npz``.
 
@@ -66,10 +67,12 @@ def pose_error(pose: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     return rot, float(np.abs(pose[:3, 3] - ref[:3, 3]).max())
 
 
-def measure(registrars: dict[str, Registrar], clouds: list, runs: int, warmup: int) -> list[dict]:
-    """One full pass over the pairs -> list of rows (stage medians in ms, pose check)."""
+def measure(registrars: dict[str, Registrar], pairs: list, clouds: list, runs: int, warmup: int,
+            stat: str = "median") -> list[dict]:
+    """One full pass over the pairs -> list of rows (per-stage ``stat`` in ms, pose check)."""
+    reduce = np.median if stat == "median" else np.min
     rows = []
-    for (config, label, _, _, case), (src, tgt) in tqdm(list(zip(PAIRS, clouds)), desc="pairs", leave=False):
+    for (config, label, _, _, case), (src, tgt) in tqdm(list(zip(pairs, clouds)), desc="pairs", leave=False):
         reg = registrars[config]
         for _ in range(warmup):
             reg.register(src, tgt)
@@ -79,8 +82,8 @@ def measure(registrars: dict[str, Registrar], clouds: list, runs: int, warmup: i
             samples.append(reg.register(src, tgt))
             cpu.append((time.process_time() - t0) * 1e3)
         row = {"config": config, "pair": label, "points": f"{len(src)} / {len(tgt)}",
-               **{k: float(np.median([s.timings_ms[k] for s in samples])) for k in STAGES},
-               "cpu": float(np.median(cpu))}
+               **{k: float(reduce([s.timings_ms[k] for s in samples])) for k in STAGES},
+               "cpu": float(reduce(cpu))}
         if case is not None:
             ref = np.load(SHARED / "conformance" / "expected" / f"{case}_canonical.npz")["pose"]
             row["rot_err_deg"], row["trans_err"] = pose_error(samples[-1].pose, ref)
@@ -129,6 +132,10 @@ def main(argv: Optional[list[str]] = None) -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--weights-dir", type=Path, default=None, help="cache for the generated weights")
     ap.add_argument("--plot", type=Path, default=None, help="write a stacked-bar PNG here")
+    ap.add_argument("--stat", choices=("median", "min"), default="median",
+                    help="statistic over the runs (min is robust to a noisy host)")
+    ap.add_argument("--configs", nargs="+", choices=("3dmatch", "modelnet"), default=["3dmatch", "modelnet"],
+                    help="which presets' pairs to time")
     args = ap.parse_args(argv)
     if not DATA.is_dir():
         sys.exit(f"shared data not found at {DATA} (set REGTR_SHARED)")
@@ -136,16 +143,17 @@ def main(argv: Optional[list[str]] = None) -> None:
     weights_dir = args.weights_dir or Path(tempfile.mkdtemp(prefix="regtr_bench_"))
     weights_dir.mkdir(parents=True, exist_ok=True)
     registrars = {c: Registrar.from_checkpoint(make_weights(c, weights_dir), config=c, device=args.device)
-                  for c in ("3dmatch", "modelnet")}
-    clouds = [(load_points(DATA / s), load_points(DATA / t)) for _, _, s, t, _ in PAIRS]
+                  for c in args.configs}
+    pairs = [p for p in PAIRS if p[0] in args.configs]
+    clouds = [(load_points(DATA / s), load_points(DATA / t)) for _, _, s, t, _ in pairs]
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, device {args.device}, "
           f"cpus {os.cpu_count()}, OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', '(default)')}, "
           f"load average before: {os.getloadavg()[0]:.2f}")
     passes = []
     for i in range(args.repeat):
-        rows = measure(registrars, clouds, args.runs, args.warmup)
+        rows = measure(registrars, pairs, clouds, args.runs, args.warmup, args.stat)
         passes.append(rows)
-        print_table(rows, f"pass {i + 1}/{args.repeat}: median of {args.runs} runs after {args.warmup} warm-up "
+        print_table(rows, f"pass {i + 1}/{args.repeat}: {args.stat} of {args.runs} runs after {args.warmup} warm-up "
                           f"(load average now {os.getloadavg()[0]:.2f})")
     if args.plot is not None:
         plot(passes, args.plot)
