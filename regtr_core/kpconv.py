@@ -32,7 +32,7 @@ KERNEL_15_CENTER = torch.tensor([
 ], dtype=torch.float64)
 
 _SHADOW_COORD = 1e6
-# Floats per (chunk, W, max(K, C_in)) intermediate: keeps each chunk's tensors in the L2 cache.
+# Floats per (chunk, W, max(K, C_in)) intermediate (4 MB; measured faster here than 1 MB chunks).
 _CHUNK_ELEMS = 1 << 20
 # Rows per (rows, K * C_in) x (K * C_in, C_out) projection GEMM (amortises reading the weights).
 _PROJ_ROWS = 2048
@@ -122,8 +122,9 @@ class KPConv(nn.Module):
         chunk = max(1, _CHUNK_ELEMS // (width * max(k, c_in)))
         block_rows = max(chunk, _PROJ_ROWS // chunk * chunk)  # projection blocks of whole chunks
         differentiable = torch.is_grad_enabled() and (x.requires_grad or self.weights.requires_grad)
-        out = x.new_empty((n, self.out_channels))
-        blocks = []
+        # autograd: per-block results concatenated; inference: written into preallocated buffers
+        blocks: list[torch.Tensor] = []
+        out = None if differentiable else x.new_empty((n, self.out_channels))
         weighted = None if differentiable else x.new_empty((min(n, block_rows), k, c_in))
         for b_start in range(0, n, block_rows):
             b_stop = min(n, b_start + block_rows)
@@ -144,8 +145,8 @@ class KPConv(nn.Module):
                 blocks.append(torch.cat(parts, 0).view(rows, k * c_in) @ w_flat)
             else:
                 torch.mm(weighted[:rows].view(rows, k * c_in), w_flat, out=out[b_start:b_stop])
-        if blocks:
-            out = torch.cat(blocks, 0)
+        if out is None:
+            out = torch.cat(blocks, 0) if blocks else x.new_zeros((0, self.out_channels))
         return out / num[:, None]
 
     def extra_repr(self) -> str:

@@ -19,12 +19,23 @@ Algorithm (all lengths in the network's units, so one setting serves every input
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 NORMAL_NEIGHBOURS = 8
 _DAMPING = 1e-6
+#: User-facing switch of the refinement (CLI ``--refine``, node / pipeline parameter ``refine``).
+REFINE_MODES = ("auto", "on", "off")
+
+
+def refine_flag(mode: str) -> Optional[bool]:
+    """``"auto"`` -> None (as the checkpoint's metadata says), ``"on"`` -> True, ``"off"`` -> False."""
+    if mode not in REFINE_MODES:
+        raise ValueError(f"refine must be one of {REFINE_MODES}, got {mode!r}")
+    return None if mode == "auto" else mode == "on"
 
 
 @dataclass(frozen=True)
@@ -55,16 +66,6 @@ def inlier_fraction(tree: cKDTree, src: np.ndarray, pose: np.ndarray, distance: 
     moved = src @ pose[:3, :3].T + pose[:3, 3]
     dist, _ = tree.query(moved, k=1, distance_upper_bound=distance)
     return float(np.isfinite(dist).mean())
-
-
-def _small_rotation(omega: np.ndarray) -> np.ndarray:
-    """Rodrigues rotation matrix of the rotation vector ``omega`` (3,)."""
-    angle = float(np.linalg.norm(omega))
-    if angle < 1e-12:
-        return np.eye(3)
-    axis = omega / angle
-    skew = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * skew @ skew
 
 
 def point_to_plane_icp(src: np.ndarray, tgt: np.ndarray, init: np.ndarray, max_distance: float,
@@ -102,7 +103,7 @@ def point_to_plane_icp(src: np.ndarray, tgt: np.ndarray, init: np.ndarray, max_d
         gradient = (jac * weight[:, None]).T @ residual
         step = np.linalg.solve(hessian + _DAMPING * np.trace(hessian) * np.eye(6), -gradient)
         update = np.eye(4)
-        update[:3, :3] = _small_rotation(step[:3])
+        update[:3, :3] = Rotation.from_rotvec(step[:3]).as_matrix()
         update[:3, 3] = step[3:]
         pose = update @ pose
     before = inlier_fraction(tree, src64, init, min_distance)

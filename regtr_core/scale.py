@@ -102,13 +102,13 @@ def estimate_scale(points_src: object, points_tgt: object, coarse_voxel: float,
                                          f"reaches {target_coarse_points} coarse points")
         return 1.0
 
-    pilots = tuple(c[::-(-c.shape[0] // _PILOT_POINTS)] for c in clouds)
+    pilots = tuple(c[::math.ceil(c.shape[0] / _PILOT_POINTS)] for c in clouds)
 
     def counter(pair: tuple[np.ndarray, np.ndarray]) -> Callable[[float], float]:
         return lambda scale: (_occupied(pair[0], scale, coarse_voxel) + _occupied(pair[1], scale, coarse_voxel)) / 2.0
 
     # a pilot solve on strided subsets (cheap: the count of a few hundred coarse cells barely
-    # depends on the density) puts a tight bracket around the solution on the full clouds
+    # depends on the density) is where the search on the full clouds starts
     pilot = _solve(counter(pilots), target, coarse_voxel / extent, extent / coarse_voxel)
     return _solve(counter(clouds), target, pilot, extent / coarse_voxel)
 

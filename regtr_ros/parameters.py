@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional
 
+from regtr_core.refine import REFINE_MODES
 from regtr_ros.pipeline import PipelineConfig
 
 INT_MAX = 2 ** 31 - 1
@@ -47,7 +48,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("subsample", "random", "subsampling above max_points", choices=("random", "voxel")),
     ParamSpec("voxel_size", 0.0, "input voxel size given to the registrar (0 = its own choice)", 0.0, 1e6),
     ParamSpec("refine", "auto", "ICP refinement of the network's pose: auto (as the checkpoint says; on for the "
-              "bundled model), on or off", choices=("auto", "on", "off")),
+              "bundled model), on or off", choices=REFINE_MODES),
     ParamSpec("min_points", 16, "clouds with fewer finite points are rejected as invalid", 1, INT_MAX),
     ParamSpec("min_confidence", 0.3, "reject results with a lower confidence (docs/COVARIANCE.md)", 0.0, 1.0),
     ParamSpec("min_inlier_keypoints", 5, "reject results with fewer confident keypoints", 0, INT_MAX),

@@ -27,11 +27,11 @@ import numpy as np
 from regtr_core.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.errors import RegistrationInputError
 from regtr_core.odometry import FALLBACKS, OdometryState, ScanOdometry
+from regtr_core.refine import REFINE_MODES, refine_flag
 
 ACCEPTED, REJECTED, INVALID, INITIAL = "accepted", "rejected", "invalid", "initial"
 SUBSAMPLE_METHODS = ("random", "voxel")
 MODES = ("pair", "odometry")
-REFINE_MODES = ("auto", "on", "off")
 
 
 @dataclass(frozen=True)
@@ -178,7 +178,7 @@ def cloud_from_msg(msg: Any, min_points: int = 1, received_ns: Optional[int] = N
 class Pipeline:
     """Registration with validation, subsampling, confidence and (optionally) odometry chaining.
 
-    registrar: anything with ``register(src (N,3), tgt (M,3), voxel_size=None[, refine=bool])`` returning a
+    registrar: anything with ``register(src (N,3), tgt (M,3), voxel_size=None, refine=None)`` returning a
     ``regtr_core.RegistrationResult``.
     """
 
@@ -223,8 +223,7 @@ class Pipeline:
             t1 = time.perf_counter()
             cfg = self.config
             voxel = cfg.voxel_size if cfg.voxel_size > 0 else None
-            refine = {} if cfg.refine == "auto" else {"refine": cfg.refine == "on"}
-            result = self.registrar.register(src, tgt, voxel_size=voxel, **refine)
+            result = self.registrar.register(src, tgt, voxel_size=voxel, refine=refine_flag(cfg.refine))
             t2 = time.perf_counter()
             pose = np.asarray(result.pose, dtype=np.float64)
             detail = compute_confidence(

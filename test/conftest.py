@@ -45,3 +45,11 @@ def conformance_weights(shared_dir: Path, tmp_path_factory: pytest.TempPathFacto
         return cache[(config, seed)]
 
     return make
+
+
+@pytest.fixture(scope="session")
+def modelnet_cloud(shared_dir: Path):
+    """(717, 3) float32 ModelNet demo cloud of the shared conformance data (source frame)."""
+    from regtr_core.pointcloud_io import load_points
+
+    return load_points(shared_dir / "conformance/data/modelnet_demo_data/modelnet_test_2_1.ply")

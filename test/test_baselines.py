@@ -1,5 +1,4 @@
 """Baseline methods (regtr_core.baselines) on small real inputs: the ModelNet demo cloud and a synthetic room."""
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,14 +16,6 @@ def make_pose(euler_deg, trans) -> np.ndarray:
     out[:3, :3] = Rotation.from_euler("xyz", euler_deg, degrees=True).as_matrix()
     out[:3, 3] = trans
     return out
-
-
-@pytest.fixture(scope="module")
-def modelnet_cloud(shared_dir: Path) -> np.ndarray:
-    import open3d as o3d
-
-    pcd = o3d.io.read_point_cloud(str(shared_dir / "conformance/data/modelnet_demo_data/modelnet_test_2_1.ply"))
-    return np.asarray(pcd.points)
 
 
 def room(seed: int = 0, n: int = 6000) -> np.ndarray:

@@ -4,20 +4,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from msg_tools.record import write_pair_bag, write_sequence_bag
 from regtr_core import metrics as m
 from regtr_ros.cli import compare
 
-from test_baselines import room  # synthetic room scene (same test folder)
-
-
-def make_pose(euler_deg, trans) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = Rotation.from_euler("xyz", euler_deg, degrees=True).as_matrix()
-    out[:3, 3] = trans
-    return out
+from test_baselines import make_pose, room  # shared pose helper and synthetic room (same test folder)
 
 
 def run(argv) -> int:

@@ -4,28 +4,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from msg_tools.bags import BagWriter
 from msg_tools.record import DEFAULT_START_NS, transform_stamped, write_pair_bag, write_sequence_bag
 from regtr_core import metrics as m
 from regtr_ros.cli import evaluate
 
+from test_baselines import make_pose  # shared pose helper (same test folder)
+
 pytest.importorskip("regtr_core.registrar")
-
-
-def make_pose(euler_deg, trans) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3] = Rotation.from_euler("xyz", euler_deg, degrees=True).as_matrix()
-    out[:3, 3] = trans
-    return out
-
-
-@pytest.fixture(scope="module")
-def modelnet_cloud(shared_dir: Path) -> np.ndarray:
-    from regtr_core.pointcloud_io import load_points
-
-    return load_points(shared_dir / "conformance/data/modelnet_demo_data/modelnet_test_2_1.ply")
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,8 @@ from typing import Optional
 import numpy as np
 import open3d as o3d
 
-from regtr_core.baselines.base import Timer, auto_voxel_size, check_cloud
-from regtr_core.baselines.open3d_common import downsample_with_normals
+from regtr_core.baselines.base import Timer, check_cloud
+from regtr_core.baselines.open3d_common import downsampled_pair
 
 reg = o3d.pipelines.registration
 
@@ -33,8 +33,7 @@ class FpfhRansac:
         """Pose (4, 4) source -> target and wall time (ms, incl. downsampling and features); ``init`` ignored."""
         src, tgt = check_cloud(src_xyz, "source"), check_cloud(tgt_xyz, "target")
         with Timer() as timer:
-            v = self.voxel_size or auto_voxel_size(tgt)
-            src_down, tgt_down = (downsample_with_normals(p, v, 2 * v) for p in (src, tgt))
+            v, src_down, tgt_down = downsampled_pair(src, tgt, self.voxel_size)
             feat = o3d.geometry.KDTreeSearchParamHybrid(radius=5 * v, max_nn=100)
             src_f, tgt_f = (reg.compute_fpfh_feature(p, feat) for p in (src_down, tgt_down))
             o3d.utility.random.seed(self.seed)

@@ -7,8 +7,8 @@ from typing import Optional
 import numpy as np
 import open3d as o3d
 
-from regtr_core.baselines.base import Timer, auto_voxel_size, check_cloud
-from regtr_core.baselines.open3d_common import downsample_with_normals
+from regtr_core.baselines.base import Timer, check_cloud
+from regtr_core.baselines.open3d_common import downsampled_pair
 
 reg = o3d.pipelines.registration
 
@@ -29,8 +29,7 @@ class PointToPlaneIcp:
         """Pose (4, 4) source -> target and wall time (ms, incl. downsampling and normals)."""
         src, tgt = check_cloud(src_xyz, "source"), check_cloud(tgt_xyz, "target")
         with Timer() as timer:
-            v = self.voxel_size or auto_voxel_size(tgt)
-            src_down, tgt_down = (downsample_with_normals(p, v, 2 * v) for p in (src, tgt))
+            v, src_down, tgt_down = downsampled_pair(src, tgt, self.voxel_size)
             result = reg.registration_icp(
                 src_down, tgt_down, self.max_correspondence_factor * v,
                 np.eye(4) if init is None else np.asarray(init, dtype=np.float64),

@@ -22,6 +22,7 @@ import numpy as np
 
 from regtr_core.errors import PointCloudFileError
 from regtr_core.pointcloud_io import SUFFIXES, load_points
+from regtr_core.refine import REFINE_MODES, refine_flag
 
 EXIT_BAD_INPUT = 2
 
@@ -41,7 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--voxel-size", type=float, default=None,
                         help="first voxel size in the files' units; rescales the input so that it "
                              "matches the model's first_subsampling_dl (default: model's own rule)")
-    parser.add_argument("--refine", default="auto", choices=("auto", "on", "off"),
+    parser.add_argument("--refine", default="auto", choices=REFINE_MODES,
                         help="ICP refinement of the network's Kabsch pose (auto: as the checkpoint says; "
                              "on for the bundled model, off for official checkpoints)")
     parser.add_argument("--json", type=Path, default=None, metavar="OUT",
@@ -72,8 +73,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
             raise ValueError(f"checkpoint {args.checkpoint} does not exist")
         registrar = Registrar.from_checkpoint(args.checkpoint, config=args.config, device=args.device)
     timings["load_model"] = (time.perf_counter() - t0) * 1e3
-    refine = None if args.refine == "auto" else args.refine == "on"
-    result = registrar.register(src, tgt, voxel_size=args.voxel_size, refine=refine)
+    result = registrar.register(src, tgt, voxel_size=args.voxel_size, refine=refine_flag(args.refine))
     timings.update({k: float(v) for k, v in result.timings_ms.items()})
     return {
         "src": str(args.src), "tgt": str(args.tgt),
