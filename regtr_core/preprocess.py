@@ -16,7 +16,7 @@ Neighbour tables (spec §2.3), per cloud only (never across the stacked clouds):
   = number of support points of the call; indices are global rows of the stacked support array.
 
 Candidates come from Open3D's hybrid search (the k nearest supports within a slightly inflated
-radius, k slightly above the limit; a voxel-hash index, ~2.5x faster than a KD-tree here), are then
+radius, k slightly above the limit; a voxel-hash index, faster than a KD-tree here), are then
 filtered and ordered by one packed int64 key per candidate
 (f32 d² bits, tie-break rank), fully vectorised.  The clouds of a call are processed one after the
 other (threads per cloud only contend with Open3D's own).

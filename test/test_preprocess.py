@@ -302,3 +302,22 @@ def test_device_agnostic(device):
             assert torch.equal(a, b.cpu())
     moved = ref.to(device)
     assert all(t.device.type == device for t in moved.neighbors)
+
+
+def test_open3d_candidates_are_the_kd_tree_nearest():
+    """The hybrid-search candidates (k nearest within the radius, k-th distance) match cKDTree's."""
+    from regtr_core.preprocess import _SupportIndex
+
+    rng = np.random.default_rng(3)
+    pts = (rng.uniform(size=(3000, 3)) * [2.0, 2.0, 0.3]).astype(np.float32)
+    k, radius = 12, 0.08
+    last, cand = _SupportIndex(pts, "canonical", 0, len(pts)).candidates(pts, k, radius)
+    dist, ref = cKDTree(pts).query(pts, k=k, distance_upper_bound=radius)
+    found = np.isfinite(dist)
+    assert np.array_equal(cand < len(pts), found)
+    ours = np.linalg.norm(pts[np.minimum(cand, len(pts) - 1)] - pts[:, None], axis=2)
+    np.testing.assert_allclose(np.sort(np.where(found, ours, 0), 1), np.sort(np.where(found, dist, 0), 1),
+                               rtol=1e-6, atol=1e-7)
+    full = found.all(1)
+    np.testing.assert_allclose(last[full], dist[full, -1], rtol=1e-6)
+    assert np.isinf(last[~full]).all()
