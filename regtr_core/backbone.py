@@ -6,7 +6,7 @@ All blocks take ``(x, pyramid, offsets)`` (``offsets`` a per-forward ``OffsetCac
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Optional
 
 import torch
 import torch.nn.functional as F
@@ -17,6 +17,9 @@ from regtr_core.kpconv import KPConv, OffsetCache
 
 _SLOPE = 0.1
 _EPS = 1e-5
+# Fold instance norm into the preceding GEMM when every cloud has at least this many rows per
+# input channel (below that the (C_in, C_in) statistics cost more than the passes they save).
+_FOLD_ROWS_PER_CHANNEL = 16
 # Floats per (chunk, W, C) max-pool gather (4 MB, L2-sized).
 _POOL_CHUNK_ELEMS = 1 << 20
 
@@ -38,6 +41,39 @@ def instance_norm(x: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
     return x
 
 
+def normalized_linear(x: torch.Tensor, weight: torch.Tensor, lengths: torch.Tensor,
+                      out: Optional[torch.Tensor] = None) -> torch.Tensor:
+    """Instance norm of ``x @ weight.T`` (inference only), added to ``out`` when given.
+
+    x (n, C_in), weight (C_out, C_in), out (n, C_out) or None, ``lengths`` the cloud segments.  The
+    norm is folded into the GEMM: per segment the mean of ``x W`` is ``mean(x) W`` and its variance
+    ``diag(W^T Cov(x) W)``, so ``IN(x W) = x (W / std) - mean(x) W / std`` is one ``addmm`` with
+    scaled weights.  The (C_in, C_in) covariance comes from the centred rows (no cancellation), the
+    small products with W in float64.  That saves the passes over the wider output only when the
+    segments are long compared with C_in (fine levels); otherwise the plain GEMM + norm is used.
+    """
+    seg_rows = [int(v) for v in lengths]
+    if min(seg_rows) < _FOLD_ROWS_PER_CHANNEL * x.shape[1]:
+        y = instance_norm(x @ weight.T, lengths)
+        return y if out is None else out.add_(y)
+    dst_all = x.new_empty((x.shape[0], weight.shape[0])) if out is None else out
+    w64 = weight.T.double()
+    start = 0
+    for rows in seg_rows:
+        seg, dst = x[start:start + rows], dst_all[start:start + rows]
+        start += rows
+        mean = seg.mean(0)
+        centred = seg - mean
+        cov = (centred.T @ centred).double() / max(rows, 1)
+        rstd = (((cov @ w64) * w64).sum(0).clamp_(min=0.0) + _EPS).rsqrt_()
+        w_scaled, b_scaled = (w64 * rstd).to(x.dtype), (-(mean.double() @ w64) * rstd).to(x.dtype)
+        if out is None:
+            torch.addmm(b_scaled, seg, w_scaled, out=dst)
+        else:
+            dst.addmm_(seg, w_scaled).add_(b_scaled)
+    return dst_all
+
+
 class UnaryBlock(nn.Module):
     """Linear (no bias) -> per-cloud instance norm -> LeakyReLU (omitted when ``relu=False``)."""
 
@@ -50,6 +86,12 @@ class UnaryBlock(nn.Module):
         """x (n, in_dim) -> (n, out_dim), normalised over the segments ``lengths``."""
         x = instance_norm(self.mlp(x), lengths)
         return F.leaky_relu(x, _SLOPE, inplace=True) if self.relu else x
+
+    def add_normalized(self, x: torch.Tensor, lengths: torch.Tensor,
+                       out: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """Inference form of a ``relu=False`` block (:func:`normalized_linear`), added to ``out``
+        (n, out_dim) when given."""
+        return normalized_linear(x, self.mlp.weight, lengths, out)
 
 
 class SimpleBlock(nn.Module):
@@ -95,11 +137,19 @@ class ResnetBottleneckBlock(nn.Module):
         q_pts, s_pts = pyramid.points[out_l], pyramid.points[l]
         h = self.KPConv(q_pts, s_pts, nbrs, h, offsets.get(q_pts, s_pts, nbrs))
         h = F.leaky_relu(instance_norm(h, out_len), _SLOPE, inplace=True)
-        h = self.unary2(h, out_len)
         shortcut = max_pool(x, nbrs) if self.strided else x
+        if torch.is_grad_enabled() and (h.requires_grad or shortcut.requires_grad):
+            h = self.unary2(h, out_len)
+            if self.unary_shortcut is not None:
+                shortcut = self.unary_shortcut(shortcut, out_len)
+            return F.leaky_relu(h + shortcut, _SLOPE, inplace=True)
+        # inference: both normalised projections accumulate into one output buffer
+        out = self.unary2.add_normalized(h, out_len)
         if self.unary_shortcut is not None:
-            shortcut = self.unary_shortcut(shortcut, out_len)
-        return F.leaky_relu(h + shortcut, _SLOPE, inplace=True)
+            self.unary_shortcut.add_normalized(shortcut, out_len, out)
+        else:
+            out.add_(shortcut)
+        return F.leaky_relu(out, _SLOPE, inplace=True)
 
 
 def max_pool(x: torch.Tensor, pool_inds: torch.Tensor) -> torch.Tensor:

@@ -122,24 +122,34 @@ class KPConv(nn.Module):
         chunk = max(1, _CHUNK_ELEMS // (width * max(k, c_in)))
         block_rows = max(chunk, _PROJ_ROWS // chunk * chunk)  # projection blocks of whole chunks
         differentiable = torch.is_grad_enabled() and (x.requires_grad or self.weights.requires_grad)
-        # autograd: per-block results concatenated; inference: written into preallocated buffers
+        # autograd: per-block results concatenated; inference: every intermediate is written into
+        # buffers allocated once per call (no per-chunk allocation, no concatenation)
         blocks: list[torch.Tensor] = []
-        out = None if differentiable else x.new_empty((n, self.out_channels))
-        weighted = None if differentiable else x.new_empty((min(n, block_rows), k, c_in))
+        out = weighted = dist_buf = nbr_buf = None
+        if not differentiable:
+            out = x.new_empty((n, self.out_channels))
+            weighted = x.new_empty((min(n, block_rows), k, c_in))
+            dist_buf = x.new_empty((min(n, chunk) * width, k))
+            nbr_buf = x.new_empty((min(n, chunk) * width, c_in))
         for b_start in range(0, n, block_rows):
             b_stop = min(n, b_start + block_rows)
             parts = []
             for start in range(b_start, b_stop, chunk):
                 stop = min(b_stop, start + chunk)
                 c = stop - start
+                rows_w = slice(start * width, stop * width)
                 with torch.no_grad():  # geometry only: points and frozen kernel points
-                    dist = (offsets[start * width:stop * width] @ kp_aug).view(c, width, k)  # (|y - k| / sigma)^2
-                    infl = torch.rsub(dist.clamp_(min=0.0).sqrt_().clamp_(max=1.0), 1.0)  # max(0, 1 - |y - k| / sigma)
-                nbr_x = x.index_select(0, gather_inds[start * width:stop * width]).view(c, width, c_in)
+                    dist = torch.mm(offsets[rows_w], kp_aug,  # (|y - k| / sigma)^2
+                                    out=None if dist_buf is None else dist_buf[:c * width])
+                    # max(0, 1 - |y - k| / sigma), in place
+                    infl = dist.clamp_(0.0, 1.0).sqrt_().neg_().add_(1.0).view(c, width, k)
                 if weighted is None:
+                    nbr_x = x.index_select(0, gather_inds[rows_w]).view(c, width, c_in)
                     parts.append(torch.bmm(infl.transpose(1, 2), nbr_x))  # (c, K, C_in)
-                else:  # inference: write into the block buffer, no concatenation
-                    torch.bmm(infl.transpose(1, 2), nbr_x, out=weighted[start - b_start:stop - b_start])
+                else:
+                    nbr_x = torch.index_select(x, 0, gather_inds[rows_w], out=nbr_buf[:c * width])
+                    torch.bmm(infl.transpose(1, 2), nbr_x.view(c, width, c_in),
+                              out=weighted[start - b_start:stop - b_start])
             rows = b_stop - b_start
             if weighted is None:  # one GEMM per block amortises reading the weights
                 blocks.append(torch.cat(parts, 0).view(rows, k * c_in) @ w_flat)
@@ -147,7 +157,8 @@ class KPConv(nn.Module):
                 torch.mm(weighted[:rows].view(rows, k * c_in), w_flat, out=out[b_start:b_stop])
         if out is None:
             out = torch.cat(blocks, 0) if blocks else x.new_zeros((0, self.out_channels))
-        return out / num[:, None]
+            return out / num[:, None]
+        return out.div_(num[:, None])
 
     def extra_repr(self) -> str:
         return (f"{self.in_channels}->{self.out_channels}, radius={self.radius:.4g}, "
