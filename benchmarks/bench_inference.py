@@ -10,6 +10,11 @@ whole measurement is repeated
 ``--repeat`` times (the machine is shared: compare the passes and the load average).  For the two
 pairs with conformance vectors the final pose is checked against ``<case>_canonical.npz``.
 
+A last table gives the arithmetic floor: the floating-point work of one ``register`` call
+(``torch.utils.flop_counter``: every mm / bmm / addmm / attention product) divided by this
+machine's best float32 GEMM rate at the same thread count (a large square matmul), i.e. the time
+the call could not beat even if every product ran at peak and nothing else cost anything.
+
     PYTHONPATH=. .venv/bin/python benchmarks/bench_inference.py [--threads 2] [--plot out.png]
 
 On a machine shared with other jobs, libgomp's spin-waiting makes 2-thread runs collapse when
@@ -91,6 +96,36 @@ def measure(registrars: dict[str, Registrar], pairs: list, clouds: list, runs: i
     return rows
 
 
+def peak_gemm_gflops(size: int = 2048, runs: int = 5) -> float:
+    """Best float32 rate of a (size x size) @ (size x size) matmul at the current thread count."""
+    a, b = torch.randn(size, size), torch.randn(size, size)
+    a @ b
+    best = float("inf")
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - t0)
+    return 2.0 * size ** 3 / best / 1e9
+
+
+def arithmetic_floor(registrars: dict[str, Registrar], pairs: list, clouds: list, rows: list[dict]) -> None:
+    """Print GFLOP per call, the peak GEMM rate and the resulting lower bound next to the timings."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    peak = peak_gemm_gflops()
+    print(f"\narithmetic floor: float32 GEMM peak here {peak:.0f} GFLOP/s ({torch.get_num_threads()} threads, "
+          "2048^3 matmul, best of 5)")
+    print("| config | pair | GFLOP per call | floor at peak [ms] | measured total [ms] | achieved GFLOP/s |")
+    print("|---|---|---|---|---|---|")
+    for (config, label, *_), (src, tgt), row in zip(pairs, clouds, rows):
+        counter = FlopCounterMode(display=False)
+        with counter:
+            registrars[config].register(src, tgt)
+        gflop = counter.get_total_flops() / 1e9
+        print(f"| {config} | {label} | {gflop:.1f} | {gflop / peak * 1e3:.0f} | {row['total']:.0f} | "
+              f"{gflop / row['total'] * 1e3:.0f} |")
+
+
 def print_table(rows: list[dict], title: str) -> None:
     print(f"\n{title}")
     head = "| config | pair | points src / tgt | " + " | ".join(f"{k} [ms]" for k in STAGES) + \
@@ -136,6 +171,7 @@ def main(argv: Optional[list[str]] = None) -> None:
                     help="statistic over the runs (min is robust to a noisy host)")
     ap.add_argument("--configs", nargs="+", choices=("3dmatch", "modelnet"), default=["3dmatch", "modelnet"],
                     help="which presets' pairs to time")
+    ap.add_argument("--no-flops", action="store_true", help="skip the FLOP count / arithmetic-floor table")
     args = ap.parse_args(argv)
     if not DATA.is_dir():
         sys.exit(f"shared data not found at {DATA} (set REGTR_SHARED)")
@@ -157,6 +193,8 @@ def main(argv: Optional[list[str]] = None) -> None:
                           f"(load average now {os.getloadavg()[0]:.2f})")
     if args.plot is not None:
         plot(passes, args.plot)
+    if not args.no_flops:
+        arithmetic_floor(registrars, pairs, clouds, passes[-1])
 
 
 if __name__ == "__main__":
