@@ -18,6 +18,7 @@ Stamps are integer nanoseconds (``sec * 10**9 + nanosec``); ``received_ns`` are
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Optional
@@ -50,8 +51,8 @@ class PipelineConfig:
     """Processing options (the node's parameters of the same names).
 
     max_points: clouds with more points are subsampled to at most this many (0 = never);
-    subsample: "random" (uniform, seeded) or "voxel" (one point per cell of the smallest grid that
-    fits, then random if still above); voxel_size: passed to ``Registrar.register`` (0 = the
+    subsample: "random" (uniform, seeded) or "voxel" (one point per cell of the smallest cubic grid
+    with at most ``max_points`` occupied cells); voxel_size: passed to ``Registrar.register`` (0 = the
     registrar's own choice); refine: "auto" (as the checkpoint says), "on" or "off" — the
     registrar's ICP refinement of its Kabsch pose; min_points: fewer finite points than this -> invalid;
     min_confidence, min_inlier_keypoints: acceptance rule; keyframe_* and odometry_fallback:
@@ -128,26 +129,87 @@ class RegistrationRecord:
         return self.status == ACCEPTED
 
 
+def _voxel_keys(xyz: np.ndarray, cell: float) -> np.ndarray:
+    """(N,) int64 linear index of the ``cell``-sized voxel of every row of (N, 3) ``xyz`` (grid origin
+    at the minimum corner)."""
+    keys = np.floor((xyz - xyz.min(axis=0)) / cell).astype(np.int64)
+    dims = keys.max(axis=0) + 1
+    return (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+
+
 def voxel_indices(xyz: np.ndarray, cell: float) -> np.ndarray:
     """Sorted row indices of the first point of every occupied ``cell``-sized voxel of (N, 3) ``xyz``."""
-    keys = np.floor((xyz - xyz.min(axis=0)) / cell).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
+    _, first = np.unique(_voxel_keys(xyz, cell), return_index=True)
     return np.sort(first)
 
 
+def voxel_count(xyz: np.ndarray, cell: float) -> int:
+    """Number of occupied ``cell``-sized voxels of (N, 3) ``xyz`` (a plain sort: ~10x cheaper than
+    :func:`voxel_indices`)."""
+    keys = np.sort(_voxel_keys(xyz, cell))
+    return int(np.count_nonzero(keys[1:] != keys[:-1])) + int(keys.size > 0)
+
+
+# Voxel subsampling: the search aims at _VOXEL_AIM * max_points cells and stops at the first grid
+# with between _VOXEL_ACCEPT * max_points and max_points cells (or after _VOXEL_EVALUATIONS grids);
+# cells never shrink below _MIN_CELL_FRACTION of the extent (keeps the linear keys inside int64).
+_VOXEL_AIM = 0.97
+_VOXEL_ACCEPT = 0.93
+_VOXEL_EVALUATIONS = 12
+_MIN_CELL_FRACTION = 1e-6
+
+
+def _next_cell(cell: float, count: int, aim: float, fits: Optional[tuple], too_small: Optional[tuple]) -> float:
+    """Next cell size: the count falls roughly like cell^-d, so interpolate log(count) against
+    log(cell) between the bracket ends (d = 2, a surface, until both ends are known)."""
+    if fits is not None and too_small is not None:
+        (c_lo, n_lo), (c_hi, n_hi) = too_small, fits
+        d = math.log(n_lo / max(n_hi, 1)) / math.log(c_hi / c_lo)
+        guess = c_hi * (n_hi / aim) ** (1.0 / d) if d > 0 else math.sqrt(c_lo * c_hi)
+        return guess if c_lo < guess < c_hi else math.sqrt(c_lo * c_hi)
+    return cell * math.sqrt(max(count, 1) / aim)
+
+
+def voxel_subsample(xyz: np.ndarray, max_points: int) -> np.ndarray:
+    """Rows of (N, 3) ``xyz`` (order kept): the first point of every voxel of a cubic grid with at
+    most ``max_points`` occupied cells and, where the data allow, at least 93 % of that
+    (N > max_points >= 1).  The cell is found by interpolating the cell count on log-log axes, so
+    thin structures (a LiDAR sweep is mostly surfaces) keep close to ``max_points`` in a few grids.
+    """
+    extent = float(np.max(xyz.max(axis=0) - xyz.min(axis=0)))
+    if extent <= 0.0:
+        return xyz[:1]
+    min_cell = extent * _MIN_CELL_FRACTION
+    aim = _VOXEL_AIM * max_points
+    cell = extent / max_points ** (1.0 / 3.0)
+    fits, too_small = None, None  # (cell, count) with count <= max_points / above it
+    for _ in range(_VOXEL_EVALUATIONS):
+        count = voxel_count(xyz, cell)
+        if count <= max_points:
+            if fits is None or count > fits[1]:
+                fits = (cell, count)
+            if count >= _VOXEL_ACCEPT * max_points or cell <= min_cell:
+                break
+        elif too_small is None or cell > too_small[0]:
+            too_small = (cell, count)
+        cell = max(_next_cell(cell, count, aim, fits, too_small), min_cell)
+    while fits is None:  # not bracketed yet: grow until the grid fits (one cell always does)
+        cell *= 2.0
+        count = voxel_count(xyz, cell)
+        if count <= max_points:
+            fits = (cell, count)
+    return xyz[voxel_indices(xyz, fits[0])]
+
+
 def subsample(xyz: np.ndarray, max_points: int, method: str, rng: np.random.Generator) -> np.ndarray:
-    """(N, 3) -> (min(N, max_points), 3) rows of ``xyz`` (order kept); ``max_points`` 0 = unchanged."""
+    """(N, 3) -> (min(N, max_points), 3) rows of ``xyz`` (order kept); ``max_points`` 0 = unchanged.
+
+    "random": a seeded uniform draw; "voxel": :func:`voxel_subsample` (at most ``max_points``).
+    """
     if max_points <= 0 or xyz.shape[0] <= max_points:
         return xyz
     if method == "voxel":
-        extent = float(np.max(xyz.max(axis=0) - xyz.min(axis=0)))
-        cell = extent / max_points ** (1.0 / 3.0) if extent > 0 else 1.0
-        for _ in range(40):  # grow the cell geometrically until the grid fits
-            kept = voxel_indices(xyz, cell)
-            if kept.shape[0] <= max_points:
-                return xyz[kept]
-            cell *= 1.25
-        xyz = xyz[kept]
+        return voxel_subsample(xyz, max_points)
     keep = np.sort(rng.choice(xyz.shape[0], size=max_points, replace=False))
     return xyz[keep]
 

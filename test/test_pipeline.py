@@ -58,6 +58,23 @@ def test_voxel_subsample_spreads_points():
     assert subsample(xyz, 0, "voxel", rng) is xyz
 
 
+def test_voxel_subsample_keeps_close_to_max_points_on_surfaces():
+    """A long thin street-like slab (mostly a surface): the grid must not collapse to a few cells."""
+    rng = np.random.default_rng(2)
+    xyz = np.column_stack([np.linspace(-90, 100, 25000), rng.uniform(-8, 30, 25000),
+                           rng.uniform(-2, 3, 25000)]).astype(np.float32)
+    for limit in (20000, 5000, 300):
+        out = subsample(xyz, limit, "voxel", rng)
+        assert 0.9 * limit <= out.shape[0] <= limit, (limit, out.shape[0])
+        rows = np.searchsorted(xyz[:, 0], out[:, 0])  # x is sorted and distinct: rows of the input
+        np.testing.assert_array_equal(xyz[rows], out)
+        assert (np.diff(rows) > 0).all()  # original order kept
+    dup = np.repeat(xyz[:10], 100, axis=0)  # 1000 rows, 10 distinct points
+    assert subsample(dup, 50, "voxel", rng).shape[0] == 10
+    flat = np.zeros((100, 3), np.float32)  # zero extent
+    assert subsample(flat, 50, "voxel", rng).shape[0] == 1
+
+
 def test_config_validation():
     for kwargs in ({"max_points": -1}, {"subsample": "grid"}, {"min_confidence": 2.0}, {"min_points": 0},
                    {"odometry_fallback": "x"}, {"keyframe_min_rotation_deg": -1.0}):
