@@ -113,6 +113,7 @@ class ScanOdometry:
         self._last: OdometryState | None = None
         self._last_chained: OdometryState | None = None
         self._velocity = np.zeros(6)
+        self._velocity_measured = False
 
     @property
     def reference(self) -> Keyframe | None:
@@ -154,12 +155,26 @@ class ScanOdometry:
         twist = twist_between(prev.pose, pose, dt)
         if dt > 0.0:
             self._velocity = twist
+            self._velocity_measured = True
         keyframe = self._is_keyframe(relative)
         state = OdometryState(int(stamp_ns), pose, twist, "chained", keyframe, cov)
         if keyframe:
             self._reference = Keyframe(int(stamp_ns), pose, payload, cov)
         self._last = self._last_chained = state
         return state
+
+    def predict(self, stamp_ns: int) -> np.ndarray | None:
+        """Constant-velocity guess of ``T_ref_scan`` (4,4) for a scan at ``stamp_ns``: the last measured
+        body-frame twist applied from the last chained pose, expressed in the reference frame.
+        None until a velocity has been measured (the first chained registration) or for a stamp not
+        after the last chained scan."""
+        base = self._last_chained
+        if self._reference is None or base is None or not self._velocity_measured:
+            return None
+        dt = (int(stamp_ns) - base.stamp_ns) * 1e-9
+        if dt <= 0.0:
+            return None
+        return np.linalg.inv(self._reference.pose) @ apply_twist(base.pose, self._velocity, dt)
 
     def reject(self, stamp_ns: int) -> OdometryState:
         """The scan at ``stamp_ns`` could not be registered: hold or predict, never chain."""

@@ -15,11 +15,14 @@ Algorithm (all lengths in the network's units, so one setting serves every input
   ``d_i / 3`` and solves the damped 6x6 normal equations (rotation first, small-angle update);
 * the refined pose is kept only when it explains more of the source than the initial pose
   (:func:`inlier_fraction` at ``min_distance``); otherwise the initial pose is returned unchanged.
+
+:func:`polish_best` runs this from several seeds (the network's pose and, in odometry, a motion
+prediction) on one target index and keeps the result that explains most of the source.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -49,6 +52,11 @@ class RefineResult:
     fitness_before: float
     fitness_after: float
 
+    @property
+    def fitness(self) -> float:
+        """Inlier fraction of the returned pose."""
+        return self.fitness_after if self.accepted else self.fitness_before
+
 
 def target_normals(tree: cKDTree, tgt: np.ndarray) -> np.ndarray:
     """(M, 3) float64 unit normals of the (M, 3) target points from their k-NN covariance."""
@@ -77,15 +85,35 @@ def point_to_plane_icp(src: np.ndarray, tgt: np.ndarray, init: np.ndarray, max_d
     Clouds too small to fit normals and a pose (fewer than 6 source or ``NORMAL_NEIGHBOURS`` target
     points) return ``init`` unchanged with ``accepted=False``.
     """
+    return polish_best(src, tgt, [init], max_distance, min_distance, iterations)[1]
+
+
+def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], max_distance: float,
+                min_distance: float, iterations: int = 15) -> tuple[int, RefineResult]:
+    """:func:`point_to_plane_icp` from every (4, 4) seed (source -> target) on one target index.
+
+    Returns the index of the seed whose result explains most of the source (``RefineResult.fitness``;
+    the earlier seed wins ties) and that result.
+    """
     if not (max_distance > 0 and min_distance > 0):
         raise ValueError(f"ICP distances must be positive, got {max_distance}, {min_distance}")
+    if not seeds:
+        raise ValueError("polish_best needs at least one seed pose")
     src64 = np.asarray(src, dtype=np.float64)
     tgt64 = np.asarray(tgt, dtype=np.float64)
-    init = np.asarray(init, dtype=np.float64)
+    inits = [np.asarray(seed, dtype=np.float64) for seed in seeds]
     if len(src64) < 6 or len(tgt64) < NORMAL_NEIGHBOURS:
-        return RefineResult(pose=init.copy(), accepted=False, fitness_before=0.0, fitness_after=0.0)
+        return 0, RefineResult(pose=inits[0].copy(), accepted=False, fitness_before=0.0, fitness_after=0.0)
     tree = cKDTree(tgt64)
     normals = target_normals(tree, tgt64)
+    results = [_icp(src64, tgt64, tree, normals, init, max_distance, min_distance, iterations) for init in inits]
+    best = max(range(len(results)), key=lambda i: (results[i].fitness, -i))
+    return best, results[best]
+
+
+def _icp(src64: np.ndarray, tgt64: np.ndarray, tree: cKDTree, normals: np.ndarray, init: np.ndarray,
+         max_distance: float, min_distance: float, iterations: int) -> RefineResult:
+    """One robust point-to-plane ICP run (module docstring) on a prebuilt target index."""
     gates = np.geomspace(max_distance, min_distance, max(1, iterations))
     pose = init.copy()
     for gate in gates:

@@ -20,7 +20,7 @@ from regtr_core.config import RegTRConfig
 from regtr_core.errors import RegistrationInputError
 from regtr_core.model import RegTR
 from regtr_core.preprocess import build_pyramid, grid_subsample
-from regtr_core.refine import point_to_plane_icp
+from regtr_core.refine import polish_best
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "default.pth"
 # Kabsch needs at least 3 correspondences; fewer coarsest-level points per cloud cannot give a pose.
@@ -40,6 +40,10 @@ class RegistrationResult:
     scale: factor s applied to the input before the network (1.0 = raw input).
     coarse_pose (4, 4) float64: the network's own weighted-Kabsch pose; equals ``pose`` unless the
     ICP refinement (:mod:`regtr_core.refine`) ran and improved it (``refined``).
+    pose_source: "network" (``pose`` comes from the network's pose, refined or not) or
+    "initial_guess" (the ICP refinement of the caller's ``initial_guess`` explained more of the source).
+    fitness: fraction of the network's source points within the refinement's ``min_distance`` of a
+    target point under ``pose`` (NaN when no refinement ran).
     """
 
     pose: np.ndarray
@@ -53,6 +57,8 @@ class RegistrationResult:
     scale: float = 1.0
     coarse_pose: Optional[np.ndarray] = None
     refined: bool = False
+    pose_source: str = "network"
+    fitness: float = float("nan")
 
 
 def resolve_device(device: Union[str, torch.device]) -> torch.device:
@@ -86,6 +92,23 @@ def validate_cloud(points: Any, name: str) -> np.ndarray:
         raise RegistrationInputError(f"{name} has {int(bad.sum())} rows with NaN or infinite coordinates "
                                      f"(first at row {int(np.argmax(bad))}); drop them before registering")
     return np.ascontiguousarray(arr, dtype=np.float32)
+
+
+def validate_pose(pose: Any, name: str) -> np.ndarray:
+    """(4, 4) finite rigid transform (bottom row 0 0 0 1, orthonormal rotation within 1e-3) -> float64
+    array; ``RegistrationInputError`` otherwise."""
+    try:
+        arr = np.asarray(pose, dtype=np.float64)
+    except (ValueError, TypeError) as exc:
+        raise RegistrationInputError(f"{name} is not a 4x4 matrix: {exc}") from None
+    if arr.shape != (4, 4) or not np.isfinite(arr).all():
+        raise RegistrationInputError(f"{name} must be a finite 4x4 matrix, got shape {arr.shape}")
+    rot = arr[:3, :3]
+    if not (np.allclose(arr[3], [0, 0, 0, 1]) and np.allclose(rot @ rot.T, np.eye(3), atol=1e-3)
+            and np.linalg.det(rot) > 0):
+        raise RegistrationInputError(f"{name} is not a rigid transform (rotation block must be orthonormal with "
+                                     "determinant +1, bottom row 0 0 0 1)")
+    return arr
 
 
 class Registrar:
@@ -168,15 +191,19 @@ class Registrar:
 
     # ------------------------------------------------------------------ registration
     def register(self, src_xyz: Any, tgt_xyz: Any, voxel_size: Optional[float] = None,
-                 refine: Optional[bool] = None) -> RegistrationResult:
+                 refine: Optional[bool] = None, initial_guess: Optional[Any] = None) -> RegistrationResult:
         """Register ``src_xyz`` (N, 3) onto ``tgt_xyz`` (M, 3) (array-likes, metres).
 
         voxel_size: explicit level-0 voxel (input units) instead of the automatic scale;
-        refine: ICP refinement of the Kabsch pose (None = as the checkpoint's metadata says).
+        refine: ICP refinement of the Kabsch pose (None = as the checkpoint's metadata says);
+        initial_guess: optional (4, 4) source -> target pose from elsewhere (odometry: a
+        constant-velocity prediction); when the refinement runs it is refined too, and the result
+        that explains more of the source wins (``pose_source``). Ignored without refinement.
         Raises ``RegistrationInputError`` for unusable input (empty, too few points, NaN/inf,
         wrong shape or dtype, too sparse for the network's coarsest level).
         """
         icp = self.refinement(refine)
+        guess = None if initial_guess is None else validate_pose(initial_guess, "initial_guess")
         timings: dict[str, float] = {}
         t_start = time.perf_counter()
         with torch.inference_mode():
@@ -202,12 +229,14 @@ class Registrar:
             if not np.isfinite(net_pose).all():
                 raise RegistrationInputError("the network produced a non-finite pose for this pair (degenerate "
                                              "geometry or a broken checkpoint); no pose is returned")
-            refined_pose, refined = net_pose, False
+            refined_pose, refined, source, fitness = net_pose, False, "network", float("nan")
             if icp is not None:
+                seeds = [net_pose] + ([] if guess is None else [self._to_network_units(guess, scale)])
                 with self._timed(timings, "refine"):
-                    fit = point_to_plane_icp(src_net, tgt_net, net_pose, icp["max_distance"],
-                                             icp["min_distance"], int(icp["iterations"]))
-                refined_pose, refined = fit.pose, fit.accepted
+                    best, fit = polish_best(src_net, tgt_net, seeds, icp["max_distance"], icp["min_distance"],
+                                            int(icp["iterations"]))
+                refined_pose, refined = fit.pose, fit.accepted or best > 0
+                source, fitness = ("network" if best == 0 else "initial_guess"), fit.fitness
         coarse_pose, pose = (self._to_input_units(p, scale) for p in (net_pose, refined_pose))
         timings["total"] = (time.perf_counter() - t_start) * 1e3
 
@@ -220,13 +249,21 @@ class Registrar:
             src_overlap=torch.sigmoid(src_logit[-1, :, 0, 0]).cpu().numpy().astype(np.float32),
             tgt_keypoints=points(state.tgt_xyz[:, 0]), tgt_corr=points(tgt_coor[-1, :, 0]),
             tgt_overlap=torch.sigmoid(tgt_logit[-1, :, 0, 0]).cpu().numpy().astype(np.float32),
-            timings_ms=timings, scale=float(scale), coarse_pose=coarse_pose, refined=refined)
+            timings_ms=timings, scale=float(scale), coarse_pose=coarse_pose, refined=refined,
+            pose_source=source, fitness=fitness)
 
     @staticmethod
     def _to_input_units(pose: np.ndarray, scale: float) -> np.ndarray:
         """(4, 4) pose in network units -> input units (translation divided by the input scale)."""
         out = pose.copy()
         out[:3, 3] /= scale
+        return out
+
+    @staticmethod
+    def _to_network_units(pose: np.ndarray, scale: float) -> np.ndarray:
+        """(4, 4) pose in input units -> network units (translation times the input scale)."""
+        out = pose.copy()
+        out[:3, 3] *= scale
         return out
 
     def _check_coarse(self, pyramid: Any, scale: float) -> None:

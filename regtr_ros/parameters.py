@@ -62,6 +62,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               static=True),
     ParamSpec("odometry_fallback", "hold", "odometry: pose reported for a rejected scan: hold (last pose) or "
               "constant_velocity (prediction)", choices=("hold", "constant_velocity"), static=True),
+    ParamSpec("odometry_prior", "constant_velocity", "odometry: also refine the constant-velocity prediction of "
+              "each scan's motion and keep the better-fitting pose (none = the network's pose only)",
+              choices=("constant_velocity", "none"), static=True),
 )
 SPECS = {p.name: p for p in PARAMETERS}
 DEFAULTS = {p.name: p.default for p in PARAMETERS}
@@ -92,7 +95,7 @@ def validate(name: str, value: Any) -> Any:
 def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
     """The :class:`PipelineConfig` of a full parameter mapping."""
     keys = ("max_points", "subsample", "voxel_size", "refine", "min_points", "min_confidence", "min_inlier_keypoints",
-            "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback")
+            "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior")
     return PipelineConfig(**{k: values[k] for k in keys})
 
 

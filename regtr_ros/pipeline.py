@@ -32,6 +32,7 @@ from regtr_core.refine import REFINE_MODES, refine_flag
 
 ACCEPTED, REJECTED, INVALID, INITIAL = "accepted", "rejected", "invalid", "initial"
 SUBSAMPLE_METHODS = ("random", "voxel")
+ODOMETRY_PRIORS = ("constant_velocity", "none")
 MODES = ("pair", "odometry")
 
 
@@ -56,7 +57,10 @@ class PipelineConfig:
     registrar's own choice); refine: "auto" (as the checkpoint says), "on" or "off" — the
     registrar's ICP refinement of its Kabsch pose; min_points: fewer finite points than this -> invalid;
     min_confidence, min_inlier_keypoints: acceptance rule; keyframe_* and odometry_fallback:
-    see regtr_core.odometry; seed: random subsampling seed (results are reproducible).
+    see regtr_core.odometry; odometry_prior: "constant_velocity" gives the registrar the
+    constant-velocity prediction of each scan's motion as ``initial_guess`` (refined next to the
+    network's pose, the better-fitting one wins) or "none"; seed: random subsampling seed (results
+    are reproducible).
     """
 
     max_points: int = 20000
@@ -69,6 +73,7 @@ class PipelineConfig:
     keyframe_min_translation: float = 0.0
     keyframe_min_rotation_deg: float = 0.0
     odometry_fallback: str = "hold"
+    odometry_prior: str = "constant_velocity"
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -83,6 +88,7 @@ class PipelineConfig:
             (self.keyframe_min_translation >= 0.0, "keyframe_min_translation must be >= 0"),
             (self.keyframe_min_rotation_deg >= 0.0, "keyframe_min_rotation_deg must be >= 0"),
             (self.odometry_fallback in FALLBACKS, f"odometry_fallback must be one of {FALLBACKS}"),
+            (self.odometry_prior in ODOMETRY_PRIORS, f"odometry_prior must be one of {ODOMETRY_PRIORS}"),
         ]
         for ok, message in checks:
             if not ok:
@@ -270,9 +276,10 @@ class Pipeline:
                 f"(< min_points {self.config.min_points})")
         return subsample(xyz, self.config.max_points, self.config.subsample, self._rng)
 
-    def _register(self, source: Cloud, target: Cloud, target_xyz: Optional[np.ndarray] = None
-                  ) -> tuple[RegistrationRecord, Optional[np.ndarray]]:
-        """Register ``source`` -> ``target``; ``target_xyz`` = already prepared target points.
+    def _register(self, source: Cloud, target: Cloud, target_xyz: Optional[np.ndarray] = None,
+                  initial_guess: Optional[np.ndarray] = None) -> tuple[RegistrationRecord, Optional[np.ndarray]]:
+        """Register ``source`` -> ``target``; ``target_xyz`` = already prepared target points;
+        ``initial_guess`` (4,4) source -> target handed to the registrar (only when given).
         Returns the record and the prepared source points (None when invalid)."""
         t0 = time.perf_counter()
         record = RegistrationRecord(INVALID, "", source.stamp_ns, source.frame_id,
@@ -285,7 +292,8 @@ class Pipeline:
             t1 = time.perf_counter()
             cfg = self.config
             voxel = cfg.voxel_size if cfg.voxel_size > 0 else None
-            result = self.registrar.register(src, tgt, voxel_size=voxel, refine=refine_flag(cfg.refine))
+            extra = {} if initial_guess is None else {"initial_guess": initial_guess}
+            result = self.registrar.register(src, tgt, voxel_size=voxel, refine=refine_flag(cfg.refine), **extra)
             t2 = time.perf_counter()
             pose = np.asarray(result.pose, dtype=np.float64)
             detail = compute_confidence(
@@ -303,7 +311,17 @@ class Pipeline:
         record.timings_ms = {"prepare": (t1 - t0) * 1e3, "register": (t2 - t1) * 1e3,
                              "confidence": (t3 - t2) * 1e3, "total": (t3 - t0) * 1e3, **_timings(result)}
         record.latency_ms = self._latency(record.timings_ms["total"], source, target)
-        if detail.score < cfg.min_confidence:
+        fitness = float(getattr(result, "fitness", float("nan")))
+        if initial_guess is not None and np.isfinite(fitness):
+            # odometry with a motion prior: the pose is the better-fitting of the refined network pose
+            # and the refined prediction, so its evidence is geometric (the ICP inlier fraction)
+            record.confidence = fitness
+            if fitness >= cfg.min_confidence:
+                record.status = ACCEPTED
+            else:
+                record.status, record.reason = REJECTED, (
+                    f"ICP inlier fraction {fitness:.3f} < min_confidence {cfg.min_confidence:.3f}")
+        elif detail.score < cfg.min_confidence:
             record.status, record.reason = REJECTED, (
                 f"confidence {detail.score:.3f} < min_confidence {cfg.min_confidence:.3f}")
         elif detail.inlier_keypoints < cfg.min_inlier_keypoints:
@@ -345,7 +363,8 @@ class Pipeline:
             return RegistrationRecord(INVALID, f"stamp {scan.stamp_ns} not after the previous scan "
                                       f"{self.odometry.last.stamp_ns}", scan.stamp_ns, scan.frame_id,
                                       ref_scan.stamp_ns, ref_scan.frame_id)
-        record, xyz = self._register(scan, ref_scan, target_xyz=ref_xyz)
+        guess = self.odometry.predict(scan.stamp_ns) if self.config.odometry_prior == "constant_velocity" else None
+        record, xyz = self._register(scan, ref_scan, target_xyz=ref_xyz, initial_guess=guess)
         if record.status == ACCEPTED:
             record.odometry = self.odometry.update(scan.stamp_ns, record.pose, (scan, xyz), record.covariance)
         elif record.status == REJECTED:

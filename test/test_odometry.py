@@ -71,6 +71,21 @@ def test_rejection_constant_velocity():
     assert odo.reference.payload == "c2"
 
 
+def test_constant_velocity_prediction_of_the_next_relative_pose():
+    odo = ScanOdometry(keyframe_min_translation=0.25)
+    assert odo.predict(SEC) is None  # nothing yet
+    odo.initialize(0, "k0")
+    assert odo.predict(SEC) is None  # no velocity before the first chained registration
+    first = odo.update(SEC, _step(0.1, 0.0), "c1")  # 0.1 per second, below the keyframe threshold
+    assert odo.predict(SEC) is None  # not after the last chained scan
+    # against keyframe k0 (identity): the scan at 3 s is predicted 0.3 ahead
+    np.testing.assert_allclose(odo.predict(3 * SEC), _step(0.3, 0.0), atol=1e-12)
+    np.testing.assert_allclose(odo.predict(3 * SEC), np.linalg.inv(odo.reference.pose) @ apply_twist(
+        first.pose, first.twist, 2.0), atol=1e-12)
+    odo.reject(2 * SEC)  # a rejection keeps the velocity and the last chained scan
+    np.testing.assert_allclose(odo.predict(3 * SEC), _step(0.3, 0.0), atol=1e-12)
+
+
 def test_twist_roundtrip_and_motion():
     tw = twist_between(np.eye(4), _step(0.2, 10.0), 2.0)
     assert np.allclose(apply_twist(np.eye(4), tw, 2.0), _step(0.2, 10.0))

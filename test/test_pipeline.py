@@ -133,6 +133,43 @@ def test_odometry_steps(registrar, clouds):
     assert pipe.odometry_step(Cloud(src, 5 * SEC, "lidar")).status == INITIAL
 
 
+def test_odometry_prior_makes_acceptance_geometric(registrar, clouds):
+    """From the third scan on the constant-velocity prediction is refined next to the network's pose
+    and the confidence is the ICP inlier fraction; ``odometry_prior=none`` keeps the network's rule."""
+    src, tgt = clouds
+    for prior in ("constant_velocity", "none"):
+        pipe = Pipeline(registrar, PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, refine="on",
+                                                  odometry_prior=prior))
+        records = [pipe.odometry_step(Cloud(xyz, (k + 1) * SEC, "lidar")) for k, xyz in enumerate((src, tgt, src))]
+        assert [r.status for r in records] == [INITIAL, ACCEPTED, ACCEPTED]
+        second, third = records[1:]
+        assert second.confidence == second.detail.score  # no velocity yet: no prior
+        if prior == "none":
+            assert third.confidence == third.detail.score and third.result.pose_source == "network"
+        else:
+            assert third.confidence == pytest.approx(third.result.fitness)
+    with pytest.raises(ValueError, match="odometry_prior"):
+        PipelineConfig(odometry_prior="psychic")
+
+
+def test_bundled_model_odometry_on_the_sequence_bag(repo_root, tmp_path):
+    """The bundled weights with the motion prior on the held-out LiDAR sequence fixture: nearly every
+    frame step within RRE < 15 deg / RTE < 0.3 m (26 % without the prior, README results)."""
+    import json
+
+    from regtr_ros.cli import evaluate
+
+    out = tmp_path / "ev"
+    assert evaluate.main([str(repo_root / "bags" / "synthetic_sequence"), "--mode", "odometry", "--gt-tf",
+                          "--limit", "10", "--out", str(out), "--no-progress"]) == 0
+    rows = (out / "frames.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    steps = [dict(zip(header, r.split(","))) for r in rows[2:]]
+    good = [float(r["rpe_rot_deg"]) < 15 and float(r["rpe_trans_m"]) < 0.3 for r in steps]
+    assert sum(good) >= len(steps) - 1, steps
+    assert json.loads((out / "summary.json").read_text())["statuses"].get("accepted", 0) >= len(steps) - 1
+
+
 def test_cloud_from_msg(clouds):
     pytest.importorskip("sensor_msgs")
     from msg_tools.errors import PointCloudFormatError

@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from regtr_core import metrics as m
-from regtr_core.refine import inlier_fraction, point_to_plane_icp, refine_flag, target_normals
+from regtr_core.refine import inlier_fraction, point_to_plane_icp, polish_best, refine_flag, target_normals
 from regtr_core.registrar import Registrar
 
 from test_baselines import make_pose, room  # shared pose helper and synthetic room (same test folder)
@@ -60,6 +60,19 @@ def test_inlier_fraction_counts_points_within_distance():
     assert inlier_fraction(tree, pts, make_pose((0, 0, 0), (100.0, 0, 0)), 1.0) == 0.0
 
 
+def test_polish_best_keeps_the_seed_that_fits_best():
+    tgt = room().astype(np.float32)
+    gt = make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03))
+    src = moved_room(gt)
+    far = make_pose((0, 0, 0), (50.0, 0, 0))
+    best, fit = polish_best(src, tgt, [far, np.eye(4)], max_distance=0.5, min_distance=0.05, iterations=20)
+    assert best == 1 and np.allclose(fit.pose, gt, atol=1e-4) and fit.fitness == fit.fitness_after
+    tie, _ = polish_best(src, tgt, [np.eye(4), np.eye(4)], 0.5, 0.05)
+    assert tie == 0  # the earlier seed wins ties
+    with pytest.raises(ValueError, match="seed"):
+        polish_best(src, tgt, [], 0.5, 0.05)
+
+
 def test_refine_modes_map_to_register_flags():
     assert [refine_flag(mode) for mode in ("auto", "on", "off")] == [None, True, False]
     with pytest.raises(ValueError, match="refine"):
@@ -85,6 +98,36 @@ def test_bundled_model_refines_by_default_and_can_skip_it(default_registrar):
         assert not np.array_equal(refined.pose, refined.coarse_pose)
     else:
         assert np.array_equal(refined.pose, refined.coarse_pose)
+
+
+def test_initial_guess_is_refined_next_to_the_network_pose(default_registrar):
+    """A good guess (odometry prediction) wins when it explains more of the source; a far-off one
+    never replaces the network's pose; without refinement the guess is ignored."""
+    tgt = room().astype(np.float32)
+    gt = make_pose((0, 0, 4.0), (0.1, 0.05, 0.0))
+    src = moved_room(gt)
+    plain = default_registrar.register(src, tgt)
+    guided = default_registrar.register(src, tgt, initial_guess=gt)
+    assert guided.fitness >= plain.fitness and np.isfinite(guided.fitness)
+    assert float(m.relative_rotation_error(gt, guided.pose)) < 1.0 and float(m.relative_translation_error(gt, guided.pose)) < 0.05
+    if guided.pose_source == "initial_guess":
+        assert guided.refined and guided.fitness > plain.fitness
+    else:
+        np.testing.assert_allclose(guided.pose, plain.pose)
+    far = default_registrar.register(src, tgt, initial_guess=make_pose((0, 0, 0), (80.0, 0, 0)))
+    assert far.pose_source == "network" and np.allclose(far.pose, plain.pose)
+    off = default_registrar.register(src, tgt, refine=False, initial_guess=gt)
+    assert off.pose_source == "network" and np.isnan(off.fitness)
+
+
+@pytest.mark.parametrize("guess,match", [(np.eye(3), "4x4"), (np.full((4, 4), np.nan), "4x4"),
+                                         (np.diag([1.0, 1.0, -1.0, 1.0]), "rigid"), (2 * np.eye(4), "rigid")])
+def test_bad_initial_guess_raises(default_registrar, guess, match):
+    from regtr_core.errors import RegistrationInputError
+
+    pts = room().astype(np.float32)
+    with pytest.raises(RegistrationInputError, match=match):
+        default_registrar.register(pts, pts, initial_guess=guess)
 
 
 def test_official_presets_do_not_refine_unless_asked(conformance_weights):

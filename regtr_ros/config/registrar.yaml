@@ -46,3 +46,5 @@ registrar:
     keyframe_min_rotation_deg: 0.0
     # odometry: pose reported for a rejected scan: hold (last pose) or constant_velocity (prediction) [hold, constant_velocity] (static)
     odometry_fallback: "hold"
+    # odometry: also refine the constant-velocity prediction of each scan's motion and keep the better-fitting pose (none = the network's pose only) [constant_velocity, none] (static)
+    odometry_prior: "constant_velocity"
