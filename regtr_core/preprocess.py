@@ -29,6 +29,7 @@ from typing import Sequence, Union
 import numpy as np
 import torch
 
+from regtr_core.arrays import column_max, column_min
 from regtr_core.errors import RegistrationInputError
 
 ArrayLike = Union[np.ndarray, torch.Tensor]
@@ -115,9 +116,9 @@ def _grid_subsample_np(points: np.ndarray, dl: float) -> np.ndarray:
     """
     dl32 = np.float32(dl)
     inv = np.float32(1.0) / dl32
-    origin = np.floor(points.min(axis=0) * inv) * dl32
+    origin = np.floor(column_min(points) * inv) * dl32
     cell = np.floor((points - origin) / dl32).astype(np.int64)
-    extent = cell.max(axis=0) + 1
+    extent = column_max(cell) + 1
     keys = cell[:, 0] + extent[0] * (cell[:, 1] + extent[1] * cell[:, 2])
     _, voxel, count = np.unique(keys, return_inverse=True, return_counts=True)
     sums = np.zeros((count.size, 3), dtype=np.float32)

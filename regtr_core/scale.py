@@ -30,6 +30,7 @@ from typing import Callable
 
 import numpy as np
 
+from regtr_core.arrays import column_max, column_min
 from regtr_core.errors import RegistrationInputError
 
 _REL_TOL = 0.01
@@ -48,7 +49,7 @@ def _as_cloud(points: object, name: str) -> np.ndarray:
         raise RegistrationInputError(f"{name} must be a non-empty (N, 3) array, got shape {arr.shape}")
     if not np.isfinite(arr).all():
         raise RegistrationInputError(f"{name} contains NaN or infinite coordinates")
-    return arr - arr.min(axis=0)
+    return arr - column_min(arr)
 
 
 def occupied_voxels(points: object, voxel: float) -> int:
@@ -61,7 +62,7 @@ def occupied_voxels(points: object, voxel: float) -> int:
 def _occupied(shifted: np.ndarray, scale: float, voxel: float) -> int:
     """Number of occupied voxels of size ``voxel`` for ``scale * shifted`` (shifted >= 0)."""
     cells = (shifted * (scale / voxel)).astype(np.int64)  # truncation = floor, as shifted >= 0
-    dims = cells.max(axis=0) + 1
+    dims = column_max(cells) + 1
     n_cells = float(np.prod(dims.astype(np.float64)))
     if n_cells >= 2.0 ** 62:
         return int(np.unique(cells, axis=0).shape[0])
@@ -70,7 +71,8 @@ def _occupied(shifted: np.ndarray, scale: float, voxel: float) -> int:
         mask = np.zeros(int(n_cells), dtype=bool)
         mask[keys] = True
         return int(np.count_nonzero(mask))
-    return int(np.unique(keys).size)
+    keys.sort()  # counting changes in the sorted keys is ~10x faster than np.unique here
+    return int(np.count_nonzero(keys[1:] != keys[:-1])) + 1
 
 
 def estimate_scale(points_src: object, points_tgt: object, coarse_voxel: float,

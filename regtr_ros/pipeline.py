@@ -25,6 +25,7 @@ from typing import Any, Optional
 
 import numpy as np
 
+from regtr_core.arrays import column_max, column_min, finite_rows
 from regtr_core.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.errors import RegistrationInputError
 from regtr_core.odometry import FALLBACKS, OdometryState, ScanOdometry
@@ -138,8 +139,8 @@ class RegistrationRecord:
 def _voxel_keys(xyz: np.ndarray, cell: float) -> np.ndarray:
     """(N,) int64 linear index of the ``cell``-sized voxel of every row of (N, 3) ``xyz`` (grid origin
     at the minimum corner)."""
-    keys = np.floor((xyz - xyz.min(axis=0)) / cell).astype(np.int64)
-    dims = keys.max(axis=0) + 1
+    keys = np.floor((xyz - column_min(xyz)) / cell).astype(np.int64)
+    dims = column_max(keys) + 1
     return (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
 
 
@@ -182,7 +183,7 @@ def voxel_subsample(xyz: np.ndarray, max_points: int) -> np.ndarray:
     (N > max_points >= 1).  The cell is found by interpolating the cell count on log-log axes, so
     thin structures (a LiDAR sweep is mostly surfaces) keep close to ``max_points`` in a few grids.
     """
-    extent = float(np.max(xyz.max(axis=0) - xyz.min(axis=0)))
+    extent = float(np.max(column_max(xyz) - column_min(xyz)))
     if extent <= 0.0:
         return xyz[:1]
     min_cell = extent * _MIN_CELL_FRACTION
@@ -269,7 +270,7 @@ class Pipeline:
         xyz = np.asarray(cloud.xyz)
         if xyz.ndim != 2 or xyz.shape[1] != 3 or xyz.dtype.kind != "f":
             raise RegistrationInputError(f"cloud must be (N, 3) floats, got {xyz.shape} {xyz.dtype}")
-        xyz = xyz[np.isfinite(xyz).all(axis=1)].astype(np.float32, copy=False)
+        xyz = xyz[finite_rows(xyz)].astype(np.float32, copy=False)
         if xyz.shape[0] < self.config.min_points:
             raise RegistrationInputError(
                 f"cloud in frame {cloud.frame_id!r} has {xyz.shape[0]} finite points "
