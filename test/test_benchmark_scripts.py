@@ -1,0 +1,31 @@
+"""Smoke runs of the committed benchmark scripts (their figures live in docs/; here only that they run
+and print their tables — no timing is asserted)."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def load_script(name: str):
+    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_bench_inference_prints_stages_and_arithmetic_floor(shared_dir, tmp_path, capsys):
+    bench = load_script("bench_inference")
+    if not bench.DATA.is_dir():
+        pytest.skip("shared conformance data not found")
+    bench.main(["--configs", "modelnet", "--runs", "1", "--warmup", "0", "--repeat", "1",
+                "--weights-dir", str(tmp_path), "--threads", "1"])
+    out = capsys.readouterr().out
+    assert "| modelnet | modelnet 2_0->2_1 | 717 / 717 |" in out
+    floor = [line for line in out.splitlines() if line.startswith("| modelnet |") and line.count("|") == 7]
+    assert len(floor) == 2  # one arithmetic-floor row per pair
+    gflop = float(floor[0].split("|")[3])
+    assert 25.0 < gflop < 50.0  # ModelNet preset: ~32-38 GFLOP per call
