@@ -47,9 +47,9 @@ def normalized_linear(x: torch.Tensor, weight: torch.Tensor, lengths: torch.Tens
 
     x (n, C_in), weight (C_out, C_in), out (n, C_out) or None, ``lengths`` the cloud segments.  The
     norm is folded into the GEMM: per segment the mean of ``x W`` is ``mean(x) W`` and its variance
-    ``diag(W^T Cov(x) W)``, so ``IN(x W) = x (W / std) - mean(x) W / std`` is one ``addmm`` with
-    scaled weights.  The (C_in, C_in) covariance comes from the centred rows (no cancellation), the
-    small products with W in float64.  That saves the passes over the wider output only when the
+    ``diag(W^T Cov(x) W)``, so ``IN(x W) = (x - mean(x)) (W / std)``, one GEMM of the centred rows
+    (which also give the (C_in, C_in) covariance) with scaled weights; the small products with W
+    run in float64.  That saves the passes over the wider output only when the
     segments are long compared with C_in (fine levels); otherwise the plain GEMM + norm is used.
     """
     seg_rows = [int(v) for v in lengths]
@@ -62,15 +62,14 @@ def normalized_linear(x: torch.Tensor, weight: torch.Tensor, lengths: torch.Tens
     for rows in seg_rows:
         seg, dst = x[start:start + rows], dst_all[start:start + rows]
         start += rows
-        mean = seg.mean(0)
-        centred = seg - mean
+        centred = seg - seg.mean(0)
         cov = (centred.T @ centred).double() / max(rows, 1)
         rstd = (((cov @ w64) * w64).sum(0).clamp_(min=0.0) + _EPS).rsqrt_()
-        w_scaled, b_scaled = (w64 * rstd).to(x.dtype), (-(mean.double() @ w64) * rstd).to(x.dtype)
+        w_scaled = (w64 * rstd).to(x.dtype)
         if out is None:
-            torch.addmm(b_scaled, seg, w_scaled, out=dst)
+            torch.mm(centred, w_scaled, out=dst)
         else:
-            dst.addmm_(seg, w_scaled).add_(b_scaled)
+            dst.addmm_(centred, w_scaled)
     return dst_all
 
 
