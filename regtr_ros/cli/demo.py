@@ -1,9 +1,11 @@
-"""``make demo`` / ``regtr-demo``: the registrar node, live, on the bundled 3DMatch demo bag.
+"""``make demo`` / ``regtr-demo``: the registrar node, live, on the bundled pair bags.
 
-Starts ``registrar`` with the bundled weights, live-replays ``bags/3dmatch_demo`` into it (lock-step,
-real DDS on loopback), records everything it publishes and prints one row per pair: rotation error
-(deg) and translation error (m) against the bag's ``/ground_truth``, confidence, accepted/rejected and
-the node's latency (arrival of the pair -> result). When the bundled weights
+Starts ``registrar`` with the bundled weights and live-replays each bag into it (lock-step, real DDS on
+loopback): by default ``bags/3dmatch_demo`` (three real 3DMatch fragment pairs) and
+``bags/synthetic_pairs`` (held-out procedural depth fragments and LiDAR sweeps). It records everything
+the node publishes and prints, per bag, one row per pair: rotation error (deg) and translation error
+(m) against the bag's ``/ground_truth``, confidence, accepted/rejected and the node's latency (arrival
+of the pair -> result). When the bundled weights
 (regtr_core/weights/default.pth) are not installed yet it says so and uses the best weights
 available, naming them: ``--checkpoint`` / ``$REGTR_DEMO_CHECKPOINT``, else the deterministic
 *untrained* conformance weights generated from ../shared (the pipeline runs end to end, the poses are
@@ -28,7 +30,7 @@ from regtr_ros.messages import pose_from_msg, stamp_to_ns
 from regtr_ros.parameters import DEFAULTS
 
 REPO = Path(__file__).resolve().parents[2]
-DEFAULT_BAG = REPO / "bags" / "3dmatch_demo"
+DEFAULT_BAGS = (REPO / "bags" / "3dmatch_demo", REPO / "bags" / "synthetic_pairs")
 SHARED = Path(os.environ.get("REGTR_SHARED", REPO.parent / "shared"))
 CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "regtr_ros"
 
@@ -106,38 +108,48 @@ def format_table(rows: list[dict]) -> str:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(prog="regtr-demo", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--bag", type=Path, default=DEFAULT_BAG)
-    parser.add_argument("--out", type=Path, help="output bag (default: a temporary directory)")
+    parser.add_argument("--bag", type=Path, action="append",
+                        help="pair bag to replay (repeatable; default: bags/3dmatch_demo and bags/synthetic_pairs)")
+    parser.add_argument("--out", type=Path, help="output folder (default: a temporary directory)")
     parser.add_argument("--checkpoint", default="")
     parser.add_argument("--config", default="")
     parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
     parser.add_argument("--shared", type=Path, default=SHARED)
     args = parser.parse_args(argv)
+    bags = args.bag or list(DEFAULT_BAGS)
     try:
         checkpoint, config, sentence = choose_weights(args.checkpoint, args.config, args.shared)
     except (FileNotFoundError, subprocess.CalledProcessError) as err:
         print(f"regtr-demo: {err}", file=sys.stderr)
         return 1
     print(sentence, flush=True)
-    if not (args.bag / "metadata.yaml").is_file():
-        print(f"regtr-demo: demo bag {args.bag} not found (regenerate it: see bags/README.md)", file=sys.stderr)
+    missing = [b for b in bags if not (b / "metadata.yaml").is_file()]
+    if missing:
+        print(f"regtr-demo: demo bag {missing[0]} not found (regenerate it: see bags/README.md)", file=sys.stderr)
         return 1
-    out = args.out or Path(tempfile.mkdtemp(prefix="regtr_demo_")) / "outputs"
+    out_root = args.out or Path(tempfile.mkdtemp(prefix="regtr_demo_"))
     values = dict(DEFAULTS, checkpoint=checkpoint, config=config, device=args.device)
     if "UNTRAINED" in sentence:  # untrained weights never reach the confidence rule: show the poses anyway
         values.update(min_confidence=0.0, min_inlier_keypoints=0)
         sentence += "; confidence rule disabled (min_confidence 0, min_inlier_keypoints 0)"
-    print(f"starting registrar and replaying {args.bag} live (lock-step) ...", flush=True)
-    try:
-        handled = run_live(args.bag, out, values, ["/source/points", "/target/points"], rate=0.0)
-    except (RuntimeError, ValueError, OSError) as err:
-        print(f"regtr-demo: {err}", file=sys.stderr)
-        return 1
-    rows = pair_table(args.bag, out)
-    table = format_table(rows)
-    print(f"\n{sentence}\nnode handled {handled} pairs; outputs recorded in {out}\n\n{table}")
-    (out.parent / "demo_table.md").write_text(f"{sentence}\n\n{table}\n")
-    return 0 if all(r["status"] != "no answer" for r in rows) else 1
+    report, answered = [sentence], True
+    for bag in bags:
+        out = out_root / f"{bag.name}_outputs"
+        print(f"starting registrar and replaying {bag} live (lock-step) ...", flush=True)
+        try:
+            handled = run_live(bag, out, values, ["/source/points", "/target/points"], rate=0.0)
+        except (RuntimeError, ValueError, OSError) as err:
+            print(f"regtr-demo: {err}", file=sys.stderr)
+            return 1
+        rows = pair_table(bag, out)
+        answered &= all(r["status"] != "no answer" for r in rows)
+        ok = sum(r["status"] == "accepted" and r["rre_deg"] < 15 and r["rte_m"] < 0.3 for r in rows)
+        report.append(f"bag {bag.name}: node handled {handled} pairs, {ok} of {len(rows)} accepted within "
+                      f"RRE < 15 deg / RTE < 0.3 m; outputs recorded in {out}\n\n{format_table(rows)}")
+    text = "\n\n".join(report)
+    print(f"\n{text}")
+    (out_root / "demo_table.md").write_text(text + "\n")
+    return 0 if answered else 1
 
 
 if __name__ == "__main__":
