@@ -18,6 +18,7 @@ Stamps are integer nanoseconds (``sec * 10**9 + nanosec``); ``received_ns`` are
 """
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from dataclasses import dataclass, field
@@ -248,12 +249,15 @@ class Pipeline:
     """Registration with validation, subsampling, confidence and (optionally) odometry chaining.
 
     registrar: anything with ``register(src (N,3), tgt (M,3), voxel_size=None, refine=None)`` returning a
-    ``regtr_core.RegistrationResult``.
+    ``regtr_core.RegistrationResult``; the odometry prior is used only when it also takes
+    ``initial_guess`` (as ``regtr_core.Registrar`` does).
     """
 
     def __init__(self, registrar: Any, config: PipelineConfig = PipelineConfig()) -> None:
         self.registrar = registrar
         self.config = config
+        register = getattr(registrar, "register", None)
+        self._takes_guess = register is not None and "initial_guess" in inspect.signature(register).parameters
         self._rng = np.random.default_rng(config.seed)
         self.odometry = ScanOdometry(config.keyframe_min_translation, config.keyframe_min_rotation_deg,
                                      config.odometry_fallback)
@@ -364,7 +368,8 @@ class Pipeline:
             return RegistrationRecord(INVALID, f"stamp {scan.stamp_ns} not after the previous scan "
                                       f"{self.odometry.last.stamp_ns}", scan.stamp_ns, scan.frame_id,
                                       ref_scan.stamp_ns, ref_scan.frame_id)
-        guess = self.odometry.predict(scan.stamp_ns) if self.config.odometry_prior == "constant_velocity" else None
+        use_prior = self._takes_guess and self.config.odometry_prior == "constant_velocity"
+        guess = self.odometry.predict(scan.stamp_ns) if use_prior else None
         record, xyz = self._register(scan, ref_scan, target_xyz=ref_xyz, initial_guess=guess)
         if record.status == ACCEPTED:
             record.odometry = self.odometry.update(scan.stamp_ns, record.pose, (scan, xyz), record.covariance)

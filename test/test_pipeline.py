@@ -152,6 +152,21 @@ def test_odometry_prior_makes_acceptance_geometric(registrar, clouds):
         PipelineConfig(odometry_prior="psychic")
 
 
+def test_odometry_prior_needs_a_registrar_that_takes_a_guess(registrar, clouds):
+    """A duck-typed registrar without ``initial_guess`` keeps working in odometry mode (no prior)."""
+    class PlainRegistrar:
+        config = registrar.config
+
+        def register(self, src, tgt, voxel_size=None, refine=None):
+            return registrar.register(src, tgt, voxel_size=voxel_size, refine=refine)
+
+    src, tgt = clouds
+    pipe = Pipeline(PlainRegistrar(), PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, refine="on"))
+    records = [pipe.odometry_step(Cloud(xyz, (k + 1) * SEC, "lidar")) for k, xyz in enumerate((src, tgt, src))]
+    assert [r.status for r in records] == [INITIAL, ACCEPTED, ACCEPTED]
+    assert records[2].confidence == records[2].detail.score
+
+
 def test_bundled_model_odometry_on_the_sequence_bag(repo_root, tmp_path):
     """The bundled weights with the motion prior on the held-out LiDAR sequence fixture: nearly every
     frame step within RRE < 15 deg / RTE < 0.3 m (26 % without the prior, README results)."""
