@@ -166,3 +166,23 @@ def test_bundled_model(pair, capsys):
         assert "pose (source -> target)" in capsys.readouterr().out
     else:
         assert "bundled weights" in run_error(capsys, pair)
+
+
+def test_initial_guess_file(tmp_path, pair, conformance_weights, capsys):
+    """--initial-guess: a 4x4 text file polished next to the network's pose; bad files exit 2."""
+    args = pair + ["--checkpoint", str(conformance_weights("modelnet")), "--config", "modelnet", "--refine", "on"]
+    assert main(args + ["--json", str(tmp_path / "plain.json")]) == 0
+    plain = json.loads((tmp_path / "plain.json").read_text())
+    guess = tmp_path / "guess.txt"
+    guess.write_text("# source -> target\n" + "\n".join(" ".join(f"{v:.9f}" for v in row) for row in plain["pose"]))
+    assert main(args + ["--initial-guess", str(guess), "--json", str(tmp_path / "g.json")]) == 0
+    guided = json.loads((tmp_path / "g.json").read_text())
+    assert guided["pose_source"] in ("network", "initial_guess") and plain["pose_source"] == "network"
+    assert_rigid(np.array(guided["pose"]))
+    (tmp_path / "short.txt").write_text("1 0 0\n0 1 0\n")
+    assert "16 numbers" in run_error(capsys, args + ["--initial-guess", str(tmp_path / "short.txt")])
+    (tmp_path / "words.txt").write_text("one two\n")
+    assert "numbers" in run_error(capsys, args + ["--initial-guess", str(tmp_path / "words.txt")])
+    (tmp_path / "scaled.txt").write_text(" ".join(str(v) for v in (2 * np.eye(4)).ravel()))
+    assert "rigid" in run_error(capsys, args + ["--initial-guess", str(tmp_path / "scaled.txt")])
+    assert "cannot read" in run_error(capsys, args + ["--initial-guess", str(tmp_path / "missing.txt")])

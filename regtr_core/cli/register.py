@@ -45,6 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--refine", default="auto", choices=REFINE_MODES,
                         help="ICP refinement of the network's Kabsch pose (auto: as the checkpoint says; "
                              "on for the bundled model, off for official checkpoints)")
+    parser.add_argument("--initial-guess", type=Path, default=None, metavar="POSE",
+                        help="text file with a 4x4 source -> target pose (16 numbers, e.g. from a motion model); "
+                             "the refinement polishes it next to the network's pose and keeps the better fit")
     parser.add_argument("--json", type=Path, default=None, metavar="OUT",
                         help="also write pose, timings and keypoint counts to this JSON file")
     return parser
@@ -53,6 +56,23 @@ def build_parser() -> argparse.ArgumentParser:
 def format_pose(pose: np.ndarray) -> str:
     """4x4 matrix, one row per line, fixed-point with 6 decimals."""
     return "\n".join(" ".join(f"{v: .6f}" for v in row) for row in pose)
+
+
+def read_pose(path: Path) -> np.ndarray:
+    """(4, 4) float64 pose from a text file holding 16 numbers (whitespace / comma separated, ``#``
+    comments); ValueError naming the file otherwise (rigidity is checked by ``register``)."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ValueError(f"cannot read pose file {path}: {exc}") from None
+    values = [v for line in text.splitlines() for v in line.split("#")[0].replace(",", " ").split()]
+    try:
+        numbers = np.array([float(v) for v in values], dtype=np.float64)
+    except ValueError:
+        raise ValueError(f"pose file {path} holds something other than numbers") from None
+    if numbers.size != 16:
+        raise ValueError(f"pose file {path} must hold 16 numbers (a 4x4 matrix), found {numbers.size}")
+    return numbers.reshape(4, 4)
 
 
 def _run(args: argparse.Namespace) -> dict[str, Any]:
@@ -73,7 +93,9 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
             raise ValueError(f"checkpoint {args.checkpoint} does not exist")
         registrar = Registrar.from_checkpoint(args.checkpoint, config=args.config, device=args.device)
     timings["load_model"] = (time.perf_counter() - t0) * 1e3
-    result = registrar.register(src, tgt, voxel_size=args.voxel_size, refine=refine_flag(args.refine))
+    guess = None if args.initial_guess is None else read_pose(args.initial_guess)
+    result = registrar.register(src, tgt, voxel_size=args.voxel_size, refine=refine_flag(args.refine),
+                                initial_guess=guess)
     timings.update({k: float(v) for k, v in result.timings_ms.items()})
     return {
         "src": str(args.src), "tgt": str(args.tgt),
@@ -85,6 +107,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
         "pose": np.asarray(result.pose, dtype=np.float64).tolist(),
         "coarse_pose": np.asarray(result.coarse_pose, dtype=np.float64).tolist(),
         "refined": bool(result.refined),
+        "pose_source": result.pose_source,
         "timings_ms": timings,
     }
 
