@@ -4,7 +4,8 @@ Keys (all values strings in the message): ``mode``, ``weights``, ``rate_hz/<even
 second over the last ``RATE_WINDOW_S``), ``count/<event>`` (since start), ``timing_ms/last/<stage>``
 and ``timing_ms/mean/<stage>`` (exponential mean, factor 0.1), ``queue_depth``,
 ``last_reject_reason``, ``last_invalid_reason``, and the last job's ``last/status``,
-``last/source_stamp_ns``, ``last/confidence``, ``last/inlier_keypoints``, ``last/latency_ms`` (the
+``last/source_stamp_ns``, ``last/confidence``, ``last/inlier_keypoints``, ``last/latency_ms``,
+``last/pose_source`` ("network", "initial_guess" when the odometry prior won, "" without a result) (the
 diagnostics published right after each job therefore identify that job's outcome).
 """
 from __future__ import annotations
@@ -71,7 +72,8 @@ class Stats:
         with self._lock:
             self.last = {"status": record.status, "source_stamp_ns": record.source_stamp_ns,
                          "confidence": f"{record.confidence:.4f}", "inlier_keypoints": record.inlier_keypoints,
-                         "latency_ms": f"{record.latency_ms:.2f}"}
+                         "latency_ms": f"{record.latency_ms:.2f}",
+                         "pose_source": getattr(record.result, "pose_source", "") if record.result is not None else ""}
 
     def values(self, extra: list[tuple[str, Any]], queue_depth: int) -> tuple[int, str, list[tuple[str, Any]]]:
         """(level OK/WARN, message, key-value list) for a DiagnosticStatus."""

@@ -117,6 +117,7 @@ def test_diagnostics(pair_node):
     for key in ("rate_hz/processed", "count/queue_drops", "count/bad_messages", "count/rejected",
                 "timing_ms/last/register", "timing_ms/mean/registrar/backbone", "last_reject_reason"):
         assert key in diag, key
+    assert diag["last/pose_source"] in ("network", "")  # pair mode: never the odometry prior
     n = len(rec.on("/diagnostics"))
     assert session.spin_until(lambda: len(rec.on("/diagnostics")) >= n + 2, 5.0)  # >= 1 Hz
 
