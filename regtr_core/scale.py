@@ -52,21 +52,40 @@ def _as_cloud(points: object, name: str) -> np.ndarray:
     return arr - column_min(arr)
 
 
-def occupied_voxels(points: object, voxel: float) -> int:
-    """Occupied cells of a voxel grid of edge ``voxel`` over one (N, 3) cloud (the rule above, s = 1)."""
+def _check_voxel(voxel: float) -> None:
     if not (math.isfinite(voxel) and voxel > 0):
         raise ValueError(f"voxel must be a positive number, got {voxel}")
+
+
+def occupied_voxels(points: object, voxel: float) -> int:
+    """Occupied cells of a voxel grid of edge ``voxel`` over one (N, 3) cloud (the rule above, s = 1)."""
+    _check_voxel(voxel)
     return _occupied(_as_cloud(points, "points"), 1.0, voxel)
 
 
-def _occupied(shifted: np.ndarray, scale: float, voxel: float) -> int:
-    """Number of occupied voxels of size ``voxel`` for ``scale * shifted`` (shifted >= 0)."""
+def voxel_keys(points: object, voxel: float) -> np.ndarray:
+    """(N,) int64 label of the voxel of every row of one (N, 3) cloud under the rule above (s = 1,
+    edge ``voxel``, grid origin at the cloud's minimum corner); equal labels = same voxel."""
+    _check_voxel(voxel)
+    return _voxel_keys(_as_cloud(points, "points"), 1.0, voxel)[0]
+
+
+def _voxel_keys(shifted: np.ndarray, scale: float, voxel: float) -> tuple[np.ndarray, float]:
+    """(N,) int64 linear voxel index of every row of ``scale * shifted`` (shifted >= 0) and the number of
+    cells of the grid; grids too large for int64 indices are relabelled by ``np.unique`` (the number is
+    then the count of occupied cells)."""
     cells = (shifted * (scale / voxel)).astype(np.int64)  # truncation = floor, as shifted >= 0
     dims = column_max(cells) + 1
     n_cells = float(np.prod(dims.astype(np.float64)))
     if n_cells >= 2.0 ** 62:
-        return int(np.unique(cells, axis=0).shape[0])
-    keys = cells[:, 0] + dims[0] * (cells[:, 1] + dims[1] * cells[:, 2])
+        _, labels = np.unique(cells, axis=0, return_inverse=True)
+        return labels.reshape(-1), float(labels.max() + 1)
+    return cells[:, 0] + dims[0] * (cells[:, 1] + dims[1] * cells[:, 2]), n_cells
+
+
+def _occupied(shifted: np.ndarray, scale: float, voxel: float) -> int:
+    """Number of occupied voxels of size ``voxel`` for ``scale * shifted`` (shifted >= 0)."""
+    keys, n_cells = _voxel_keys(shifted, scale, voxel)
     if n_cells <= 8 * keys.size:  # small grid: occupancy mask instead of a sort
         mask = np.zeros(int(n_cells), dtype=bool)
         mask[keys] = True

@@ -31,6 +31,7 @@ from regtr_core.confidence import Confidence, compute_confidence, stack_correspo
 from regtr_core.errors import RegistrationInputError
 from regtr_core.odometry import FALLBACKS, OdometryState, ScanOdometry
 from regtr_core.refine import REFINE_MODES, refine_flag
+from regtr_core.scale import occupied_voxels, voxel_keys
 
 ACCEPTED, REJECTED, INVALID, INITIAL = "accepted", "rejected", "invalid", "initial"
 SUBSAMPLE_METHODS = ("random", "voxel")
@@ -137,25 +138,11 @@ class RegistrationRecord:
         return self.status == ACCEPTED
 
 
-def _voxel_keys(xyz: np.ndarray, cell: float) -> np.ndarray:
-    """(N,) int64 linear index of the ``cell``-sized voxel of every row of (N, 3) ``xyz`` (grid origin
-    at the minimum corner)."""
-    keys = np.floor((xyz - column_min(xyz)) / cell).astype(np.int64)
-    dims = column_max(keys) + 1
-    return (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
-
-
 def voxel_indices(xyz: np.ndarray, cell: float) -> np.ndarray:
-    """Sorted row indices of the first point of every occupied ``cell``-sized voxel of (N, 3) ``xyz``."""
-    _, first = np.unique(_voxel_keys(xyz, cell), return_index=True)
+    """Sorted row indices of the first point of every occupied ``cell``-sized voxel of (N, 3) ``xyz``
+    (the voxel rule of ``regtr_core.scale``)."""
+    _, first = np.unique(voxel_keys(xyz, cell), return_index=True)
     return np.sort(first)
-
-
-def voxel_count(xyz: np.ndarray, cell: float) -> int:
-    """Number of occupied ``cell``-sized voxels of (N, 3) ``xyz`` (a plain sort: ~10x cheaper than
-    :func:`voxel_indices`)."""
-    keys = np.sort(_voxel_keys(xyz, cell))
-    return int(np.count_nonzero(keys[1:] != keys[:-1])) + int(keys.size > 0)
 
 
 # Voxel subsampling: the search aims at _VOXEL_AIM * max_points cells and stops at the first grid
@@ -192,7 +179,7 @@ def voxel_subsample(xyz: np.ndarray, max_points: int) -> np.ndarray:
     cell = extent / max_points ** (1.0 / 3.0)
     fits, too_small = None, None  # (cell, count) with count <= max_points / above it
     for _ in range(_VOXEL_EVALUATIONS):
-        count = voxel_count(xyz, cell)
+        count = occupied_voxels(xyz, cell)
         if count <= max_points:
             if fits is None or count > fits[1]:
                 fits = (cell, count)
@@ -203,7 +190,7 @@ def voxel_subsample(xyz: np.ndarray, max_points: int) -> np.ndarray:
         cell = max(_next_cell(cell, count, aim, fits, too_small), min_cell)
     while fits is None:  # not bracketed yet: grow until the grid fits (one cell always does)
         cell *= 2.0
-        count = voxel_count(xyz, cell)
+        count = occupied_voxels(xyz, cell)
         if count <= max_points:
             fits = (cell, count)
     return xyz[voxel_indices(xyz, fits[0])]
