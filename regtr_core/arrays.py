@@ -19,7 +19,7 @@ def column_max(points: np.ndarray) -> np.ndarray:
     return np.array([points[:, c].max() for c in range(points.shape[1])], dtype=points.dtype)
 
 
-def finite_rows(points: np.ndarray) -> np.ndarray:
+def finite_row_mask(points: np.ndarray) -> np.ndarray:
     """(N, C) array -> (N,) bool, True where every coordinate of the row is finite."""
     finite = np.isfinite(points[:, 0])
     for c in range(1, points.shape[1]):

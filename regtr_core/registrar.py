@@ -15,7 +15,7 @@ from typing import Any, Iterator, Mapping, Optional, Union
 import numpy as np
 import torch
 
-from regtr_core.arrays import finite_rows
+from regtr_core.arrays import finite_row_mask
 from regtr_core.checkpoint import ConfigLike, load_checkpoint
 from regtr_core.config import RegTRConfig
 from regtr_core.errors import RegistrationInputError
@@ -88,7 +88,7 @@ def validate_cloud(points: Any, name: str) -> np.ndarray:
         raise RegistrationInputError(f"{name} is empty (0 points)")
     if arr.shape[0] < MIN_KEYPOINTS:
         raise RegistrationInputError(f"{name} has {arr.shape[0]} points; at least {MIN_KEYPOINTS} are needed")
-    bad = ~finite_rows(arr)
+    bad = ~finite_row_mask(arr)
     if bad.any():
         raise RegistrationInputError(f"{name} has {int(bad.sum())} rows with NaN or infinite coordinates "
                                      f"(first at row {int(np.argmax(bad))}); drop them before registering")

@@ -26,7 +26,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from regtr_core.arrays import column_max, column_min, finite_rows
+from regtr_core.arrays import column_max, column_min, finite_row_mask
 from regtr_core.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.errors import RegistrationInputError
 from regtr_core.odometry import FALLBACKS, OdometryState, ScanOdometry
@@ -261,7 +261,7 @@ class Pipeline:
         xyz = np.asarray(cloud.xyz)
         if xyz.ndim != 2 or xyz.shape[1] != 3 or xyz.dtype.kind != "f":
             raise RegistrationInputError(f"cloud must be (N, 3) floats, got {xyz.shape} {xyz.dtype}")
-        xyz = xyz[finite_rows(xyz)].astype(np.float32, copy=False)
+        xyz = xyz[finite_row_mask(xyz)].astype(np.float32, copy=False)
         if xyz.shape[0] < self.config.min_points:
             raise RegistrationInputError(
                 f"cloud in frame {cloud.frame_id!r} has {xyz.shape[0]} finite points "

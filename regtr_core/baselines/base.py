@@ -18,6 +18,7 @@ from typing import Optional, Protocol
 import numpy as np
 from scipy.spatial import cKDTree
 
+from regtr_core.arrays import finite_row_mask
 from regtr_core.errors import RegistrationInputError
 
 
@@ -47,7 +48,7 @@ def check_cloud(xyz: np.ndarray, name: str, min_points: int = 8) -> np.ndarray:
     arr = np.asarray(xyz)
     if arr.ndim != 2 or arr.shape[1] != 3 or arr.dtype.kind not in "fi":
         raise RegistrationInputError(f"{name} must be an (N, 3) numeric array, got {arr.shape} {arr.dtype}")
-    arr = arr[np.isfinite(arr).all(axis=1)].astype(np.float64)
+    arr = arr[finite_row_mask(arr)].astype(np.float64)
     if len(arr) < min_points:
         raise RegistrationInputError(f"{name} has {len(arr)} finite points (< {min_points})")
     return arr

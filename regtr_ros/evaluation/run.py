@@ -14,6 +14,7 @@ from typing import Any, Iterable, Optional
 import numpy as np
 
 from regtr_core import metrics
+from regtr_core.arrays import finite_row_mask
 from regtr_core.baselines import OdometryMethod, PairMethod
 from regtr_core.errors import RegistrationInputError
 from regtr_ros.pipeline import ACCEPTED, INITIAL, INVALID, Cloud, Pipeline, PipelineConfig
@@ -58,7 +59,7 @@ class ScanOutcome:
 def finite_rows(xyz: np.ndarray) -> np.ndarray:
     """Rows of an (N, 3) array without NaN / inf."""
     xyz = np.asarray(xyz)
-    return xyz[np.isfinite(xyz).all(axis=1)]
+    return xyz[finite_row_mask(xyz)]
 
 
 def gt_correspondence_errors(result: Any, src_xyz: np.ndarray, tgt_xyz: np.ndarray, pose_gt: np.ndarray,
