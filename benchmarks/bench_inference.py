@@ -55,12 +55,12 @@ PAIRS = [
 ]
 
 
-def make_weights(config: str, out_dir: Path) -> Path:
-    """Conformance weights (seed 1234) via the shared generator, official layout."""
-    out = out_dir / f"{config}_1234.pth"
+def make_weights(config: str, out_dir: Path, seed: int = 1234) -> Path:
+    """Conformance weights of ``seed`` via the shared generator, official layout."""
+    out = out_dir / f"{config}_{seed}.pth"
     if not out.is_file():
         subprocess.run([sys.executable, str(SHARED / "conformance" / "make_weights.py"),
-                        str(SHARED / "spec" / f"state_dict_{config}.tsv"), "1234", str(out)],
+                        str(SHARED / "spec" / f"state_dict_{config}.tsv"), str(seed), str(out)],
                        check=True, capture_output=True)
     return out
 

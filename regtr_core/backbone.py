@@ -63,7 +63,7 @@ def normalized_linear(x: torch.Tensor, weight: torch.Tensor, lengths: torch.Tens
         seg, dst = x[start:start + rows], dst_all[start:start + rows]
         start += rows
         centred = seg - seg.mean(0)
-        cov = (centred.T @ centred).double() / max(rows, 1)
+        cov = (centred.T @ centred).double() / rows
         rstd = (((cov @ w64) * w64).sum(0).clamp_(min=0.0) + _EPS).rsqrt_()
         w_scaled = (w64 * rstd).to(x.dtype)
         if out is None:
