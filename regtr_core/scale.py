@@ -130,12 +130,18 @@ def estimate_scale(points_src: object, points_tgt: object, coarse_voxel: float,
 
     # a pilot solve on strided subsets (cheap: the count of a few hundred coarse cells barely
     # depends on the density) is where the search on the full clouds starts
-    pilot = _solve(counter(pilots), target, coarse_voxel / extent, extent / coarse_voxel)
-    return _solve(counter(clouds), target, pilot, extent / coarse_voxel)
+    pilot = solve_for_count(counter(pilots), target, coarse_voxel / extent, extent / coarse_voxel)
+    return solve_for_count(counter(clouds), target, pilot, extent / coarse_voxel)
 
 
-def _solve(count: Callable[[float], float], target: float, start: float, cells_per_unit_scale: float) -> float:
-    """Scale s with ``count(s)`` within 1 % of ``target``.
+def solve_for_count(count: Callable[[float], float], target: float, start: float,
+                    cells_per_unit_scale: float) -> float:
+    """Scale s with ``count(s)`` within 1 % of ``target``, for any voxel count that grows with s.
+
+    count: occupied cells as a function of the scale; start: first scale tried (> 0);
+    cells_per_unit_scale: grid cells per axis at s = 1 (the search gives up with
+    RegistrationInputError once ``s * cells_per_unit_scale`` exceeds 1e15 cells per axis and the
+    count is still below the target: the points are too few or too coincident).
 
     Bracketing: from ``start``, steps of ``sqrt(target / count)`` (count ~ s^2 for surfaces; 2 %
     overshoot, at most x16) until one scale below and one above the target are known, returning

@@ -19,7 +19,6 @@ Stamps are integer nanoseconds (``sec * 10**9 + nanosec``); ``received_ns`` are
 from __future__ import annotations
 
 import inspect
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Optional
@@ -31,7 +30,7 @@ from regtr_core.confidence import Confidence, compute_confidence, stack_correspo
 from regtr_core.errors import RegistrationInputError
 from regtr_core.odometry import FALLBACKS, OdometryState, ScanOdometry
 from regtr_core.refine import REFINE_MODES, refine_flag
-from regtr_core.scale import occupied_voxels, voxel_keys
+from regtr_core.scale import occupied_voxels, solve_for_count, voxel_keys
 
 ACCEPTED, REJECTED, INVALID, INITIAL = "accepted", "rejected", "invalid", "initial"
 SUBSAMPLE_METHODS = ("random", "voxel")
@@ -145,55 +144,30 @@ def voxel_indices(xyz: np.ndarray, cell: float) -> np.ndarray:
     return np.sort(first)
 
 
-# Voxel subsampling: the search aims at _VOXEL_AIM * max_points cells and stops at the first grid
-# with between _VOXEL_ACCEPT * max_points and max_points cells (or after _VOXEL_EVALUATIONS grids);
-# cells never shrink below _MIN_CELL_FRACTION of the extent (keeps the linear keys inside int64).
+# Voxel subsampling aims at this fraction of max_points (the count solver lands within 1 % of it).
 _VOXEL_AIM = 0.97
-_VOXEL_ACCEPT = 0.93
-_VOXEL_EVALUATIONS = 12
-_MIN_CELL_FRACTION = 1e-6
-
-
-def _next_cell(cell: float, count: int, aim: float, fits: Optional[tuple], too_small: Optional[tuple]) -> float:
-    """Next cell size: the count falls roughly like cell^-d, so interpolate log(count) against
-    log(cell) between the bracket ends (d = 2, a surface, until both ends are known)."""
-    if fits is not None and too_small is not None:
-        (c_lo, n_lo), (c_hi, n_hi) = too_small, fits
-        d = math.log(n_lo / max(n_hi, 1)) / math.log(c_hi / c_lo)
-        guess = c_hi * (n_hi / aim) ** (1.0 / d) if d > 0 else math.sqrt(c_lo * c_hi)
-        return guess if c_lo < guess < c_hi else math.sqrt(c_lo * c_hi)
-    return cell * math.sqrt(max(count, 1) / aim)
 
 
 def voxel_subsample(xyz: np.ndarray, max_points: int) -> np.ndarray:
     """Rows of (N, 3) ``xyz`` (order kept): the first point of every voxel of a cubic grid with at
-    most ``max_points`` occupied cells and, where the data allow, at least 93 % of that
-    (N > max_points >= 1).  The cell is found by interpolating the cell count on log-log axes, so
-    thin structures (a LiDAR sweep is mostly surfaces) keep close to ``max_points`` in a few grids.
+    most ``max_points`` occupied cells and, where the data allow, about 96-98 % of that
+    (N > max_points >= 1).  The cell comes from ``regtr_core.scale.solve_for_count`` (the bundled
+    model's input-scale search) on ``occupied_voxels``, so thin structures (a LiDAR sweep is mostly
+    surfaces) keep close to ``max_points``; clouds with fewer distinct points keep all of them.
     """
     extent = float(np.max(column_max(xyz) - column_min(xyz)))
     if extent <= 0.0:
         return xyz[:1]
-    min_cell = extent * _MIN_CELL_FRACTION
-    aim = _VOXEL_AIM * max_points
-    cell = extent / max_points ** (1.0 / 3.0)
-    fits, too_small = None, None  # (cell, count) with count <= max_points / above it
-    for _ in range(_VOXEL_EVALUATIONS):
-        count = occupied_voxels(xyz, cell)
-        if count <= max_points:
-            if fits is None or count > fits[1]:
-                fits = (cell, count)
-            if count >= _VOXEL_ACCEPT * max_points or cell <= min_cell:
-                break
-        elif too_small is None or cell > too_small[0]:
-            too_small = (cell, count)
-        cell = max(_next_cell(cell, count, aim, fits, too_small), min_cell)
-    while fits is None:  # not bracketed yet: grow until the grid fits (one cell always does)
-        cell *= 2.0
-        count = occupied_voxels(xyz, cell)
-        if count <= max_points:
-            fits = (cell, count)
-    return xyz[voxel_indices(xyz, fits[0])]
+    try:  # scale s = 1 / cell
+        cell = 1.0 / solve_for_count(lambda s: float(occupied_voxels(xyz, 1.0 / s)), _VOXEL_AIM * max_points,
+                                     max_points ** (1.0 / 3.0) / extent, extent)
+    except RegistrationInputError:  # fewer distinct points than that: keep every distinct point
+        return xyz[np.sort(np.unique(xyz, axis=0, return_index=True)[1])]
+    kept = voxel_indices(xyz, cell)
+    while kept.shape[0] > max_points:  # only if the solver stopped on a bracket narrower than a count step
+        cell *= 1.01
+        kept = voxel_indices(xyz, cell)
+    return xyz[kept]
 
 
 def subsample(xyz: np.ndarray, max_points: int, method: str, rng: np.random.Generator) -> np.ndarray:
