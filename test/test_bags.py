@@ -14,6 +14,7 @@ from nav_msgs.msg import Odometry, Path as PathMsg
 from std_msgs.msg import Header
 from visualization_msgs.msg import Marker, MarkerArray
 
+from bag_compare import assert_bags_match  # decoded-content comparison (same test folder)
 from msg_tools import BagError, GroundTruthError
 from msg_tools.bags import (BagWriter, RawMessage, bag_info, from_rclpy, read_messages, serialize, to_rclpy,
                             typestore)
@@ -368,16 +369,36 @@ def test_3dmatch_demo_fixture():
     np.testing.assert_allclose(gt.poses[0], ref["gt_pose"], atol=2e-4)  # pkl rotation is not orthonormal
 
 
-def test_3dmatch_demo_regenerates_identically(tmp_path):
+def test_3dmatch_demo_regenerates_same_content(tmp_path):
+    """Same decoded content as the committed bag (not the same bytes: the ground truth is float64 math
+    whose last bits depend on the CPU's SIMD kernels; tolerances in bag_compare)."""
     if not (SHARED / "conformance" / "data" / "3dmatch_info").is_dir():
         pytest.skip("shared conformance data not available")
     from msg_tools.record import main as record_main
 
     out = tmp_path / "3dmatch_demo"
     assert record_main(["3dmatch-demo", "--shared", str(SHARED), "--out", str(out)]) == 0
-    committed = REPO / "bags" / "3dmatch_demo"
-    for name in ("3dmatch_demo.mcap", "metadata.yaml"):
-        assert (out / name).read_bytes() == (committed / name).read_bytes(), name
+    assert_bags_match(out, REPO / "bags" / "3dmatch_demo")
+
+
+def test_bag_comparison_tolerates_rounding_only(tmp_path):
+    """bag_compare: float rounding passes, anything else (values, frames, stamps, layout) fails."""
+    rng = np.random.default_rng(1)
+    src = rng.uniform(-5, 5, (200, 3)).astype(np.float32)
+    pose = make_transform(rot_z(20), [0.1, 0.2, 0.3])
+
+    def bag(name, points=src, t=pose, **kwargs):  # same bag name, so the same file names and metadata
+        write_pair_bag(tmp_path / name / "pair", [(points, points, t)], **kwargs)
+        return tmp_path / name / "pair"
+
+    ref = bag("ref")
+    assert_bags_match(bag("ulps", np.nextafter(src, np.float32(np.inf)), pose + 1e-15), ref)
+    moved = src.copy()
+    moved[7, 2] += 1e-3
+    for other in (bag("moved", moved), bag("pose", t=pose + 1e-9), bag("frame", src_frame="cam"),
+                  bag("stamp", start_ns=SEC), bag("fewer", src[:-1])):
+        with pytest.raises(AssertionError):
+            assert_bags_match(other, ref)
 
 
 def test_cli_info(capsys, tmp_path):

@@ -5,6 +5,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 
+from bag_compare import assert_bags_match  # decoded-content comparison (same test folder)
 from regtr_core.datasets import build_dataset
 from regtr_core.datasets.synthetic import FIXTURE_SEED_BASE, SEEDS_PER_SPLIT, SyntheticPairs
 from regtr_core.datasets.transforms import apply_pose, invert_pose, overlap_masks
@@ -197,28 +198,21 @@ def test_dataset_mixes_low_overlap_and_consecutive_pairs():
     assert np.any(overlaps <= 0.3) and np.any(overlaps > 0.3)
 
 
-def test_fixture_bags_match_the_generator():
-    from msg_tools.bags import read_messages
-    from msg_tools.ground_truth import TransformBuffer
-    from msg_tools.pointcloud2 import read_xyz
-    from regtr_core.synthetic.make_fixtures import PAIR_SPECS, SEQUENCE_SCANS, SEQUENCE_SEED
+def test_fixture_bags_match_the_generator(tmp_path):
+    """Regenerated fixture bags have the committed content: every message, stamp, frame and field layout
+    exactly, the points and poses up to the CPU-dependent float rounding stated in bag_compare (the bytes
+    differ between CPUs: ray casting and trigonometry run on SIMD kernels picked at run time)."""
+    from msg_tools.bags import bag_info
+    from regtr_core.synthetic.make_fixtures import PAIR_SPECS, SEQUENCE_SCANS, main as make_fixtures
 
     pairs_bag, seq_bag = REPO / "bags" / "synthetic_pairs", REPO / "bags" / "synthetic_sequence"
     if not (pairs_bag / "metadata.yaml").is_file() or not (seq_bag / "metadata.yaml").is_file():
         pytest.skip("synthetic fixture bags not generated")
-    msgs = list(read_messages(pairs_bag))
-    clouds = [read_xyz(m) for t, _, m in msgs if t == "/source/points"]
-    assert len(clouds) == len(PAIR_SPECS)
-    kind, overlap_range, consecutive = PAIR_SPECS[0]
-    first = make_pair(FIXTURE_SEED_BASE, kind, overlap_range, consecutive=consecutive)  # indoor: not subsampled
-    np.testing.assert_array_equal(clouds[0], first["src_xyz"])
-    gts = [m for t, _, m in msgs if t == "/ground_truth"]
-    q = gts[0].transform.rotation
-    assert abs(gts[0].transform.translation.x - first["pose"][0, 3]) < 1e-6 and q.w != 0.0
-    topics = [t for t, _, _ in read_messages(seq_bag)]
-    assert topics.count("/points") == SEQUENCE_SCANS and topics.count("/tf") == SEQUENCE_SCANS
-    truth = TransformBuffer.from_bag(seq_bag).dynamic[("world", "lidar")]
-    seq = make_sequence(SEQUENCE_SEED, SEQUENCE_SCANS)
-    np.testing.assert_allclose(truth.poses, seq["poses"], atol=1e-9)
+    assert make_fixtures(["--out", str(tmp_path)]) == 0
     for bag in (pairs_bag, seq_bag):
+        assert_bags_match(tmp_path / bag.name, bag)
         assert sum(f.stat().st_size for f in bag.iterdir()) <= 8 * 1024 * 1024
+    pairs = bag_info(pairs_bag).topics
+    assert [pairs[t].count for t in ("/source/points", "/target/points", "/ground_truth")] == [len(PAIR_SPECS)] * 3
+    seq = bag_info(seq_bag).topics
+    assert seq["/points"].count == seq["/tf"].count == SEQUENCE_SCANS
