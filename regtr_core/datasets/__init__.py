@@ -35,6 +35,7 @@ _BUILTIN_MODULES = {
     "modelnet_txt": "regtr_core.datasets.modelnet",
     "modelnet_npz": "regtr_core.datasets.modelnet",
     "3dmatch": "regtr_core.datasets.threedmatch",
+    "3dmatch_real": "regtr_core.datasets.threedmatch_real",
     "bag": "regtr_core.datasets.bag",
     "cached_pairs": "regtr_core.datasets.cache",
     "synthetic": "regtr_core.datasets.synthetic",
