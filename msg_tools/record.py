@@ -12,9 +12,12 @@ Library helpers (used by the synthetic-scene generator too):
 
 Record time = header stamp; output is deterministic (same inputs, same bytes).
 
-Command line (regenerates ``bags/3dmatch_demo``)::
+Command line (regenerates ``bags/3dmatch_demo``; writes bags of the real KITTI sweeps, which are
+academic-use data and never committed)::
 
     python -m msg_tools.record 3dmatch-demo --shared ../shared --out bags/3dmatch_demo
+    python -m msg_tools.record kitti00 --shared ../shared --out DIR   # DIR/kitti00_94_95, DIR/kitti00_198_199
+    python -m msg_tools.record kitti360 --shared ../shared --out BAG [--count N]   # raw stream, no GT
 """
 from __future__ import annotations
 
@@ -158,13 +161,55 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     demo.add_argument("--shared", type=Path, required=True, help="the shared/ folder (conformance data)")
     demo.add_argument("--out", type=Path, required=True, help="output bag directory (replaced if a bag)")
     demo.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    kitti = sub.add_parser("kitti00", help="one odometry bag per consecutive kitti00_sample pair (GT on /tf)")
+    k360 = sub.add_parser("kitti360", help="a bag of the raw KITTI-360 sweeps at 10 Hz (no GT)")
+    k360.add_argument("--count", type=int, default=0, help="first N sweeps (0 = all 50)")
+    for sub_parser in (kitti, k360):
+        sub_parser.add_argument("--shared", type=Path, required=True, help="the shared/ folder")
+        sub_parser.add_argument("--out", type=Path, required=True, help="output directory / bag")
     args = parser.parse_args(argv)
     try:
-        n = write_pair_bag(args.out, demo_pairs(args.shared), storage=args.storage, overwrite=True)
-    except BagError as err:
+        if args.command == "3dmatch-demo":
+            n = write_pair_bag(args.out, demo_pairs(args.shared), storage=args.storage, overwrite=True)
+            print(f"wrote {n} pairs to {args.out}")
+        elif args.command == "kitti00":
+            for path in write_kitti00_bags(args.shared, args.out):
+                print(f"wrote {path}")
+        else:
+            n = write_kitti360_bag(args.shared, args.out, args.count)
+            print(f"wrote {n} sweeps to {args.out}")
+    except (BagError, OSError, KeyError) as err:
         parser.exit(2, f"error: {err}\n")
-    print(f"wrote {n} pairs to {args.out}")
     return 0
+
+
+KITTI_FRAME, KITTI_WORLD = "velodyne", "world"
+
+
+def write_kitti00_bags(shared: PathLike, out_dir: PathLike) -> list[Path]:
+    """One odometry bag per consecutive kitti00_sample pair (scans on /points in frame ``velodyne`` at
+    10 Hz, ground truth world -> velodyne on /tf); returns the bag paths."""
+    from msg_tools.real_sweeps import kitti00_pairs
+
+    paths = []
+    for name, scans, poses in kitti00_pairs(shared):
+        path = Path(out_dir) / name
+        write_sequence_bag(path, scans, poses, overwrite=True, sensor_frame=KITTI_FRAME, world_frame=KITTI_WORLD)
+        paths.append(path)
+    return paths
+
+
+def write_kitti360_bag(shared: PathLike, out: PathLike, count: int = 0) -> int:
+    """The raw KITTI-360 sweeps on /points (frame ``velodyne``, 10 Hz, no ground truth); returns the count."""
+    from msg_tools.real_sweeps import kitti360_sweeps
+
+    n = 0
+    with BagWriter(out, "mcap", overwrite=True) as bag:
+        for k, scan in enumerate(kitti360_sweeps(shared, count)):
+            stamp = DEFAULT_START_NS + k * 100_000_000
+            bag.write("/points", create_cloud_xyz32(_header(KITTI_FRAME, stamp), scan))
+            n += 1
+    return n
 
 
 if __name__ == "__main__":

@@ -8,7 +8,9 @@ registration of a new scan (source) against the reference scan (target) gives
 Rejected registrations are never chained; the reported pose is then either the last pose
 (``fallback="hold"``, twist zero) or a constant-velocity prediction from the last two chained
 scans (``fallback="constant_velocity"``). The reference is kept, so the next scan is registered
-against the last good reference again.
+against the last good reference again. Either way the covariance of a reported-but-unmeasured pose
+grows: :func:`prediction_noise` of the motion since the last chained scan is added to that scan's
+covariance (docs/ODOMETRY.md).
 """
 from __future__ import annotations
 
@@ -19,6 +21,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 FALLBACKS = ("hold", "constant_velocity")
+#: standard deviation of an unmeasured (predicted / held) motion: this fraction of its size, plus a floor
+PREDICTION_NOISE_FRACTION = 0.5
+PREDICTION_NOISE_FLOOR = (0.05, np.radians(1.0))  # (translation units, rad) per predicted scan
 
 
 @dataclass(frozen=True)
@@ -63,6 +68,37 @@ def chain_covariance(ref_pose: np.ndarray, ref_cov: np.ndarray, relative: np.nda
     jac_ref[:3, 3:] = -np.array([[0, -lever[2], lever[1]], [lever[2], 0, -lever[0]], [-lever[1], lever[0], 0]])
     adj = np.kron(np.eye(2), rot)
     return jac_ref @ ref_cov @ jac_ref.T + adj @ relative_cov @ adj.T
+
+
+def adjoint(transform: np.ndarray) -> np.ndarray:
+    """(6, 6) adjoint of a rigid transform (4, 4) for (x y z rx ry rz) twists / perturbations."""
+    rot, t = transform[:3, :3], transform[:3, 3]
+    skew = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+    out = np.kron(np.eye(2), rot)
+    out[:3, 3:] = skew @ rot
+    return out
+
+
+def in_base_frame(state: OdometryState, base_to_sensor: np.ndarray) -> OdometryState:
+    """The sensor odometry ``state`` as odometry of the robot base (REP 105).
+
+    base_to_sensor: (4, 4) ``T_base_sensor``, static. The sensor odometry's frame is the sensor at the first
+    scan; the base odometry's (odom) frame is the base at the first scan, so
+    ``T_odom_base = T_bs T_s0_s T_bs^-1``. The body twist and the (odom-frame) covariance move with the adjoint.
+    """
+    inv = np.linalg.inv(base_to_sensor)
+    ad = adjoint(base_to_sensor)
+    return OdometryState(state.stamp_ns, base_to_sensor @ state.pose @ inv, ad @ state.twist, state.status,
+                         state.keyframe, ad @ state.covariance @ ad.T)
+
+
+def prediction_noise(delta: np.ndarray, steps: int) -> np.ndarray:
+    """(6, 6) diagonal covariance (x y z rx ry rz) of an unmeasured motion ``delta`` (4, 4) over ``steps``
+    predicted scans: per axis (PREDICTION_NOISE_FRACTION x |motion| + steps x floor)^2."""
+    trans, rot_deg = relative_motion(delta)
+    sigma_t = PREDICTION_NOISE_FRACTION * trans + steps * PREDICTION_NOISE_FLOOR[0]
+    sigma_r = PREDICTION_NOISE_FRACTION * np.radians(rot_deg) + steps * PREDICTION_NOISE_FLOOR[1]
+    return np.diag([sigma_t ** 2] * 3 + [sigma_r ** 2] * 3)
 
 
 def relative_motion(delta: np.ndarray) -> tuple[float, float]:
@@ -114,6 +150,7 @@ class ScanOdometry:
         self._last_chained: OdometryState | None = None
         self._velocity = np.zeros(6)
         self._velocity_measured = False
+        self._unmeasured = 0  # scans reported without a measurement since the last chained one
 
     @property
     def reference(self) -> Keyframe | None:
@@ -161,7 +198,13 @@ class ScanOdometry:
         if keyframe:
             self._reference = Keyframe(int(stamp_ns), pose, payload, cov)
         self._last = self._last_chained = state
+        self._unmeasured = 0
         return state
+
+    @property
+    def velocity_known(self) -> bool:
+        """True once a body-frame velocity was measured (after the first chained registration)."""
+        return self._velocity_measured
 
     def predict(self, stamp_ns: int) -> np.ndarray | None:
         """Constant-velocity guess of ``T_ref_scan`` (4,4) for a scan at ``stamp_ns``: the last measured
@@ -177,16 +220,21 @@ class ScanOdometry:
         return np.linalg.inv(self._reference.pose) @ apply_twist(base.pose, self._velocity, dt)
 
     def reject(self, stamp_ns: int) -> OdometryState:
-        """The scan at ``stamp_ns`` could not be registered: hold or predict, never chain."""
+        """The scan at ``stamp_ns`` could not be registered: hold or predict, never chain. The covariance is
+        the last chained scan's, moved along and inflated by :func:`prediction_noise` of the motion
+        since then (predicted: the predicted motion; held: the motion the velocity would have made)."""
         if self._last_chained is None:
             raise RuntimeError("reject() before initialize()")
         base = self._last_chained
         dt = (int(stamp_ns) - base.stamp_ns) * 1e-9
+        self._unmeasured += 1
+        moved = apply_twist(base.pose, self._velocity, max(dt, 0.0))
+        delta = np.linalg.inv(base.pose) @ moved
         if self.fallback == "constant_velocity" and dt > 0.0:
-            state = OdometryState(int(stamp_ns), apply_twist(base.pose, self._velocity, dt),
-                                  self._velocity.copy(), "predicted", False, base.covariance)
+            cov = chain_covariance(base.pose, base.covariance, delta, prediction_noise(delta, self._unmeasured))
+            state = OdometryState(int(stamp_ns), moved, self._velocity.copy(), "predicted", False, cov)
         else:
-            state = OdometryState(int(stamp_ns), self._last.pose, np.zeros(6), "held", False,
-                                  self._last.covariance)
+            cov = chain_covariance(base.pose, base.covariance, np.eye(4), prediction_noise(delta, self._unmeasured))
+            state = OdometryState(int(stamp_ns), self._last.pose, np.zeros(6), "held", False, cov)
         self._last = state
         return state

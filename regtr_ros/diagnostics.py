@@ -5,8 +5,12 @@ second over the last ``RATE_WINDOW_S``), ``count/<event>`` (since start), ``timi
 and ``timing_ms/mean/<stage>`` (exponential mean, factor 0.1), ``queue_depth``,
 ``last_reject_reason``, ``last_invalid_reason``, and the last job's ``last/status``,
 ``last/source_stamp_ns``, ``last/confidence``, ``last/inlier_keypoints``, ``last/latency_ms``,
-``last/pose_source`` ("network", "initial_guess" when the odometry prior won, "" without a result) (the
-diagnostics published right after each job therefore identify that job's outcome).
+``last/pose_source`` (``RegistrationRecord.pose_source``: "network", "initial_guess" when the odometry
+prior won, "local_map", "network+local_map", "" without a pose) and, in odometry mode,
+``last/odometry_status`` ("initial", "chained", or "predicted" / "held" when the scan's pose comes from
+the motion model, not a measurement) and ``last/pose_std_m`` (the largest translation standard deviation
+of the published odometry pose) (the diagnostics published right after each job therefore identify
+that job's outcome). ``count/predicted`` counts scans whose odometry came from the motion model.
 """
 from __future__ import annotations
 
@@ -15,9 +19,11 @@ import threading
 import time
 from typing import Any
 
+import numpy as np
+
 RATE_WINDOW_S = 5.0
 EVENTS = ("received_source", "received_target", "received_points", "bad_messages", "sync_drops",
-          "queue_drops", "processed", "accepted", "rejected", "invalid", "errors", "resets")
+          "queue_drops", "processed", "accepted", "rejected", "invalid", "errors", "resets", "predicted")
 RATE_EVENTS = ("received_source", "received_target", "received_points", "processed")
 OK, WARN = 0, 1
 
@@ -68,12 +74,18 @@ class Stats:
             self.count(record.status)
         if record.status in ("rejected", "invalid"):
             self.reason(record.status == "rejected", record.reason)
+        if record.odometry is not None and record.odometry.status in ("predicted", "held"):
+            self.count("predicted")
         self.record_timings({**record.timings_ms, "latency": record.latency_ms})
         with self._lock:
             self.last = {"status": record.status, "source_stamp_ns": record.source_stamp_ns,
                          "confidence": f"{record.confidence:.4f}", "inlier_keypoints": record.inlier_keypoints,
                          "latency_ms": f"{record.latency_ms:.2f}",
-                         "pose_source": getattr(record.result, "pose_source", "") if record.result is not None else ""}
+                         "pose_source": record.pose_source}
+            state = record.odometry
+            if state is not None:
+                self.last["odometry_status"] = state.status
+                self.last["pose_std_m"] = f"{float(np.sqrt(np.max(np.diag(state.covariance)[:3]))):.4f}"
 
     def values(self, extra: list[tuple[str, Any]], queue_depth: int) -> tuple[int, str, list[tuple[str, Any]]]:
         """(level OK/WARN, message, key-value list) for a DiagnosticStatus."""

@@ -15,12 +15,14 @@ Topic layouts (docs/NODE.md):
 """
 from __future__ import annotations
 
-from typing import Any, Iterable, Sequence
+import dataclasses
+from typing import Any, Iterable, Optional, Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from msg_tools.pointcloud2 import FLOAT32, UINT8, create_cloud, point_fields
+from regtr_core.odometry import in_base_frame
 from regtr_ros.pipeline import RegistrationRecord
 
 UNKNOWN_VARIANCE = 1e6
@@ -210,6 +212,13 @@ def odom_tf_msg(record: RegistrationRecord, odom_frame: str, base_frame: str) ->
                             transform=_transform(state.pose))
 
 
+def static_transform_msg(stamp_ns: int, parent: str, child: str, pose: np.ndarray) -> Any:
+    """geometry_msgs.msg.TransformStamped parent -> child of a (4, 4) pose (child pose in parent)."""
+    from geometry_msgs.msg import TransformStamped
+
+    return TransformStamped(header=header(stamp_ns, parent), child_frame_id=child, transform=_transform(pose))
+
+
 def diagnostics_msg(stamp_ns: int, name: str, level: int, message: str,
                     values: Iterable[tuple[str, Any]], hardware_id: str = "") -> Any:
     """diagnostic_msgs.msg.DiagnosticArray with one status (level: 0 OK, 1 WARN, 2 ERROR)."""
@@ -236,17 +245,32 @@ def output_types(mode: str) -> dict[str, type]:
     return out
 
 
+def output_builder(values: dict[str, Any]) -> "OutputBuilder":
+    """The :class:`OutputBuilder` of a node parameter mapping (odom_frame, base_frame, base_to_sensor,
+    marker_min_overlap)."""
+    from regtr_ros.parameters import pose_matrix
+
+    base_to_sensor = pose_matrix(values["base_to_sensor"]) if values["base_frame"] else None
+    return OutputBuilder(values["odom_frame"], values["base_frame"], values["marker_min_overlap"],
+                         base_to_sensor=base_to_sensor)
+
+
 class OutputBuilder:
     """All messages the node publishes for one record, as ``(name, message)`` with ``name`` one of
-    "transform", "pose", "correspondences", "overlap", "markers" (accepted records) and "odometry",
+    "transform", "pose" (accepted records), "correspondences", "overlap", "markers" (accepted records
+    with a network result: local-map odometry steps that did not need the network have none) and "odometry",
     "path", "tf" (odometry records). Holds the Path (last ``path_max_poses`` poses) and the base
-    frame (``base_frame`` or, when empty, the frame of the first scan after a reset)."""
+    frame (``base_frame`` or, when empty, the frame of the first scan after a reset). With
+    ``base_to_sensor`` (4, 4) ``T_base_sensor`` the odometry outputs are of the base
+    (:func:`regtr_core.odometry.in_base_frame`); the pair outputs stay in the sensor frames."""
 
     def __init__(self, odom_frame: str = "odom", base_frame: str = "", marker_min_overlap: float = 0.5,
-                 path_max_poses: int = 10000) -> None:
+                 path_max_poses: int = 10000, base_to_sensor: Optional[np.ndarray] = None) -> None:
         import collections
 
         self.odom_frame, self.base_frame_param = odom_frame, base_frame
+        self.base_to_sensor = None if base_to_sensor is None or np.allclose(base_to_sensor, np.eye(4)) \
+            else np.asarray(base_to_sensor, dtype=np.float64)
         self.marker_min_overlap = marker_min_overlap
         self._path: collections.deque = collections.deque(maxlen=path_max_poses)
         self.reset()
@@ -260,12 +284,15 @@ class OutputBuilder:
         out: list[tuple[str, Any]] = []
         if record.accepted:
             out += [("transform", transform_msg(record)), ("pose", pose_msg(record))]
+        if record.accepted and record.result is not None:  # local-map steps without the network have none
             out += [("correspondences", m) for m in correspondence_msgs(record)]
             out += [("overlap", overlap_msg(record)),
                     ("markers", marker_msg(record, self.marker_min_overlap))]
         if record.odometry is not None:
             if not self.base_frame:
                 self.base_frame = record.source_frame
+            if self.base_to_sensor is not None:
+                record = dataclasses.replace(record, odometry=in_base_frame(record.odometry, self.base_to_sensor))
             self._path.append(pose_stamped(record, self.odom_frame))
             out += [("odometry", odometry_msg(record, self.odom_frame, self.base_frame)),
                     ("path", path_msg(self._path, self.odom_frame)),

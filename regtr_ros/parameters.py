@@ -54,14 +54,28 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("min_inlier_keypoints", 5, "reject results with fewer confident keypoints", 0, INT_MAX),
     ParamSpec("marker_min_overlap", 0.5, "draw correspondence lines of keypoints with a higher overlap", 0.0, 1.0),
     ParamSpec("odom_frame", "odom", "odometry mode: fixed frame of ~/odometry, ~/path and tf", static=True),
-    ParamSpec("base_frame", "", "odometry mode: child frame; empty = the first cloud's frame", static=True),
+    ParamSpec("base_frame", "", "odometry mode: child frame of ~/odometry and tf, the robot base (REP 105: "
+              "base_link); empty = the sensor frame", static=True),
+    ParamSpec("sensor_frame", "", "odometry mode: frame of the clouds (empty = the first cloud's header frame); with "
+              "base_frame set, base_frame -> sensor_frame (base_to_sensor) is broadcast on /tf_static", static=True),
+    ParamSpec("base_to_sensor", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], "odometry mode: static pose of the sensor in "
+              "base_frame as [x, y, z, qx, qy, qz, qw] (T_base_sensor); the odometry published is of the base",
+              static=True),
     ParamSpec("publish_tf", True, "odometry mode: broadcast odom -> base on /tf (needs tf2_ros)", static=True),
     ParamSpec("keyframe_min_translation", 0.0, "odometry: new keyframe after this translation (0 with the "
               "rotation threshold 0 = every scan)", 0.0, 1e6, static=True),
     ParamSpec("keyframe_min_rotation_deg", 0.0, "odometry: new keyframe after this rotation (degrees)", 0.0, 180.0,
               static=True),
-    ParamSpec("odometry_fallback", "hold", "odometry: pose reported for a rejected scan: hold (last pose) or "
-              "constant_velocity (prediction)", choices=("hold", "constant_velocity"), static=True),
+    ParamSpec("odometry_fallback", "constant_velocity", "odometry: pose reported for a rejected scan: "
+              "constant_velocity (the motion model's prediction) or hold (last pose); either way with an inflated "
+              "covariance", choices=("hold", "constant_velocity"), static=True),
+    ParamSpec("odometry_method", "local_map", "odometry: local_map (each scan tracked on a local map, the network "
+              "where tracking fails) or scan_to_scan (the network on every scan)",
+              choices=("local_map", "scan_to_scan"), static=True),
+    ParamSpec("tracking_voxel_size", 0.0, "odometry local_map: registration voxel (0 = the first scan's "
+              "99th-percentile range / 50)", 0.0, 1e6, static=True),
+    ParamSpec("min_tracking_fitness", 0.7, "odometry local_map: accept a step when at least this fraction of the "
+              "scan's registration points lies within one voxel of the map (docs/ODOMETRY.md)", 0.0, 1.0),
     ParamSpec("odometry_prior", "constant_velocity", "odometry: also refine the constant-velocity prediction of "
               "each scan's motion and keep the better-fitting pose (none = the network's pose only)",
               choices=("constant_velocity", "none"), static=True),
@@ -83,6 +97,8 @@ def validate(name: str, value: Any) -> Any:
     kind = type(spec.default)
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
+    if kind is list:
+        return _validate_pose(name, value)
     if type(value) is not kind:
         raise ParameterValueError(f"parameter {name!r} must be a {kind.__name__}, got {value!r}")
     if spec.choices and value not in spec.choices:
@@ -92,10 +108,35 @@ def validate(name: str, value: Any) -> Any:
     return value
 
 
+def _validate_pose(name: str, value: Any) -> list[float]:
+    """[x, y, z, qx, qy, qz, qw] with a unit quaternion (normalised when within 1e-3 of unit length)."""
+    try:
+        pose = [float(v) for v in value]
+    except (TypeError, ValueError):
+        raise ParameterValueError(f"parameter {name!r} must be 7 numbers [x, y, z, qx, qy, qz, qw], got {value!r}")
+    norm = sum(v * v for v in pose[3:]) ** 0.5 if len(pose) == 7 else 0.0
+    if len(pose) != 7 or not all(abs(v) < float("inf") for v in pose) or abs(norm - 1.0) > 1e-3:
+        raise ParameterValueError(f"parameter {name!r} must be 7 finite numbers [x, y, z, qx, qy, qz, qw] with a "
+                                  f"unit quaternion, got {value!r}")
+    return pose[:3] + [v / norm for v in pose[3:]]
+
+
+def pose_matrix(pose: list[float]) -> Any:
+    """[x, y, z, qx, qy, qz, qw] -> (4, 4) float64."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    out = np.eye(4)
+    out[:3, :3] = Rotation.from_quat(pose[3:]).as_matrix()
+    out[:3, 3] = pose[:3]
+    return out
+
+
 def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
     """The :class:`PipelineConfig` of a full parameter mapping."""
     keys = ("max_points", "subsample", "voxel_size", "refine", "min_points", "min_confidence", "min_inlier_keypoints",
-            "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior")
+            "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior",
+            "odometry_method", "tracking_voxel_size", "min_tracking_fitness")
     return PipelineConfig(**{k: values[k] for k in keys})
 
 
@@ -120,7 +161,9 @@ def _descriptor(spec: ParamSpec) -> Any:
 
     text = spec.description + (f" (one of {', '.join(spec.choices)})" if spec.choices else "")
     desc = ParameterDescriptor(name=spec.name, description=text, read_only=spec.static)
-    if isinstance(spec.default, float):
+    if isinstance(spec.default, list):
+        pass  # 7 numbers; checked by validate()
+    elif isinstance(spec.default, float):
         desc.floating_point_range = [FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high))]
     elif isinstance(spec.default, int) and not isinstance(spec.default, bool) and spec.low is not None:
         desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]

@@ -4,8 +4,12 @@ One :class:`Pipeline` owns a :class:`regtr_core.Registrar` and turns input cloud
 :class:`RegistrationRecord` objects:
 
 * :meth:`Pipeline.register_pair` (``pair`` mode): source cloud -> target cloud.
-* :meth:`Pipeline.odometry_step` (``odometry`` mode): each scan against the previous scan / keyframe,
-  chained by :class:`regtr_core.odometry.ScanOdometry`.
+* :meth:`Pipeline.odometry_step` (``odometry`` mode), chained by :class:`regtr_core.odometry.ScanOdometry`:
+  ``odometry_method: local_map`` (default) tracks each full scan against a local map
+  (:class:`regtr_core.tracking.LocalMapTracker`) from the constant-velocity prediction and calls the
+  network only where tracking cannot be trusted (the first motion, a fitness below
+  ``min_tracking_fitness``: sudden large motions, lost track); ``scan_to_scan`` registers every scan
+  against the previous scan / keyframe with the network (docs/ODOMETRY.md).
 
 Every call returns a record, never raises for bad data: a cloud that cannot be registered (empty,
 all non-finite, too few points, registrar input error) gives ``status == "invalid"``, a result below
@@ -31,10 +35,12 @@ from regtr_core.errors import RegistrationInputError
 from regtr_core.odometry import FALLBACKS, OdometryState, ScanOdometry
 from regtr_core.refine import REFINE_MODES, refine_flag
 from regtr_core.scale import occupied_voxels, solve_for_count, voxel_keys
+from regtr_core.tracking import LocalMapTracker, TrackResult
 
 ACCEPTED, REJECTED, INVALID, INITIAL = "accepted", "rejected", "invalid", "initial"
 SUBSAMPLE_METHODS = ("random", "voxel")
 ODOMETRY_PRIORS = ("constant_velocity", "none")
+ODOMETRY_METHODS = ("local_map", "scan_to_scan")
 MODES = ("pair", "odometry")
 
 
@@ -61,8 +67,11 @@ class PipelineConfig:
     min_confidence, min_inlier_keypoints: acceptance rule; keyframe_* and odometry_fallback:
     see regtr_core.odometry; odometry_prior: "constant_velocity" gives the registrar the
     constant-velocity prediction of each scan's motion as ``initial_guess`` (refined next to the
-    network's pose, the better-fitting one wins) or "none"; seed: random subsampling seed (results
-    are reproducible).
+    network's pose, the better-fitting one wins) or "none"; odometry_method: "local_map" (scan-to-map
+    tracking, the network where tracking fails) or "scan_to_scan" (the network on every scan);
+    tracking_voxel_size: local-map registration voxel (0 = automatic, regtr_core.tracking);
+    min_tracking_fitness: local_map acceptance (fraction of the scan's registration points within one
+    voxel of the map, docs/ODOMETRY.md); seed: random subsampling seed (results are reproducible).
     """
 
     max_points: int = 20000
@@ -74,8 +83,11 @@ class PipelineConfig:
     min_inlier_keypoints: int = 5
     keyframe_min_translation: float = 0.0
     keyframe_min_rotation_deg: float = 0.0
-    odometry_fallback: str = "hold"
+    odometry_fallback: str = "constant_velocity"
     odometry_prior: str = "constant_velocity"
+    odometry_method: str = "local_map"
+    tracking_voxel_size: float = 0.0
+    min_tracking_fitness: float = 0.7
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -91,6 +103,9 @@ class PipelineConfig:
             (self.keyframe_min_rotation_deg >= 0.0, "keyframe_min_rotation_deg must be >= 0"),
             (self.odometry_fallback in FALLBACKS, f"odometry_fallback must be one of {FALLBACKS}"),
             (self.odometry_prior in ODOMETRY_PRIORS, f"odometry_prior must be one of {ODOMETRY_PRIORS}"),
+            (self.odometry_method in ODOMETRY_METHODS, f"odometry_method must be one of {ODOMETRY_METHODS}"),
+            (self.tracking_voxel_size >= 0.0, "tracking_voxel_size must be >= 0"),
+            (0.0 <= self.min_tracking_fitness <= 1.0, "min_tracking_fitness must be in [0, 1]"),
         ]
         for ok, message in checks:
             if not ok:
@@ -109,8 +124,11 @@ class RegistrationRecord:
     (None when invalid / initial); detail: the :class:`Confidence`; num_source_points /
     num_target_points: points given to the registrar; latency_ms: newest input arrival -> done (or
     processing time when arrival is unknown); timings_ms: per stage ("prepare", "register",
-    "confidence", "total") plus the registrar's own stages prefixed "registrar/"; odometry: the
-    :class:`OdometryState` after this scan (odometry mode only).
+    "confidence", "total"; local-map odometry: "prepare", "track", "network" when it ran, "integrate",
+    "total") plus the registrar's own stages prefixed "registrar/"; odometry: the
+    :class:`OdometryState` after this scan (odometry mode only); pose_source: where the pose came from
+    ("network", "initial_guess" — the odometry prior won the registrar's polish —, "local_map" or
+    "network+local_map" — the network's pose, tracked on the local map; "" without a pose).
     """
 
     status: str
@@ -130,6 +148,7 @@ class RegistrationRecord:
     latency_ms: float = 0.0
     timings_ms: dict = field(default_factory=dict)
     odometry: Optional[OdometryState] = None
+    pose_source: str = ""
 
     @property
     def accepted(self) -> bool:
@@ -222,14 +241,22 @@ class Pipeline:
         self._rng = np.random.default_rng(config.seed)
         self.odometry = ScanOdometry(config.keyframe_min_translation, config.keyframe_min_rotation_deg,
                                      config.odometry_fallback)
+        self.tracker = LocalMapTracker(config.tracking_voxel_size or None)
 
     def reset(self) -> None:
-        """Forget the odometry state (reference scan, pose, velocity) and reseed subsampling."""
+        """Forget the odometry state (reference scan, pose, velocity, local map) and reseed subsampling."""
         self.odometry.reset()
+        self.tracker.reset()
         self._rng = np.random.default_rng(self.config.seed)
 
     def prepare(self, cloud: Cloud) -> np.ndarray:
         """Finite rows of ``cloud.xyz`` as (N, 3) float32, subsampled to ``max_points``.
+
+        Raises RegistrationInputError (empty, wrong shape, too few finite points)."""
+        return subsample(self.finite_points(cloud), self.config.max_points, self.config.subsample, self._rng)
+
+    def finite_points(self, cloud: Cloud) -> np.ndarray:
+        """Finite rows of ``cloud.xyz`` as (N, 3) float32 (no subsampling).
 
         Raises RegistrationInputError (empty, wrong shape, too few finite points)."""
         xyz = np.asarray(cloud.xyz)
@@ -240,7 +267,7 @@ class Pipeline:
             raise RegistrationInputError(
                 f"cloud in frame {cloud.frame_id!r} has {xyz.shape[0]} finite points "
                 f"(< min_points {self.config.min_points})")
-        return subsample(xyz, self.config.max_points, self.config.subsample, self._rng)
+        return xyz
 
     def _register(self, source: Cloud, target: Cloud, target_xyz: Optional[np.ndarray] = None,
                   initial_guess: Optional[np.ndarray] = None) -> tuple[RegistrationRecord, Optional[np.ndarray]]:
@@ -277,6 +304,7 @@ class Pipeline:
         record.timings_ms = {"prepare": (t1 - t0) * 1e3, "register": (t2 - t1) * 1e3,
                              "confidence": (t3 - t2) * 1e3, "total": (t3 - t0) * 1e3, **_timings(result)}
         record.latency_ms = self._latency(record.timings_ms["total"], source, target)
+        record.pose_source = str(getattr(result, "pose_source", "network"))
         fitness = float(getattr(result, "fitness", float("nan")))
         if initial_guess is not None and np.isfinite(fitness):
             # odometry with a motion prior: the pose is the better-fitting of the refined network pose
@@ -309,26 +337,42 @@ class Pipeline:
         return self._register(source, target)[0]
 
     def odometry_step(self, scan: Cloud) -> RegistrationRecord:
-        """Odometry mode: register ``scan`` against the reference scan and chain (or hold / predict).
+        """Odometry mode: register ``scan`` (``odometry_method``) and chain it, or hold / predict.
 
         The first scan (or the first after :meth:`reset`) gives status "initial" with the identity
-        pose. A scan whose stamp is not after the reference's is invalid. ``record.odometry`` is set
+        pose. A scan whose stamp is not after the previous one is invalid. ``record.odometry`` is set
         for every non-invalid record; invalid scans leave the odometry state untouched.
         """
+        last = self.odometry.last
+        if last is not None and scan.stamp_ns <= last.stamp_ns:
+            ref_scan = self.odometry.reference.payload[0]
+            return RegistrationRecord(INVALID, f"stamp {scan.stamp_ns} not after the previous scan "
+                                      f"{last.stamp_ns}", scan.stamp_ns, scan.frame_id,
+                                      ref_scan.stamp_ns, ref_scan.frame_id)
+        if self.config.odometry_method == "local_map":
+            return self._local_map_step(scan)
+        return self._scan_to_scan_step(scan)
+
+    def _initial_step(self, scan: Cloud, full: Optional[np.ndarray] = None) -> RegistrationRecord:
+        """Start the odometry at ``scan`` (``full`` = its finite points: also starts the local map)."""
+        try:
+            xyz = self.prepare(scan) if full is None else subsample(
+                full, self.config.max_points, self.config.subsample, self._rng)
+            if full is not None:
+                self.tracker.integrate(full, np.eye(4))
+        except RegistrationInputError as exc:
+            self.tracker.reset()
+            return RegistrationRecord(INVALID, f"invalid input: {exc}", scan.stamp_ns, scan.frame_id)
+        state = self.odometry.initialize(scan.stamp_ns, (scan, xyz))
+        return RegistrationRecord(INITIAL, "", scan.stamp_ns, scan.frame_id, scan.stamp_ns, scan.frame_id,
+                                  pose=np.eye(4), num_source_points=xyz.shape[0], odometry=state)
+
+    def _scan_to_scan_step(self, scan: Cloud) -> RegistrationRecord:
+        """The network on ``scan`` against the reference scan (with the constant-velocity prior)."""
         ref = self.odometry.reference
         if ref is None:
-            try:
-                xyz = self.prepare(scan)
-            except RegistrationInputError as exc:
-                return RegistrationRecord(INVALID, f"invalid input: {exc}", scan.stamp_ns, scan.frame_id)
-            state = self.odometry.initialize(scan.stamp_ns, (scan, xyz))
-            return RegistrationRecord(INITIAL, "", scan.stamp_ns, scan.frame_id, scan.stamp_ns, scan.frame_id,
-                                      pose=np.eye(4), num_source_points=xyz.shape[0], odometry=state)
+            return self._initial_step(scan)
         ref_scan, ref_xyz = ref.payload
-        if scan.stamp_ns <= self.odometry.last.stamp_ns:
-            return RegistrationRecord(INVALID, f"stamp {scan.stamp_ns} not after the previous scan "
-                                      f"{self.odometry.last.stamp_ns}", scan.stamp_ns, scan.frame_id,
-                                      ref_scan.stamp_ns, ref_scan.frame_id)
         use_prior = self._takes_guess and self.config.odometry_prior == "constant_velocity"
         guess = self.odometry.predict(scan.stamp_ns) if use_prior else None
         record, xyz = self._register(scan, ref_scan, target_xyz=ref_xyz, initial_guess=guess)
@@ -337,3 +381,71 @@ class Pipeline:
         elif record.status == REJECTED:
             record.odometry = self.odometry.reject(scan.stamp_ns)
         return record
+
+    def _local_map_step(self, scan: Cloud) -> RegistrationRecord:
+        """Track ``scan`` on the local map from the motion prediction; the network where that fails."""
+        t0 = time.perf_counter()
+        try:
+            full = self.finite_points(scan)
+        except RegistrationInputError as exc:
+            return RegistrationRecord(INVALID, f"invalid input: {exc}", scan.stamp_ns, scan.frame_id,
+                                      timings_ms={"total": (time.perf_counter() - t0) * 1e3})
+        ref = self.odometry.reference
+        if ref is None:
+            return self._initial_step(scan, full)
+        ref_scan = ref.payload[0]
+        cfg = self.config
+        record = RegistrationRecord(INVALID, "", scan.stamp_ns, scan.frame_id, ref_scan.stamp_ns, ref_scan.frame_id,
+                                    num_source_points=int(full.shape[0]))
+        timings = {"prepare": (time.perf_counter() - t0) * 1e3}
+        predicted = self.odometry.predict(scan.stamp_ns)
+        try:
+            t1 = time.perf_counter()
+            track = self.tracker.align(full, ref.pose @ (np.eye(4) if predicted is None else predicted))
+            timings["track"] = (time.perf_counter() - t1) * 1e3
+            record.pose_source = "local_map"
+            if predicted is None or track.fitness < cfg.min_tracking_fitness:
+                track = self._network_rescue(scan, full, track, predicted, record, timings)
+        except RegistrationInputError as exc:
+            record.reason = f"invalid input: {exc}"
+            record.timings_ms = {**timings, "total": (time.perf_counter() - t0) * 1e3}
+            record.latency_ms = self._latency(record.timings_ms["total"], scan)
+            return record
+        relative = np.linalg.inv(ref.pose) @ track.pose
+        rot_ref = np.kron(np.eye(2), ref.pose[:3, :3].T)  # odom-frame covariance -> reference frame
+        record.pose, record.covariance = relative, rot_ref @ track.covariance @ rot_ref.T
+        record.confidence = track.fitness
+        if track.fitness >= cfg.min_tracking_fitness:
+            record.status = ACCEPTED
+            xyz = subsample(full, cfg.max_points, cfg.subsample, self._rng)
+            record.odometry = self.odometry.update(scan.stamp_ns, relative, (scan, xyz), record.covariance)
+            t2 = time.perf_counter()
+            self.tracker.integrate(full, track.pose)
+            timings["integrate"] = (time.perf_counter() - t2) * 1e3
+        else:
+            record.status, record.reason = REJECTED, (
+                f"local-map fitness {track.fitness:.3f} < min_tracking_fitness {cfg.min_tracking_fitness:.3f}")
+            record.odometry = self.odometry.reject(scan.stamp_ns)
+        record.timings_ms = {**timings, "total": (time.perf_counter() - t0) * 1e3, **_timings(record.result)}
+        record.latency_ms = self._latency(record.timings_ms["total"], scan)
+        return record
+
+    def _network_rescue(self, scan: Cloud, full: np.ndarray, track: TrackResult, predicted: Optional[np.ndarray],
+                        record: RegistrationRecord, timings: dict) -> TrackResult:
+        """The network's pose of ``scan`` against the reference scan, tracked on the local map; returns
+        whichever of it and ``track`` fits the map better (and notes the network's result in ``record``)."""
+        ref = self.odometry.reference
+        ref_scan, ref_xyz = ref.payload
+        t0 = time.perf_counter()
+        guess = predicted if self._takes_guess and self.config.odometry_prior == "constant_velocity" else None
+        net, _ = self._register(scan, ref_scan, target_xyz=ref_xyz, initial_guess=guess)
+        timings["network"] = (time.perf_counter() - t0) * 1e3
+        if net.pose is None:
+            return track
+        record.result, record.detail = net.result, net.detail
+        record.inlier_keypoints = net.inlier_keypoints
+        rescued = self.tracker.align(full, ref.pose @ net.pose)
+        if rescued.fitness > track.fitness:
+            record.pose_source = "network+local_map"
+            return rescued
+        return track

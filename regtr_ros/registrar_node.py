@@ -29,8 +29,10 @@ from std_srvs.srv import Trigger
 from msg_tools.sync import ApproximateTimeSynchronizer
 from regtr_ros import messages
 from regtr_ros.diagnostics import Stats
-from regtr_ros.parameters import ParameterValueError, declare, load_registrar, pipeline_config, validate
+from regtr_ros.parameters import (ParameterValueError, declare, load_registrar, pipeline_config, pose_matrix,
+                                  validate)
 from regtr_ros.pipeline import INVALID, REJECTED, Cloud, Pipeline, cloud_from_msg
+from regtr_ros.tf_output import TfOutput
 
 LOG_THROTTLE_S = 2.0
 
@@ -95,8 +97,7 @@ class RegistrarNode(Node):
         self._pipeline_generation = 0
         self._slot = LatestSlot()
         self._sync = self._new_sync()
-        self.outputs = messages.OutputBuilder(self.values["odom_frame"], self.values["base_frame"],
-                                              self.values["marker_min_overlap"])
+        self.outputs = messages.output_builder(self.values)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         qos_in = (qos_profile_sensor_data if self.values["qos_reliability"] == "best_effort"
@@ -104,14 +105,18 @@ class RegistrarNode(Node):
         self._outputs_pubs = {name: self.create_publisher(cls, f"~/{name}", 10)
                               for name, cls in messages.output_types(self.mode).items()}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.tf_broadcaster = None
+        self.tf_output = None
+        self._static_sent = False
         if self.mode == "pair":
             self.create_subscription(PointCloud2, "source/points", lambda m: self._on_pair_cloud(0, m), qos_in)
             self.create_subscription(PointCloud2, "target/points", lambda m: self._on_pair_cloud(1, m), qos_in)
         else:
             self.create_subscription(PointCloud2, "points", self._on_scan, qos_in)
             if self.values["publish_tf"]:
-                self.tf_broadcaster = self._make_tf_broadcaster()
+                self.tf_output = TfOutput(self)
+                if self.tf_output.backend == "none":
+                    self.get_logger().warning("neither tf2_ros nor tf2_msgs is importable: odom -> base is not "
+                                              "broadcast on /tf (scripts/build_tf2_msgs.sh builds tf2_msgs)")
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_timer(1.0, self._publish_diagnostics)
         self._worker = threading.Thread(target=self._work, name="registrar-worker", daemon=True)
@@ -123,14 +128,6 @@ class RegistrarNode(Node):
     # ------------------------------------------------------------------ set-up helpers
     def _new_sync(self) -> ApproximateTimeSynchronizer:
         return ApproximateTimeSynchronizer(self.values["sync_queue_size"], self.values["sync_slop"])
-
-    def _make_tf_broadcaster(self) -> Any:
-        try:
-            from tf2_ros import TransformBroadcaster
-        except ImportError:
-            self.get_logger().warning("tf2_ros is not importable: odom -> base is not broadcast on /tf")
-            return None
-        return TransformBroadcaster(self)
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         updates = {}
@@ -241,10 +238,21 @@ class RegistrarNode(Node):
                                       f"{record.reason}", throttle_duration_sec=LOG_THROTTLE_S)
         for name, msg in self.outputs.build(record):
             if name == "tf":
-                if self.tf_broadcaster is not None:
-                    self.tf_broadcaster.sendTransform(msg)
+                if self.tf_output is not None:
+                    self._send_static_sensor_tf(record.source_frame)
+                    self.tf_output.send([msg])
             else:
                 self._outputs_pubs[name].publish(msg)
+
+    def _send_static_sensor_tf(self, cloud_frame: str) -> None:
+        """Once: base_frame -> sensor_frame (base_to_sensor) on /tf_static when base_frame is set."""
+        base = self.values["base_frame"]
+        sensor = self.values["sensor_frame"] or cloud_frame
+        if self._static_sent or not base or base == sensor:
+            return
+        self.tf_output.send_static(messages.static_transform_msg(
+            self.get_clock().now().nanoseconds, base, sensor, pose_matrix(self.values["base_to_sensor"])))
+        self._static_sent = True
 
     def shutdown(self) -> None:
         """Stop the worker (waits for the current registration) and destroy the node."""

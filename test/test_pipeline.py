@@ -11,6 +11,8 @@ from regtr_ros.pipeline import (ACCEPTED, INITIAL, INVALID, REJECTED, Cloud, Pip
 
 SEC = 1_000_000_000
 OPEN = PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0)
+# the network on every scan (the local-map default is tested in test_local_map_odometry.py)
+S2S = dict(odometry_method="scan_to_scan")
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +117,8 @@ def test_invalid_inputs_give_records(registrar, clouds):
 
 def test_odometry_steps(registrar, clouds):
     src, tgt = clouds
-    pipe = Pipeline(registrar, OPEN)
+    pipe = Pipeline(registrar, PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, odometry_fallback="hold",
+                                              **S2S))
     first = pipe.odometry_step(Cloud(src, 1 * SEC, "lidar"))
     assert first.status == INITIAL and np.allclose(first.odometry.pose, np.eye(4))
     second = pipe.odometry_step(Cloud(tgt, 2 * SEC, "lidar"))
@@ -125,10 +128,11 @@ def test_odometry_steps(registrar, clouds):
     assert stale.status == INVALID and "not after" in stale.reason and stale.odometry is None
     empty = pipe.odometry_step(Cloud(np.zeros((0, 3), np.float32), 3 * SEC, "lidar"))
     assert empty.status == INVALID
-    pipe.config = PipelineConfig(min_confidence=1.0)
+    pipe.config = PipelineConfig(min_confidence=1.0, **S2S)
     held = pipe.odometry_step(Cloud(src, 4 * SEC, "lidar"))
     assert held.status == REJECTED and held.odometry.status == "held"
     np.testing.assert_allclose(held.odometry.pose, second.odometry.pose)
+    assert np.all(np.diag(held.odometry.covariance) > np.diag(second.odometry.covariance))  # inflated
     pipe.reset()
     assert pipe.odometry_step(Cloud(src, 5 * SEC, "lidar")).status == INITIAL
 
@@ -139,7 +143,7 @@ def test_odometry_prior_makes_acceptance_geometric(registrar, clouds):
     src, tgt = clouds
     for prior in ("constant_velocity", "none"):
         pipe = Pipeline(registrar, PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, refine="on",
-                                                  odometry_prior=prior))
+                                                  odometry_prior=prior, **S2S))
         records = [pipe.odometry_step(Cloud(xyz, (k + 1) * SEC, "lidar")) for k, xyz in enumerate((src, tgt, src))]
         assert [r.status for r in records] == [INITIAL, ACCEPTED, ACCEPTED]
         second, third = records[1:]
@@ -161,15 +165,15 @@ def test_odometry_prior_needs_a_registrar_that_takes_a_guess(registrar, clouds):
             return registrar.register(src, tgt, voxel_size=voxel_size, refine=refine)
 
     src, tgt = clouds
-    pipe = Pipeline(PlainRegistrar(), PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, refine="on"))
+    pipe = Pipeline(PlainRegistrar(), PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, refine="on", **S2S))
     records = [pipe.odometry_step(Cloud(xyz, (k + 1) * SEC, "lidar")) for k, xyz in enumerate((src, tgt, src))]
     assert [r.status for r in records] == [INITIAL, ACCEPTED, ACCEPTED]
     assert records[2].confidence == records[2].detail.score
 
 
 def test_bundled_model_odometry_on_the_sequence_bag(repo_root, tmp_path):
-    """The bundled weights with the motion prior on the held-out LiDAR sequence fixture: nearly every
-    frame step within RRE < 15 deg / RTE < 0.3 m (26 % without the prior, README results)."""
+    """The bundled weights with the default local-map odometry on the held-out LiDAR sequence fixture:
+    every frame step within RRE < 15 deg / RTE < 0.3 m (26 % with the network's scan-to-scan pose alone)."""
     import json
 
     from regtr_ros.cli import evaluate
@@ -181,8 +185,8 @@ def test_bundled_model_odometry_on_the_sequence_bag(repo_root, tmp_path):
     header = rows[0].split(",")
     steps = [dict(zip(header, r.split(","))) for r in rows[2:]]
     good = [float(r["rpe_rot_deg"]) < 15 and float(r["rpe_trans_m"]) < 0.3 for r in steps]
-    assert sum(good) >= len(steps) - 1, steps
-    assert json.loads((out / "summary.json").read_text())["statuses"].get("accepted", 0) >= len(steps) - 1
+    assert all(good), steps
+    assert json.loads((out / "summary.json").read_text())["statuses"].get("accepted", 0) == len(steps)
 
 
 def test_cloud_from_msg(clouds):

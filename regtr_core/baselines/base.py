@@ -18,6 +18,8 @@ from typing import Optional, Protocol
 import numpy as np
 from scipy.spatial import cKDTree
 
+from regtr_core.arrays import median_spacing
+
 from regtr_core.arrays import finite_row_mask
 from regtr_core.errors import RegistrationInputError
 
@@ -60,12 +62,7 @@ def auto_voxel_size(xyz: np.ndarray, max_samples: int = 2000, seed: int = 0) -> 
     a 100 m lidar scan -> ~1 m."""
     pts = check_cloud(xyz, "cloud", min_points=2)
     diag = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
-    rng = np.random.default_rng(seed)
-    sample = pts[rng.choice(len(pts), size=min(len(pts), max_samples), replace=False)]
-    dist, _ = cKDTree(sample).query(sample, k=2)
-    # surface clouds: spacing scales with density^(-1/2), so correct the subsample's spacing back
-    spacing = float(np.median(dist[:, 1])) * np.sqrt(len(sample) / len(pts))
-    size = max(diag / 100.0, 1.5 * spacing)
+    size = max(diag / 100.0, 1.5 * median_spacing(pts, max_samples, seed))
     if not size > 0:
         raise RegistrationInputError("cloud has zero extent; cannot choose a voxel size")
     return size

@@ -40,7 +40,10 @@ def parse_param(text: str) -> tuple[str, Any]:
         raise ParameterValueError(f"-p expects NAME=VALUE with NAME one of {sorted(SPECS)}, got {text!r}")
     kind = type(SPECS[name].default)
     try:
-        value = (raw.lower() in ("1", "true", "yes")) if kind is bool else kind(raw)
+        if kind is list:  # x,y,z,qx,qy,qz,qw (brackets optional)
+            value = [float(v) for v in raw.strip("[] ").split(",")]
+        else:
+            value = (raw.lower() in ("1", "true", "yes")) if kind is bool else kind(raw)
     except ValueError as err:
         raise ParameterValueError(f"parameter {name!r}: {err}") from err
     return name, validate(name, value)
@@ -53,7 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=("pair", "odometry"), default="pair")
     p.add_argument("--source-topic", default="/source/points")
     p.add_argument("--target-topic", default="/target/points")
-    p.add_argument("--points-topic", default="/points")
+    p.add_argument("--points-topic", "--topic", dest="points_topic", default="/points",
+                   help="odometry mode: scans (--topic is an alias)")
     how = p.add_mutually_exclusive_group()
     how.add_argument("--live", action="store_true", help="through a running node over DDS")
     how.add_argument("--offline", action="store_true", help="the node's code in-process (default)")
@@ -104,7 +108,7 @@ def run_offline(bag: Path, out: Path, values: dict[str, Any], topics: list[str],
     """Process ``bag`` in-process and write the node's outputs to ``out``; returns the records."""
     registrar, weights = load_registrar(values)
     pipeline = Pipeline(registrar, pipeline_config(values))
-    builder = messages.OutputBuilder(values["odom_frame"], values["base_frame"], values["marker_min_overlap"])
+    builder = messages.output_builder(values)
     stats, records = Stats(), []
     names = ["received_source", "received_target"] if values["mode"] == "pair" else ["received_points"]
     events = list(_bag_events(bag, topics, raw=False))

@@ -36,15 +36,25 @@ registrar:
     marker_min_overlap: 0.5
     # odometry mode: fixed frame of ~/odometry, ~/path and tf (static)
     odom_frame: "odom"
-    # odometry mode: child frame; empty = the first cloud's frame (static)
+    # odometry mode: child frame of ~/odometry and tf, the robot base (REP 105: base_link); empty = the sensor frame (static)
     base_frame: ""
+    # odometry mode: frame of the clouds (empty = the first cloud's header frame); with base_frame set, base_frame -> sensor_frame (base_to_sensor) is broadcast on /tf_static (static)
+    sensor_frame: ""
+    # odometry mode: static pose of the sensor in base_frame as [x, y, z, qx, qy, qz, qw] (T_base_sensor); the odometry published is of the base (static)
+    base_to_sensor: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
     # odometry mode: broadcast odom -> base on /tf (needs tf2_ros) (static)
     publish_tf: true
     # odometry: new keyframe after this translation (0 with the rotation threshold 0 = every scan) [0 .. 1e+06] (static)
     keyframe_min_translation: 0.0
     # odometry: new keyframe after this rotation (degrees) [0 .. 180] (static)
     keyframe_min_rotation_deg: 0.0
-    # odometry: pose reported for a rejected scan: hold (last pose) or constant_velocity (prediction) [hold, constant_velocity] (static)
-    odometry_fallback: "hold"
+    # odometry: pose reported for a rejected scan: constant_velocity (the motion model's prediction) or hold (last pose); either way with an inflated covariance [hold, constant_velocity] (static)
+    odometry_fallback: "constant_velocity"
     # odometry: also refine the constant-velocity prediction of each scan's motion and keep the better-fitting pose (none = the network's pose only) [constant_velocity, none] (static)
     odometry_prior: "constant_velocity"
+    # odometry: local_map (each scan tracked on a local map, the network where tracking fails) or scan_to_scan (the network on every scan) [local_map, scan_to_scan] (static)
+    odometry_method: "local_map"
+    # odometry local_map: registration voxel (0 = the first scan's 99th-percentile range / 50) [0 .. 1e+06] (static)
+    tracking_voxel_size: 0.0
+    # odometry local_map: accept a step when at least this fraction of the scan's registration points lies within one voxel of the map (docs/ODOMETRY.md) [0 .. 1]
+    min_tracking_fitness: 0.7

@@ -25,7 +25,8 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", choices=MODES, default="pair")
     parser.add_argument("--source-topic", default="/source/points", help="pair mode: source clouds")
     parser.add_argument("--target-topic", default="/target/points", help="pair mode: target clouds")
-    parser.add_argument("--topic", default="/points", help="odometry mode: scans")
+    parser.add_argument("--points-topic", "--topic", dest="topic", default="/points",
+                        help="odometry mode: scans (--topic is an alias)")
     gt = parser.add_mutually_exclusive_group()
     gt.add_argument("--gt-tf", action="store_true", help="ground truth from the bag's /tf and /tf_static")
     gt.add_argument("--gt-topic", help="ground truth from a pose topic (pair: target <- source at the source stamp)")
@@ -38,6 +39,8 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--recall-thresholds", default=",".join(f"{a:g}:{b:g}" for a, b in DEFAULT_THRESHOLDS),
                         help="registration recall thresholds RRE_DEG:RTE_M,...")
     parser.add_argument("--limit", type=int, help="use only the first N pairs / scans")
+    parser.add_argument("--scan-stride", type=int, default=1, metavar="K",
+                        help="odometry mode: keep every K-th scan (K x the motion per step)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUE",
                         help="any node parameter (docs/NODE.md), repeatable: max_points, voxel_size, sync_slop, "
                              "min_confidence, keyframe_min_translation, ... (voxel_size also goes to the baselines)")
@@ -117,16 +120,21 @@ def load_pairs(args: argparse.Namespace) -> PairInputs:
 
 
 def scan_source(args: argparse.Namespace) -> tuple[Any, int]:
-    """(factory of a fresh scan iterator, number of scans) for odometry mode."""
-    total = count_messages(args.bag, args.topic)
-    limit = min(total, args.limit) if args.limit else total
+    """(factory of a fresh scan iterator, number of scans) for odometry mode: every ``--scan-stride``-th
+    scan, at most ``--limit`` of them."""
+    stride = int(getattr(args, "scan_stride", 1) or 1)
+    if stride < 1:
+        raise EvaluationInputError(f"--scan-stride must be >= 1, got {stride}")
+    kept = -(-count_messages(args.bag, args.topic) // stride)
+    limit = min(kept, args.limit) if args.limit else kept
     values = node_values(args)
 
     def scans() -> Any:
         for k, (cloud, _) in enumerate(iter_jobs(args.bag, [args.topic], values)):
-            if k >= limit:
+            if k // stride >= limit:
                 return
-            yield cloud
+            if k % stride == 0:
+                yield cloud
 
     return scans, limit
 

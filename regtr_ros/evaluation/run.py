@@ -152,12 +152,12 @@ class BaselineRunner:
         return PairOutcome(source.stamp_ns, target.stamp_ns, ACCEPTED, pose, float("nan"), True, elapsed, ms)
 
     def scan(self, cloud: Cloud) -> ScanOutcome:
-        """Feed one scan to the odometry method."""
+        """Feed one scan (all its finite points, as REGTR's local-map tracking gets) to the odometry method."""
         if self.odometry_method is None:
             raise ValueError(f"method {self.name!r} has no odometry mode")
         t0 = time.perf_counter()
         try:
-            pose, ms = self.odometry_method.step(self._prep.prepare(cloud), cloud.stamp_ns * 1e-9)
+            pose, ms = self.odometry_method.step(self._prep.finite_points(cloud), cloud.stamp_ns * 1e-9)
         except RegistrationInputError as exc:
             elapsed = (time.perf_counter() - t0) * 1e3
             return ScanOutcome(cloud.stamp_ns, cloud.frame_id, INVALID, None, float("nan"), False, elapsed, elapsed,
