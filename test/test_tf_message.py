@@ -105,10 +105,11 @@ def test_tf_message_over_dds():
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         deadline = time.monotonic() + RECEIVE_TIMEOUT
-        while not received and time.monotonic() < deadline and child.poll() is None:
+        # the graph (node names) comes by its own discovery topic, possibly after the first message
+        while not (received and publisher_infos) and time.monotonic() < deadline and child.poll() is None:
             executor.spin_once(timeout_sec=0.1)
-        publisher_infos = [i for i in node.get_publishers_info_by_topic("/tf")
-                           if i.node_name == "tf_message_test_pub"]
+            publisher_infos = [i for i in node.get_publishers_info_by_topic("/tf")
+                               if i.node_name == "tf_message_test_pub"]
     finally:
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
@@ -132,6 +133,6 @@ def test_tf_message_over_dds():
         tr, rot = got.transform.translation, got.transform.rotation
         assert (tr.x, tr.y, tr.z) == t  # float64 on the wire: exact
         assert (rot.x, rot.y, rot.z, rot.w) == q
-    assert publisher_infos, "the publisher node was not seen in the graph"
+    assert publisher_infos, f"the publisher node was not seen in the graph within {RECEIVE_TIMEOUT:.0f} s"
     assert publisher_infos[0].topic_type == "tf2_msgs/msg/TFMessage"
     assert bytes(publisher_infos[0].topic_type_hash.value).hex() == JAZZY_TFMESSAGE_HASH
