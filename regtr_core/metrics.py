@@ -9,7 +9,8 @@ Contents:
   :func:`isotropic_errors` and :func:`dcp_errors` (ModelNet, spec §12), :func:`modified_chamfer`,
   :func:`registration_recall`, :func:`correspondence_errors`;
 * 3DMatch / 3DLoMatch (Predator protocol, spec §12): :func:`read_gt_log`, :func:`read_gt_info`,
-  :func:`write_est_log`, :func:`transformation_error_3dmatch`, :func:`evaluate_3dmatch_scene`;
+  :func:`write_est_log`, :func:`transformation_error_3dmatch`, :func:`evaluate_3dmatch_scene`,
+  :func:`protocol_pair_mask`;
 * odometry: :func:`umeyama_alignment`, :func:`absolute_trajectory_error`,
   :func:`relative_pose_error`, :func:`kitti_drift`.
 """
@@ -230,6 +231,14 @@ def transformation_error_3dmatch(delta: np.ndarray, info: np.ndarray) -> np.ndar
         raise MetricInputError(f"info must have shape (..., 6, 6), got {info.shape}")
     x = np.concatenate([delta[..., :3, 3], rotation_to_quaternion_wxyz(delta[..., :3, :3])[..., 1:]], axis=-1)
     return np.einsum("...i,...ij,...j->...", x, info, x) / info[..., 0, 0]
+
+
+def protocol_pair_mask(gt: LogFile) -> np.ndarray:
+    """(M,) bool: the ``gt.log`` pairs the 3DMatch protocol scores, i.e. the ones
+    :func:`evaluate_3dmatch_scene` evaluates (j - i > 1, and never the first pair stored in the file)."""
+    keep = gt.pairs[:, 1] - gt.pairs[:, 0] > 1
+    keep[:1] = False
+    return keep
 
 
 @dataclass

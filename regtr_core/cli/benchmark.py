@@ -1,15 +1,25 @@
 """``regtr-benchmark``: the paper's evaluation protocols on the authors' data layouts (spec §12).
 
-    regtr-benchmark 3dmatch --root DIR --benchmark 3DMatch|3DLoMatch [--checkpoint CK] --out OUT
+    regtr-benchmark 3dmatch --root DIR --benchmark 3DMatch|3DLoMatch [--scenes ...] [--method M] --out OUT
     regtr-benchmark modelnet --data PATH --partial 0.7|0.5 [--checkpoint CK] --out OUT
 
-3DMatch / 3DLoMatch (Predator layout under ``--root``): fragments ``[indoor/]test/<scene>/cloud_bin_K.pth``,
-pair list ``test_<benchmark>_info.pkl`` (searched in ``3dmatch_info/``, the root, ``configs/indoor/``),
-``gt.log`` / ``gt.info`` per scene (searched in ``3dmatch_benchmarks/<benchmark>/``,
-``benchmarks/<benchmark>/``, ``configs/benchmarks/<benchmark>/``). Writes ``est.log`` per scene and
-reports registration recall (mean over scenes), RRE / RTE (mean over scenes of per-scene medians over
-successful pairs) and a per-scene table. With ``--skip-missing`` pairs whose fragments are absent are
-left out of numerator and denominator (labelled "partial").
+3DMatch / 3DLoMatch, two data layouts (``--layout auto`` tells them apart):
+
+* ``predator`` (the authors'): fragments ``[indoor/]test/<scene>/cloud_bin_K.pth``, pair list
+  ``test_<benchmark>_info.pkl`` (searched in ``3dmatch_info/``, the root, ``configs/indoor/``), ``gt.log`` /
+  ``gt.info`` per scene (searched in ``3dmatch_benchmarks/<benchmark>/``, ``benchmarks/<benchmark>/``,
+  ``configs/benchmarks/<benchmark>/``);
+* ``3dmatch_real`` (``../shared/data/3dmatch_real``, :mod:`regtr_core.datasets.threedmatch_real`): one
+  ``<scene>.npz`` of fragments per scene and ``benchmarks/<benchmark>/<scene>/gt.log, gt.info``; the pairs
+  are the ``gt.log`` pairs the protocol scores (consecutive fragments and the first stored pair skipped).
+  ``--scenes`` takes scene names or ``test`` (default: the two reporting scenes), ``val`` (the held-back
+  train scene), ``train``, ``all``.
+
+Writes ``est.log`` per scene and reports registration recall (registered: RMSE over ``gt.info`` below
+0.2 m; mean over scenes, and over all pairs), RRE / RTE (mean over scenes of per-scene medians over
+registered pairs; all pairs: medians) and the median latency, per scene and overall. With
+``--skip-missing`` pairs whose fragments are absent, and with ``--limit`` / ``--pairs-per-scene`` the pairs
+not run, are left out of numerator and denominator (labelled "partial").
 
 ModelNet (``--data`` = modelnet40_ply_hdf5_2048 folder, modelnet40_normal_resampled folder or an
 ``.npz`` like ``shared/data/modelnet_airplane_2048.npz``): deterministic test pairs of the RPM-Net /
@@ -18,7 +28,8 @@ ModelNet40 by default; reports isotropic RRE / RTE (mean, RMSE), DCP-style error
 Chamfer distance.
 
 Outputs in ``--out``: ``pairs.csv``, ``summary.json``, ``summary.md`` (+ ``<scene>/est.log`` for 3DMatch).
-Any method of :mod:`regtr_core.baselines` can be benchmarked with ``--method``.
+Any method of :mod:`regtr_core.baselines` can be benchmarked with ``--method``; torch runs on
+``--threads`` (2) CPU threads.
 """
 from __future__ import annotations
 
@@ -27,7 +38,7 @@ import csv
 import json
 import re
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Optional, Sequence
 
@@ -39,6 +50,8 @@ from regtr_core.errors import PointCloudFileError
 from regtr_core.pointcloud_io import load_info_pickle
 
 BENCHMARKS = ("3DMatch", "3DLoMatch")
+LAYOUTS = ("auto", "predator", "3dmatch_real")
+SCENE_SETS = ("test", "val", "train", "all")
 MODELNET_PARTIALS = (0.7, 0.5)
 # spec §12 / the reference's DGR-style success (reported as a secondary number)
 DGR_RRE_DEG, DGR_RTE_M = 15.0, 0.3
@@ -123,10 +136,81 @@ class FragmentPair:
 
 @dataclass(frozen=True)
 class ThreeDMatchLayout:
-    """Resolved paths: fragment root (holding ``test/<scene>/``), info pkl, folder of per-scene gt.log."""
+    """Predator layout, resolved: fragment root (holding ``test/<scene>/``), info pkl, folder of per-scene
+    gt.log. Pairs = the info pkl's; clouds = ``cloud_bin_K.pth`` files."""
     fragments_root: Path
     info_pkl: Path
     gt_dir: Path
+    name = "predator"
+
+    def pairs(self, scenes: Optional[Sequence[str]] = None) -> list[FragmentPair]:
+        """Info-pkl pairs (of ``scenes`` when given)."""
+        pairs = load_info_pairs(self)
+        return [p for p in pairs if p.scene in set(scenes)] if scenes else pairs
+
+    def has_clouds(self, pair: FragmentPair) -> bool:
+        """Both fragment files exist."""
+        return pair.src_path.is_file() and pair.tgt_path.is_file()
+
+    def clouds(self, pair: FragmentPair) -> tuple[np.ndarray, np.ndarray]:
+        """(source (N, 3), target (M, 3)) float32, each in its own fragment frame."""
+        from regtr_core.pointcloud_io import load_points
+
+        return load_points(pair.src_path), load_points(pair.tgt_path)
+
+
+@dataclass(frozen=True)
+class RealLayout:
+    """``3dmatch_real`` layout: ``root/<scene>.npz`` fragments, ``gt_dir/<scene>/gt.log, gt.info``.
+    Pairs = the ``gt.log`` pairs the protocol scores (:func:`regtr_core.metrics.protocol_pair_mask`)."""
+    root: Path
+    gt_dir: Path
+    name = "3dmatch_real"
+    _scene_cache: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def scene_names(self, scenes: Optional[Sequence[str]] = None) -> list[str]:
+        """Scene names, with the sets ``test`` (default), ``val``, ``train``, ``all`` expanded; every scene
+        must have a ``gt.log`` under ``gt_dir``."""
+        from regtr_core.datasets import threedmatch_real as real
+
+        listed = sorted(p.parent.name for p in self.gt_dir.glob("*/gt.log"))
+        splits = real.scene_splits(self.root)
+        sets = {"all": listed, "test": real.reporting_scenes(self.root), "val": list(real.VAL_SCENES),
+                "train": [s for s in listed if splits.get(s) == "train"]}
+        names = [n for item in (scenes or ["test"]) for n in sets.get(item, [item])]
+        unknown = [n for n in names if n not in listed]
+        if unknown:
+            raise BenchmarkDataError(f"scenes {unknown} have no gt.log under {self.gt_dir}; available: {listed} "
+                                     f"or one of {SCENE_SETS}")
+        return list(dict.fromkeys(names))
+
+    def pairs(self, scenes: Optional[Sequence[str]] = None) -> list[FragmentPair]:
+        """Scored ``gt.log`` pairs (i, j) of ``scenes``: source = fragment j, target = fragment i."""
+        pairs = []
+        for scene in self.scene_names(scenes):
+            gt = metrics.read_gt_log(self.gt_dir / scene / "gt.log")
+            npz = self.root / f"{scene}.npz"
+            keep = metrics.protocol_pair_mask(gt)
+            pairs += [FragmentPair(scene, int(j), int(i), npz, npz, pose)
+                      for (i, j), pose in zip(gt.pairs[keep], gt.matrices[keep])]
+        return pairs
+
+    def has_clouds(self, pair: FragmentPair) -> bool:
+        """The scene file exists."""
+        return pair.src_path.is_file()
+
+    def clouds(self, pair: FragmentPair) -> tuple[np.ndarray, np.ndarray]:
+        """(source (N, 3), target (M, 3)) float32 in their own fragment frames; keeps one scene loaded."""
+        from regtr_core.datasets.threedmatch_real import SceneFragments
+
+        if pair.scene not in self._scene_cache:
+            self._scene_cache.clear()
+            self._scene_cache[pair.scene] = SceneFragments.load(self.root, pair.scene)
+        scene = self._scene_cache[pair.scene]
+        try:
+            return scene.fragment(pair.src_index), scene.fragment(pair.tgt_index)
+        except KeyError as exc:
+            raise BenchmarkDataError(f"{pair.src_path}: {exc}") from exc
 
 
 def _first_existing(candidates: Sequence[Path], what: str) -> Path:
@@ -137,14 +221,26 @@ def _first_existing(candidates: Sequence[Path], what: str) -> Path:
     raise BenchmarkDataError(f"{what} not found; looked at:\n  {listing}")
 
 
-def locate_3dmatch(root: Path, benchmark: str, info: Optional[Path] = None,
-                   gt_dir: Optional[Path] = None) -> ThreeDMatchLayout:
-    """Find the Predator-layout pieces under ``root`` (explicit ``info`` / ``gt_dir`` win)."""
+def is_real_layout(root: Path, benchmark: str) -> bool:
+    """``root`` holds the ``3dmatch_real`` layout: ``benchmarks/<benchmark>/<scene>/`` with ``<scene>.npz``."""
+    folder = Path(root) / "benchmarks" / benchmark
+    return folder.is_dir() and any((Path(root) / f"{d.name}.npz").is_file() for d in folder.iterdir())
+
+
+def locate_3dmatch(root: Path, benchmark: str, info: Optional[Path] = None, gt_dir: Optional[Path] = None,
+                   layout: str = "auto") -> ThreeDMatchLayout | RealLayout:
+    """Find the pieces of a ``layout`` (``auto``: ``3dmatch_real`` when :func:`is_real_layout`, else
+    ``predator``) under ``root``; explicit ``info`` / ``gt_dir`` win."""
     if benchmark not in BENCHMARKS:
         raise BenchmarkDataError(f"benchmark must be one of {BENCHMARKS}, got {benchmark!r}")
+    if layout not in LAYOUTS:
+        raise BenchmarkDataError(f"layout must be one of {LAYOUTS}, got {layout!r}")
     root = Path(root)
     if not root.is_dir():
         raise BenchmarkDataError(f"--root {root} is not a folder")
+    if layout == "3dmatch_real" or (layout == "auto" and info is None and is_real_layout(root, benchmark)):
+        gt = Path(gt_dir) if gt_dir else _first_existing([root / "benchmarks" / benchmark], f"{benchmark} gt.log folder")
+        return RealLayout(root, gt)
     pkl_name = f"test_{benchmark}_info.pkl"
     info_pkl = Path(info) if info else _first_existing(
         [root / "3dmatch_info" / pkl_name, root / pkl_name, root / "configs" / "indoor" / f"{benchmark}.pkl",
@@ -194,38 +290,64 @@ def _summarise_scenes(scene_results: dict[str, metrics.SceneResult], times: dict
                             "rte_m_median": res.median_rte, "dgr_recall": dgr,
                             "time_ms_median": float(np.median(times[scene])) if times[scene] else float("nan")}
     vals = list(per_scene.values())
+    time_median = float(np.median(np.concatenate(list(times.values())))) if any(times.values()) else float("nan")
     return {
         "registration_recall": float(np.mean([v["recall"] for v in vals])),
         "rre_deg": _nanmean([v["rre_deg_median"] for v in vals]),
         "rte_m": _nanmean([v["rte_m_median"] for v in vals]),
         "dgr_recall": float(np.mean([v["dgr_recall"] for v in vals])),
-        "time_ms_median": float(np.median(np.concatenate(list(times.values())))) if any(times.values())
-        else float("nan"),
+        "time_ms_median": time_median,
+        "all_pairs": _pooled(list(scene_results.values()), time_median),
         "per_scene": per_scene,
     }
 
 
-def run_3dmatch(method: PairMethod, layout: ThreeDMatchLayout, out: Path, benchmark: str,
-                skip_missing: bool = False, limit: Optional[int] = None, scenes: Optional[Sequence[str]] = None,
-                show_progress: bool = True) -> dict[str, Any]:
-    """Register every info-pkl pair with ``method``, write ``<scene>/est.log`` + ``pairs.csv`` under
-    ``out`` and return the summary dict (see module docstring)."""
-    from regtr_core.pointcloud_io import load_points
+def _pooled(results: Sequence[metrics.SceneResult], time_ms_median: float) -> dict[str, Any]:
+    """Every scene's scored pairs as one set: recall, medians of RRE / RTE over the registered ones."""
+    success = np.concatenate([r.success for r in results])
+    rre, rte = (np.concatenate([getattr(r, k)[r.success] for r in results]) for k in ("rre_deg", "rte"))
+    return {"pairs": int(len(success)), "successes": int(success.sum()),
+            "recall": float(success.mean()) if len(success) else float("nan"),
+            "rre_deg_median": float(np.median(rre)) if len(rre) else float("nan"),
+            "rte_m_median": float(np.median(rte)) if len(rte) else float("nan"),
+            "dgr_recall": metrics.registration_recall(np.concatenate([r.rre_deg for r in results]),
+                                                      np.concatenate([r.rte for r in results]),
+                                                      DGR_RRE_DEG, DGR_RTE_M),
+            "time_ms_median": time_ms_median}
 
-    pairs = load_info_pairs(layout)
-    if scenes:
-        pairs = [p for p in pairs if p.scene in set(scenes)]
-    missing = [p for p in pairs if not (p.src_path.is_file() and p.tgt_path.is_file())]
+
+def first_per_scene(pairs: Sequence[FragmentPair], n: Optional[int]) -> list[FragmentPair]:
+    """The first ``n`` pairs of every scene, order kept (all when ``n`` is None)."""
+    if n is None:
+        return list(pairs)
+    seen: dict[str, int] = {}
+    kept = []
+    for pair in pairs:
+        seen[pair.scene] = seen.get(pair.scene, 0) + 1
+        if seen[pair.scene] <= n:
+            kept.append(pair)
+    return kept
+
+
+def run_3dmatch(method: PairMethod, layout: ThreeDMatchLayout | RealLayout, out: Path, benchmark: str,
+                skip_missing: bool = False, limit: Optional[int] = None, scenes: Optional[Sequence[str]] = None,
+                show_progress: bool = True, pairs_per_scene: Optional[int] = None) -> dict[str, Any]:
+    """Register the layout's pairs (of ``scenes``; the first ``pairs_per_scene`` of each, the first ``limit``
+    in all) with ``method``, write ``<scene>/est.log`` + ``pairs.csv`` under ``out`` and return the summary
+    dict (see module docstring)."""
+    pairs = layout.pairs(scenes)
+    missing = [p for p in pairs if not layout.has_clouds(p)]
     if missing and not skip_missing:
         raise BenchmarkDataError(f"{len(missing)} of {len(pairs)} pairs lack fragments (first: {missing[0].src_path}); "
                                  "pass --skip-missing to evaluate the available ones (partial result)")
     absent = {id(p) for p in missing}
-    pairs = [p for p in pairs if id(p) not in absent][:limit]
+    pairs = first_per_scene([p for p in pairs if id(p) not in absent], pairs_per_scene)[:limit]
+    subset = limit is not None or pairs_per_scene is not None
     if not pairs:
-        raise BenchmarkDataError(f"no pair of {layout.info_pkl} has its fragments under {layout.fragments_root}")
+        raise BenchmarkDataError(f"no pair of the {layout.name} layout under {layout.gt_dir.parent} has its fragments")
     rows, est = [], {}
     for pair in progress(pairs, len(pairs), f"{benchmark} {method.name}", show_progress):
-        pose, ms = method.register(load_points(pair.src_path), load_points(pair.tgt_path))
+        pose, ms = method.register(*layout.clouds(pair))
         est.setdefault(pair.scene, []).append((pair, pose, ms))
     scene_results, times = {}, {}
     for scene, items in sorted(est.items()):
@@ -235,7 +357,8 @@ def run_3dmatch(method: PairMethod, layout: ThreeDMatchLayout, out: Path, benchm
         est_poses = np.stack([pose for _, pose, _ in items])
         (out / scene).mkdir(parents=True, exist_ok=True)
         metrics.write_est_log(out / scene / "est.log", est_pairs, est_poses, gt.num_fragments)
-        res = metrics.evaluate_3dmatch_scene(gt, info, est_pairs, est_poses, missing="skip" if skip_missing else "fail")
+        res = metrics.evaluate_3dmatch_scene(gt, info, est_pairs, est_poses,
+                                             missing="skip" if skip_missing or subset else "fail")
         scene_results[scene], times[scene] = res, [ms for _, _, ms in items]
         lookup = {(int(i), int(j)): k for k, (i, j) in enumerate(res.pairs)}
         for pair, pose, ms in items:
@@ -249,26 +372,36 @@ def run_3dmatch(method: PairMethod, layout: ThreeDMatchLayout, out: Path, benchm
                          "rmse_proxy_m2": float(res.error[k]) if k is not None else float("nan"),
                          "success": bool(res.success[k]) if k is not None else False, "time_ms": ms})
     write_csv(out / "pairs.csv", rows)
-    summary = {"benchmark": benchmark, "method": method.name, "pairs_evaluated": len(pairs),
-               "pairs_missing_fragments": len(missing), "partial": bool(missing),
-               "criterion": "x^T Omega x / Omega_00 <= 0.2^2 (gt.info), first gt.log pair ignored",
+    summary = {"benchmark": benchmark, "method": method.name, "layout": layout.name, "pairs_evaluated": len(pairs),
+               "pairs_missing_fragments": len(missing), "subset": subset, "partial": bool(missing) or subset,
+               "criterion": "x^T Omega x / Omega_00 <= 0.2^2 (gt.info), j - i > 1, first gt.log pair ignored",
                **_summarise_scenes(scene_results, times)}
     return summary
 
 
 def format_3dmatch(summary: dict[str, Any]) -> str:
     """summary.md text for :func:`run_3dmatch`."""
-    partial = (f"\n**Partial**: {summary['pairs_evaluated']} pairs evaluated, {summary['pairs_missing_fragments']} "
-               "pairs without fragments left out of numerator and denominator.\n" if summary["partial"] else "")
-    rows = [(s, v["pairs"], v["successes"], 100 * v["recall"], v["rre_deg_median"], v["rte_m_median"],
-             100 * v["dgr_recall"], v["time_ms_median"]) for s, v in summary["per_scene"].items()]
+    partial = ""
+    if summary["partial"]:
+        cut = " and the pairs cut by --limit / --pairs-per-scene" if summary.get("subset") else ""
+        partial = (f"\n**Partial**: {summary['pairs_evaluated']} pairs evaluated, {summary['pairs_missing_fragments']} "
+                   f"pairs without fragments{cut} left out of numerator and denominator.\n")
+    columns = ("pairs", "successes", "recall", "rre_deg_median", "rte_m_median", "dgr_recall", "time_ms_median")
+
+    def row(label: str, v: dict[str, Any]) -> tuple:
+        return (label, *(100 * v[k] if "recall" in k else v[k] for k in columns))
+
+    rows = [row(s, v) for s, v in summary["per_scene"].items()]
     rows.append(("**mean**", sum(v["pairs"] for v in summary["per_scene"].values()),
                  sum(v["successes"] for v in summary["per_scene"].values()), 100 * summary["registration_recall"],
                  summary["rre_deg"], summary["rte_m"], 100 * summary["dgr_recall"], summary["time_ms_median"]))
+    if "all_pairs" in summary:
+        rows.append(row("**all pairs**", summary["all_pairs"]))
     table = markdown_table(["scene", "pairs", "ok", "RR %", "RRE ° (median)", "RTE m (median)",
                             f"RR % (RRE<{DGR_RRE_DEG:g}°, RTE<{DGR_RTE_M:g} m)", "time ms"], rows)
     return (f"# {summary['benchmark']} — {summary['method']}\n\nCriterion: {summary['criterion']}; RR = mean of "
-            f"scene recalls, RRE/RTE = mean over scenes of medians over successful pairs.\n{partial}\n{table}")
+            "scene recalls, RRE/RTE = mean over scenes of medians over successful pairs (all pairs: one pool, "
+            f"medians); time = median per pair.\n{partial}\n{table}")
 
 
 # -------------------------------------------------------------------------------------- ModelNet
@@ -371,9 +504,13 @@ def build_parser() -> argparse.ArgumentParser:
     p3 = sub.add_parser("3dmatch", help="3DMatch / 3DLoMatch (Predator protocol)")
     p3.add_argument("--root", required=True, type=Path)
     p3.add_argument("--benchmark", choices=BENCHMARKS, default="3DMatch")
-    p3.add_argument("--info", type=Path, help="explicit info pkl")
+    p3.add_argument("--layout", choices=LAYOUTS, default="auto",
+                    help="data layout (auto: 3dmatch_real when ROOT has <scene>.npz + benchmarks/, else predator)")
+    p3.add_argument("--info", type=Path, help="explicit info pkl (predator layout)")
     p3.add_argument("--gt-dir", type=Path, help="explicit folder of <scene>/gt.log, gt.info")
-    p3.add_argument("--scenes", nargs="*", help="evaluate only these scenes")
+    p3.add_argument("--scenes", nargs="*", help="evaluate only these scenes; 3dmatch_real layout: names or "
+                    f"{', '.join(SCENE_SETS)} (default: test, the reporting scenes)")
+    p3.add_argument("--pairs-per-scene", type=int, help="evaluate only the first N pairs of each scene (partial)")
     p3.add_argument("--skip-missing", action="store_true", help="leave out pairs whose fragments are absent")
     pm = sub.add_parser("modelnet", help="ModelNet40 / ModelLoNet partial-to-partial")
     pm.add_argument("--data", required=True, type=Path)
@@ -383,21 +520,32 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--method", choices=sorted(PAIR_METHODS), default="regtr")
         add_method_arguments(p)
         p.add_argument("--limit", type=int, help="evaluate only the first N pairs / shapes")
+        p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
         p.add_argument("--out", required=True, type=Path)
         p.add_argument("--no-progress", action="store_true")
     return parser
 
 
+def set_threads(n: int) -> None:
+    """Use ``n`` torch CPU threads (no-op without torch)."""
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is a dependency
+        return
+    torch.set_num_threads(max(1, int(n)))
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point; returns 0, or 2 with a one-line error for bad data / arguments."""
     args = build_parser().parse_args(argv)
+    set_threads(args.threads)
     try:
         method = build_method(args.method, args.checkpoint, args.config, args.device, args.voxel_size)
         args.out.mkdir(parents=True, exist_ok=True)
         if args.dataset == "3dmatch":
-            layout = locate_3dmatch(args.root, args.benchmark, args.info, args.gt_dir)
+            layout = locate_3dmatch(args.root, args.benchmark, args.info, args.gt_dir, args.layout)
             summary = run_3dmatch(method, layout, args.out, args.benchmark, args.skip_missing, args.limit,
-                                  args.scenes, not args.no_progress)
+                                  args.scenes, not args.no_progress, args.pairs_per_scene)
             text = format_3dmatch(summary)
         else:
             summary = run_modelnet(method, args.data, args.partial, args.out, args.categories, args.limit,
