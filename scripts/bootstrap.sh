@@ -32,12 +32,15 @@ if [[ ! -x .venv/bin/python ]]; then
   echo "[bootstrap] creating .venv"
   "$PYTHON" -m venv .venv
 fi
+# Exactly the versions CI tested: requirements.lock (every transitive package, pip / setuptools / wheel
+# too; refreshed by scripts/lock.sh) constrains the loose requirements.txt / requirements-test.txt.
+lock=requirements.lock
 stamp=.venv/.regtr_ros_installed
-want="$(cat setup.py setup.cfg requirements.txt requirements-test.txt | sha256sum | cut -d' ' -f1)"
+want="$(cat setup.py setup.cfg requirements.txt requirements-test.txt "$lock" | sha256sum | cut -d' ' -f1)"
 if [[ ! -f "$stamp" || "$(cat "$stamp")" != "$want" ]] || ! .venv/bin/python -c 'import regtr_core, msg_tools, regtr_ros' 2>/dev/null; then
-  echo "[bootstrap] installing regtr_ros (editable) and its dependencies into .venv (first run downloads ~3 GB)"
-  .venv/bin/python -m pip install -q --upgrade pip setuptools wheel
-  .venv/bin/python -m pip install -q -e ".[test]"
+  echo "[bootstrap] installing regtr_ros (editable) and its dependencies at the versions of $lock into .venv (first run downloads ~3 GB)"
+  .venv/bin/python -m pip install -q -c "$lock" pip setuptools wheel
+  .venv/bin/python -m pip install -q -c "$lock" --build-constraint "$lock" -e ".[test]"
   echo "$want" > "$stamp"
 fi
 
