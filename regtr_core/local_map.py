@@ -45,16 +45,20 @@ class VoxelMap:
     def __len__(self) -> int:
         return int(self.points.shape[0])
 
+    def fresh_rows(self, points: np.ndarray) -> np.ndarray:
+        """Sorted rows of (K, 3) odom-frame ``points`` that would be inserted: the first point of each cell
+        the map does not occupy yet."""
+        fresh_labels, first = np.unique(cell_labels(points, self.cell), return_index=True)
+        if len(self._labels):
+            pos = np.minimum(np.searchsorted(self._labels, fresh_labels), len(self._labels) - 1)
+            first = first[self._labels[pos] != fresh_labels]
+        return np.sort(first)
+
     def add(self, points: np.ndarray, normals: np.ndarray, sensor_position: np.ndarray) -> int:
         """Insert (K, 3) odom-frame ``points`` with their (K, 3) ``normals`` into the cells not yet
         occupied (one per cell, the first in row order), then drop points beyond ``max_range`` of
         ``sensor_position`` (3,). Returns the number of points inserted."""
-        labels = cell_labels(points, self.cell)
-        fresh_labels, first = np.unique(labels, return_index=True)
-        if len(self._labels):
-            pos = np.minimum(np.searchsorted(self._labels, fresh_labels), len(self._labels) - 1)
-            keep = self._labels[pos] != fresh_labels
-            first = first[keep]
+        first = self.fresh_rows(points)
         new_points = np.concatenate([self.points, np.asarray(points, np.float64)[first]])
         new_normals = np.concatenate([self.normals, np.asarray(normals, np.float64)[first]])
         near = np.einsum("ij,ij->i", new_points - sensor_position, new_points - sensor_position) \

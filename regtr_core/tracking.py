@@ -6,12 +6,12 @@ steps it cannot (the first motion, sudden large motions, lost track), see ``regt
 Per scan (all lengths in the scan's units, ``voxel`` = :attr:`LocalMapTracker.voxel`):
 
 * registration points: the scan on a ``voxel`` grid (centroids); map points: the scan on a ``voxel / 2``
-  grid with normals from their neighbours within ``voxel`` (at most 20);
+  grid, inserted into the cells the map does not have yet, with normals from their 10 nearest scan points;
 * ICP from the caller's guess (4, 4) ``T_odom_scan``: Open3D's point-to-plane ICP against the map with a
   Geman-McClure kernel of scale ``voxel / 3`` and correspondences within ``3 voxel``;
-* fitness: the fraction of registration points with a map point within ``voxel`` under the result,
-  the quantity the acceptance rule thresholds (docs/ODOMETRY.md); covariance: ``rmse^2 H^-1`` of the
-  point-to-point information matrix at that distance (odom frame, x y z rx ry rz).
+* fitness: the fraction of registration points whose ICP correspondence lies within ``voxel`` under the
+  result, the quantity the acceptance rule thresholds (docs/ODOMETRY.md); covariance: ``rmse^2 H^-1`` of
+  the inliers' point-to-plane Jacobians (odom frame, x y z rx ry rz).
 
 The first scan only initialises the map. The voxel, unless given, is the first scan's 99th-percentile
 range over 50 (KITTI HDL-64: ~1 m, as KISS-ICP's max_range / 100; an indoor depth fragment: ~8 cm), and at
@@ -32,8 +32,9 @@ from regtr_core.local_map import VoxelMap
 VOXELS_PER_RANGE = 50.0
 MAP_RANGE_VOXELS = 100.0
 SPACING_VOXELS = 2.0
-MAX_NORMAL_NEIGHBOURS = 20
+NORMAL_NEIGHBOURS = 10
 MIN_REGISTRATION_POINTS = 10
+CONVERGENCE = 1e-4  # relative change of ICP fitness and rmse that ends the iterations
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,15 @@ class TrackResult:
     covariance: np.ndarray
     num_points: int
     time_ms: float
+
+
+@dataclass(frozen=True)
+class ScanPoints:
+    """One scan on the tracker's grids, sensor frame: ``map_points`` (K, 3) float64 on the map grid (voxel /
+    2), ``registration_points`` (R, 3) float64 on the registration grid (voxel), both voxel centroids."""
+
+    map_points: np.ndarray
+    registration_points: np.ndarray
 
 
 def auto_voxel(xyz: np.ndarray) -> float:
@@ -71,12 +81,6 @@ def _o3d_cloud(points: np.ndarray, normals: Optional[np.ndarray] = None):  # -> 
     return cloud
 
 
-def _reorder_information(info: np.ndarray) -> np.ndarray:
-    """Open3D's (rx ry rz x y z) ordered 6x6 -> ours (x y z rx ry rz)."""
-    perm = [3, 4, 5, 0, 1, 2]
-    return info[np.ix_(perm, perm)]
-
-
 class LocalMapTracker:
     """ICP of scans against a local map (module docstring).
 
@@ -91,7 +95,7 @@ class LocalMapTracker:
         self.reset()
 
     def reset(self) -> None:
-        """Drop the map (and the automatic voxel)."""
+        """Drop the map (and the automatic voxel: the next :meth:`downsample` picks it anew)."""
         self.voxel: Optional[float] = self.voxel_param
         self.map: Optional[VoxelMap] = None
 
@@ -101,18 +105,17 @@ class LocalMapTracker:
         return self.map is not None and len(self.map) > 0
 
     def _setup(self, xyz: np.ndarray) -> None:
-        if self.voxel is None:
-            self.voxel = auto_voxel(xyz)
-        self.map = VoxelMap(0.5 * self.voxel, MAP_RANGE_VOXELS * self.voxel)
+        self.voxel = auto_voxel(xyz)
 
-    def registration_points(self, xyz: np.ndarray) -> np.ndarray:
-        """(K, 3) float64 centroids of the scan (N, 3) on the registration voxel grid (sensor frame)."""
+    def downsample(self, xyz: np.ndarray) -> ScanPoints:
+        """The scan (N, 3, sensor frame) on the map and registration grids (fixes the automatic voxel)."""
         if self.voxel is None:
             self._setup(xyz)
-        return np.asarray(_o3d_cloud(xyz).voxel_down_sample(self.voxel).points)
+        half = _o3d_cloud(xyz).voxel_down_sample(0.5 * self.voxel)
+        return ScanPoints(np.asarray(half.points), np.asarray(half.voxel_down_sample(self.voxel).points))
 
-    def align(self, xyz: np.ndarray, guess: np.ndarray) -> TrackResult:
-        """Register the scan (N, 3, sensor frame) against the map from ``guess`` (4, 4) T_odom_scan.
+    def align(self, scan: ScanPoints, guess: np.ndarray) -> TrackResult:
+        """Register the scan (:meth:`downsample`) against the map from ``guess`` (4, 4) T_odom_scan.
 
         Raises RuntimeError before the first :meth:`integrate`, RegistrationInputError when the scan has
         fewer than MIN_REGISTRATION_POINTS registration points."""
@@ -123,40 +126,67 @@ class LocalMapTracker:
         if not self.initialized:
             raise RuntimeError("align() before the first integrate()")
         t0 = time.perf_counter()
-        src_points = self.registration_points(xyz)
+        src_points = scan.registration_points
         if src_points.shape[0] < MIN_REGISTRATION_POINTS:
             raise RegistrationInputError(f"{src_points.shape[0]} registration points at voxel {self.voxel:.3g} "
                                          f"(< {MIN_REGISTRATION_POINTS})")
         reg = o3d.pipelines.registration
-        source, target = _o3d_cloud(src_points), _o3d_cloud(self.map.points, self.map.normals)
         voxel = float(self.voxel)
         icp = reg.registration_icp(
-            source, target, 3.0 * voxel, np.asarray(guess, dtype=np.float64),
+            _o3d_cloud(src_points), self._target(), 3.0 * voxel, np.asarray(guess, dtype=np.float64),
             reg.TransformationEstimationPointToPlane(reg.GMLoss(k=voxel / 3.0)),
-            reg.ICPConvergenceCriteria(relative_fitness=1e-6, relative_rmse=1e-6, max_iteration=self.max_iterations))
+            reg.ICPConvergenceCriteria(relative_fitness=CONVERGENCE, relative_rmse=CONVERGENCE, max_iteration=self.max_iterations))
         pose = np.array(icp.transformation, dtype=np.float64)
-        score = reg.evaluate_registration(source, target, voxel, pose)
+        fitness, rmse, covariance = self._score(src_points, np.asarray(icp.correspondence_set), pose)
+        return TrackResult(pose, fitness, rmse, covariance, int(src_points.shape[0]),
+                           (time.perf_counter() - t0) * 1e3)
+
+    def _target(self):  # -> o3d.geometry.PointCloud of the map with its normals
+        return _o3d_cloud(self.map.points, self.map.normals)
+
+    def _score(self, src_points: np.ndarray, pairs: np.ndarray, pose: np.ndarray) -> tuple[float, float, np.ndarray]:
+        """(fitness, inlier rmse, covariance) of ``pose`` from the ICP's last correspondences ``pairs``
+        (K, 2) (source row, map row): inliers are pairs closer than one voxel under ``pose``; the
+        covariance is ``rmse^2 H^-1`` of their point-to-plane Jacobians (odom frame, x y z rx ry rz)."""
         covariance = np.full((6, 6), np.inf)
-        if score.fitness > 0:
-            info = _reorder_information(np.asarray(
-                reg.get_information_matrix_from_point_clouds(source, target, voxel, pose)))
-            try:
-                covariance = score.inlier_rmse ** 2 * np.linalg.inv(info)
-            except np.linalg.LinAlgError:
-                pass
-        return TrackResult(pose, float(score.fitness), float(score.inlier_rmse), covariance,
-                           int(src_points.shape[0]), (time.perf_counter() - t0) * 1e3)
+        if pairs.size == 0:
+            return 0.0, float("nan"), covariance
+        moved = src_points[pairs[:, 0]] @ pose[:3, :3].T + pose[:3, 3]
+        offset = moved - self.map.points[pairs[:, 1]]
+        inlier = np.einsum("ij,ij->i", offset, offset) < float(self.voxel) ** 2
+        if not inlier.any():
+            return 0.0, float("nan"), covariance
+        normals = self.map.normals[pairs[inlier, 1]]
+        residual = np.einsum("ij,ij->i", normals, offset[inlier])
+        rmse = float(np.sqrt(np.mean(residual ** 2)))
+        jac = np.concatenate([normals, np.cross(moved[inlier], normals)], axis=1)  # d r / d (t, omega)
+        try:
+            covariance = max(rmse, 1e-3 * float(self.voxel)) ** 2 * np.linalg.inv(jac.T @ jac)
+        except np.linalg.LinAlgError:
+            pass
+        return float(np.count_nonzero(inlier)) / src_points.shape[0], rmse, covariance
 
-    def integrate(self, xyz: np.ndarray, pose: np.ndarray) -> int:
-        """Add the scan (N, 3, sensor frame) at ``pose`` (4, 4) T_odom_scan to the map; returns the number of
-        map points added. The first call also fixes the automatic voxel."""
+    def integrate(self, scan: ScanPoints, pose: np.ndarray) -> int:
+        """Add the scan (:meth:`downsample`) at ``pose`` (4, 4) T_odom_scan to the map; returns the number of
+        map points added. Normals are fitted (PCA of the NORMAL_NEIGHBOURS nearest points of the scan on the
+        map grid) only for the points that land in cells the map does not have yet."""
         if self.map is None:
-            self._setup(xyz)
-        import open3d as o3d
-
-        cloud = _o3d_cloud(xyz).voxel_down_sample(0.5 * self.voxel)
-        cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=self.voxel, max_nn=MAX_NORMAL_NEIGHBOURS))
+            self.map = VoxelMap(0.5 * self.voxel, MAP_RANGE_VOXELS * self.voxel)
         rot, trans = pose[:3, :3], pose[:3, 3]
-        points = np.asarray(cloud.points) @ rot.T + trans
-        normals = np.asarray(cloud.normals) @ rot.T
-        return self.map.add(points, normals, trans)
+        local = scan.map_points
+        points = local @ rot.T + trans
+        fresh = self.map.fresh_rows(points)
+        normals = pca_normals(local, local[fresh]) @ rot.T if fresh.size else points[:0]
+        return self.map.add(points[fresh], normals, trans)
+
+
+def pca_normals(cloud: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """(K, 3) unit normals at the (K, 3) points ``at``: smallest-eigenvalue axis of the covariance of their
+    NORMAL_NEIGHBOURS nearest points of ``cloud`` (M, 3), same frame."""
+    from scipy.spatial import cKDTree
+
+    k = min(NORMAL_NEIGHBOURS, len(cloud))
+    _, idx = cKDTree(cloud).query(at, k=k, workers=-1)
+    nbrs = cloud[idx.reshape(len(at), k)]
+    centred = nbrs - nbrs.mean(axis=1, keepdims=True)
+    return np.linalg.eigh(np.einsum("nki,nkj->nij", centred, centred))[1][:, :, 0]

@@ -35,7 +35,7 @@ from regtr_core.errors import RegistrationInputError
 from regtr_core.odometry import FALLBACKS, OdometryState, ScanOdometry
 from regtr_core.refine import REFINE_MODES, refine_flag
 from regtr_core.scale import occupied_voxels, solve_for_count, voxel_keys
-from regtr_core.tracking import LocalMapTracker, TrackResult
+from regtr_core.tracking import LocalMapTracker, ScanPoints, TrackResult
 
 ACCEPTED, REJECTED, INVALID, INITIAL = "accepted", "rejected", "invalid", "initial"
 SUBSAMPLE_METHODS = ("random", "voxel")
@@ -359,7 +359,7 @@ class Pipeline:
             xyz = self.prepare(scan) if full is None else subsample(
                 full, self.config.max_points, self.config.subsample, self._rng)
             if full is not None:
-                self.tracker.integrate(full, np.eye(4))
+                self.tracker.integrate(self.tracker.downsample(full), np.eye(4))
         except RegistrationInputError as exc:
             self.tracker.reset()
             return RegistrationRecord(INVALID, f"invalid input: {exc}", scan.stamp_ns, scan.frame_id)
@@ -401,11 +401,12 @@ class Pipeline:
         predicted = self.odometry.predict(scan.stamp_ns)
         try:
             t1 = time.perf_counter()
-            track = self.tracker.align(full, ref.pose @ (np.eye(4) if predicted is None else predicted))
+            points = self.tracker.downsample(full)
+            track = self.tracker.align(points, ref.pose @ (np.eye(4) if predicted is None else predicted))
             timings["track"] = (time.perf_counter() - t1) * 1e3
             record.pose_source = "local_map"
             if predicted is None or track.fitness < cfg.min_tracking_fitness:
-                track = self._network_rescue(scan, full, track, predicted, record, timings)
+                track = self._network_rescue(scan, points, track, predicted, record, timings)
         except RegistrationInputError as exc:
             record.reason = f"invalid input: {exc}"
             record.timings_ms = {**timings, "total": (time.perf_counter() - t0) * 1e3}
@@ -420,7 +421,7 @@ class Pipeline:
             xyz = subsample(full, cfg.max_points, cfg.subsample, self._rng)
             record.odometry = self.odometry.update(scan.stamp_ns, relative, (scan, xyz), record.covariance)
             t2 = time.perf_counter()
-            self.tracker.integrate(full, track.pose)
+            self.tracker.integrate(points, track.pose)
             timings["integrate"] = (time.perf_counter() - t2) * 1e3
         else:
             record.status, record.reason = REJECTED, (
@@ -430,7 +431,7 @@ class Pipeline:
         record.latency_ms = self._latency(record.timings_ms["total"], scan)
         return record
 
-    def _network_rescue(self, scan: Cloud, full: np.ndarray, track: TrackResult, predicted: Optional[np.ndarray],
+    def _network_rescue(self, scan: Cloud, points: ScanPoints, track: TrackResult, predicted: Optional[np.ndarray],
                         record: RegistrationRecord, timings: dict) -> TrackResult:
         """The network's pose of ``scan`` against the reference scan, tracked on the local map; returns
         whichever of it and ``track`` fits the map better (and notes the network's result in ``record``)."""
@@ -444,7 +445,7 @@ class Pipeline:
             return track
         record.result, record.detail = net.result, net.detail
         record.inlier_keypoints = net.inlier_keypoints
-        rescued = self.tracker.align(full, ref.pose @ net.pose)
+        rescued = self.tracker.align(points, ref.pose @ net.pose)
         if rescued.fitness > track.fitness:
             record.pose_source = "network+local_map"
             return rescued
