@@ -42,7 +42,7 @@ class OdometryState:
     """Odometry after one scan.
 
     pose: (4,4) float64 ``T_odom_base``; twist: (6,) float64 (vx, vy, vz, wx, wy, wz) in the base frame,
-    units/s and rad/s; status: "initial" | "chained" | "held" | "predicted"; keyframe: whether this
+    units/s and rad/s; status: "initial" | "chained" | "held" | "predicted" | "relocalized"; keyframe: whether this
     scan became the new reference; covariance: (6,6) float64 of the pose, (x y z rx ry rz) in the
     odom frame, accumulated over the chain (zeros at the first scan).
     """
@@ -218,6 +218,19 @@ class ScanOdometry:
         if dt <= 0.0:
             return None
         return np.linalg.inv(self._reference.pose) @ apply_twist(base.pose, self._velocity, dt)
+
+    def restart_at(self, stamp_ns: int, pose: np.ndarray, payload: Any, covariance: np.ndarray) -> OdometryState:
+        """Make the scan at ``stamp_ns`` the reference at ``pose`` (4, 4) ``T_odom_scan`` with ``covariance``
+        (6, 6) without a measurement of its motion (after the track was lost); the velocity is kept.
+        Status "relocalized"."""
+        if self._last_chained is None:
+            raise RuntimeError("restart_at() before initialize()")
+        state = OdometryState(int(stamp_ns), np.asarray(pose, dtype=np.float64), self._velocity.copy(), "relocalized",
+                              True, np.asarray(covariance, dtype=np.float64))
+        self._reference = Keyframe(int(stamp_ns), state.pose, payload, state.covariance)
+        self._last = self._last_chained = state
+        self._unmeasured = 0
+        return state
 
     def reject(self, stamp_ns: int) -> OdometryState:
         """The scan at ``stamp_ns`` could not be registered: hold or predict, never chain. The covariance is

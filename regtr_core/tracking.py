@@ -34,6 +34,7 @@ MAP_RANGE_VOXELS = 100.0
 SPACING_VOXELS = 2.0
 NORMAL_NEIGHBOURS = 10
 MIN_REGISTRATION_POINTS = 10
+WIDE_GATE_VOXELS = 10.0
 CONVERGENCE = 1e-4  # relative change of ICP fitness and rmse that ends the iterations
 
 
@@ -114,9 +115,11 @@ class LocalMapTracker:
         half = _o3d_cloud(xyz).voxel_down_sample(0.5 * self.voxel)
         return ScanPoints(np.asarray(half.points), np.asarray(half.voxel_down_sample(self.voxel).points))
 
-    def align(self, scan: ScanPoints, guess: np.ndarray) -> TrackResult:
+    def align(self, scan: ScanPoints, guess: np.ndarray, wide: bool = False) -> TrackResult:
         """Register the scan (:meth:`downsample`) against the map from ``guess`` (4, 4) T_odom_scan.
 
+        wide: first converge with WIDE_GATE_VOXELS-voxel correspondences and a kernel of one voxel (a guess
+        metres off, after a sudden motion), then as usual.
         Raises RuntimeError before the first :meth:`integrate`, RegistrationInputError when the scan has
         fewer than MIN_REGISTRATION_POINTS registration points."""
         import time
@@ -132,10 +135,16 @@ class LocalMapTracker:
                                          f"(< {MIN_REGISTRATION_POINTS})")
         reg = o3d.pipelines.registration
         voxel = float(self.voxel)
-        icp = reg.registration_icp(
-            _o3d_cloud(src_points), self._target(), 3.0 * voxel, np.asarray(guess, dtype=np.float64),
-            reg.TransformationEstimationPointToPlane(reg.GMLoss(k=voxel / 3.0)),
-            reg.ICPConvergenceCriteria(relative_fitness=CONVERGENCE, relative_rmse=CONVERGENCE, max_iteration=self.max_iterations))
+        source, target = _o3d_cloud(src_points), self._target()
+        criteria = reg.ICPConvergenceCriteria(relative_fitness=CONVERGENCE, relative_rmse=CONVERGENCE,
+                                              max_iteration=self.max_iterations)
+        start = np.asarray(guess, dtype=np.float64)
+        if wide:
+            start = reg.registration_icp(source, target, WIDE_GATE_VOXELS * voxel, start,
+                                         reg.TransformationEstimationPointToPlane(reg.GMLoss(k=voxel)),
+                                         criteria).transformation
+        icp = reg.registration_icp(source, target, 3.0 * voxel, start,
+                                   reg.TransformationEstimationPointToPlane(reg.GMLoss(k=voxel / 3.0)), criteria)
         pose = np.array(icp.transformation, dtype=np.float64)
         fitness, rmse, covariance = self._score(src_points, np.asarray(icp.correspondence_set), pose)
         return TrackResult(pose, fitness, rmse, covariance, int(src_points.shape[0]),
@@ -178,6 +187,38 @@ class LocalMapTracker:
         fresh = self.map.fresh_rows(points)
         normals = pca_normals(local, local[fresh]) @ rot.T if fresh.size else points[:0]
         return self.map.add(points[fresh], normals, trans)
+
+
+class FitnessGate:
+    """Acceptance of tracked steps: ``fitness >= max(floor, ratio x median of the last ``window`` accepted
+    fitness values)`` (only the floor before any step was accepted). Relative because the fitness of a
+    correct alignment depends on the sensor and scene (median 0.69 on a Livox, 0.95 on an HDL-64); the
+    evidence for the defaults is in docs/ODOMETRY.md (benchmarks/calibrate_tracking_fitness.py)."""
+
+    def __init__(self, floor: float = 0.5, ratio: float = 0.85, window: int = 20) -> None:
+        if not (0.0 <= floor <= 1.0 and 0.0 <= ratio <= 1.0 and window >= 1):
+            raise ValueError(f"floor and ratio must be in [0, 1] and window >= 1, got {floor}, {ratio}, {window}")
+        self.floor, self.ratio, self.window = float(floor), float(ratio), int(window)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the accepted history."""
+        self._history: list[float] = []
+
+    @property
+    def threshold(self) -> float:
+        """The fitness a step needs now."""
+        if not self._history:
+            return self.floor
+        return max(self.floor, self.ratio * float(np.median(self._history)))
+
+    def accepts(self, fitness: float) -> bool:
+        """Whether ``fitness`` passes :attr:`threshold` (does not record it)."""
+        return bool(fitness >= self.threshold)
+
+    def record(self, fitness: float) -> None:
+        """Remember the fitness of an accepted step."""
+        self._history = (self._history + [float(fitness)])[-self.window:]
 
 
 def pca_normals(cloud: np.ndarray, at: np.ndarray) -> np.ndarray:

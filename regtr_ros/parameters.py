@@ -74,8 +74,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               choices=("local_map", "scan_to_scan"), static=True),
     ParamSpec("tracking_voxel_size", 0.0, "odometry local_map: registration voxel (0 = the first scan's "
               "99th-percentile range / 50)", 0.0, 1e6, static=True),
-    ParamSpec("min_tracking_fitness", 0.7, "odometry local_map: accept a step when at least this fraction of the "
-              "scan's registration points lies within one voxel of the map (docs/ODOMETRY.md)", 0.0, 1.0),
+    ParamSpec("min_tracking_fitness", 0.5, "odometry local_map: accept a step only when at least this fraction of "
+              "the scan's registration points lies within one voxel of the map (docs/ODOMETRY.md)", 0.0, 1.0),
+    ParamSpec("tracking_fitness_ratio", 0.85, "odometry local_map: ... and at least this fraction of the median "
+              "fitness of the last 20 accepted steps", 0.0, 1.0),
     ParamSpec("odometry_prior", "constant_velocity", "odometry: also refine the constant-velocity prediction of "
               "each scan's motion and keep the better-fitting pose (none = the network's pose only)",
               choices=("constant_velocity", "none"), static=True),
@@ -136,7 +138,7 @@ def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
     """The :class:`PipelineConfig` of a full parameter mapping."""
     keys = ("max_points", "subsample", "voxel_size", "refine", "min_points", "min_confidence", "min_inlier_keypoints",
             "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior",
-            "odometry_method", "tracking_voxel_size", "min_tracking_fitness")
+            "odometry_method", "tracking_voxel_size", "min_tracking_fitness", "tracking_fitness_ratio")
     return PipelineConfig(**{k: values[k] for k in keys})
 
 

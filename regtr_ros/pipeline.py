@@ -7,8 +7,8 @@ One :class:`Pipeline` owns a :class:`regtr_core.Registrar` and turns input cloud
 * :meth:`Pipeline.odometry_step` (``odometry`` mode), chained by :class:`regtr_core.odometry.ScanOdometry`:
   ``odometry_method: local_map`` (default) tracks each full scan against a local map
   (:class:`regtr_core.tracking.LocalMapTracker`) from the constant-velocity prediction and calls the
-  network only where tracking cannot be trusted (the first motion, a fitness below
-  ``min_tracking_fitness``: sudden large motions, lost track); ``scan_to_scan`` registers every scan
+  network only where tracking cannot be trusted (the first motion, a fitness the acceptance rule refuses:
+  sudden large motions, lost track); ``scan_to_scan`` registers every scan
   against the previous scan / keyframe with the network (docs/ODOMETRY.md).
 
 Every call returns a record, never raises for bad data: a cloud that cannot be registered (empty,
@@ -35,7 +35,7 @@ from regtr_core.errors import RegistrationInputError
 from regtr_core.odometry import FALLBACKS, OdometryState, ScanOdometry
 from regtr_core.refine import REFINE_MODES, refine_flag
 from regtr_core.scale import occupied_voxels, solve_for_count, voxel_keys
-from regtr_core.tracking import LocalMapTracker, ScanPoints, TrackResult
+from regtr_core.tracking import FitnessGate, LocalMapTracker, ScanPoints, TrackResult
 
 ACCEPTED, REJECTED, INVALID, INITIAL = "accepted", "rejected", "invalid", "initial"
 SUBSAMPLE_METHODS = ("random", "voxel")
@@ -70,8 +70,11 @@ class PipelineConfig:
     network's pose, the better-fitting one wins) or "none"; odometry_method: "local_map" (scan-to-map
     tracking, the network where tracking fails) or "scan_to_scan" (the network on every scan);
     tracking_voxel_size: local-map registration voxel (0 = automatic, regtr_core.tracking);
-    min_tracking_fitness: local_map acceptance (fraction of the scan's registration points within one
-    voxel of the map, docs/ODOMETRY.md); seed: random subsampling seed (results are reproducible).
+    min_tracking_fitness, tracking_fitness_ratio: local_map acceptance, ``fitness >= max(min_tracking_fitness,
+    tracking_fitness_ratio x median fitness of the last 20 accepted steps)`` with fitness = the fraction of
+    the scan's registration points within one voxel of the map (regtr_core.tracking.FitnessGate,
+    docs/ODOMETRY.md); relocalize_after: after this many rejected scans in a row (0 = never) the local map
+    restarts at the predicted pose of the next rejected scan ("relocalized", covariance kept inflated); seed: random subsampling seed (results are reproducible).
     """
 
     max_points: int = 20000
@@ -87,7 +90,9 @@ class PipelineConfig:
     odometry_prior: str = "constant_velocity"
     odometry_method: str = "local_map"
     tracking_voxel_size: float = 0.0
-    min_tracking_fitness: float = 0.7
+    min_tracking_fitness: float = 0.5
+    tracking_fitness_ratio: float = 0.85
+    relocalize_after: int = 5
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -106,6 +111,8 @@ class PipelineConfig:
             (self.odometry_method in ODOMETRY_METHODS, f"odometry_method must be one of {ODOMETRY_METHODS}"),
             (self.tracking_voxel_size >= 0.0, "tracking_voxel_size must be >= 0"),
             (0.0 <= self.min_tracking_fitness <= 1.0, "min_tracking_fitness must be in [0, 1]"),
+            (0.0 <= self.tracking_fitness_ratio <= 1.0, "tracking_fitness_ratio must be in [0, 1]"),
+            (self.relocalize_after >= 0, "relocalize_after must be >= 0"),
         ]
         for ok, message in checks:
             if not ok:
@@ -242,11 +249,15 @@ class Pipeline:
         self.odometry = ScanOdometry(config.keyframe_min_translation, config.keyframe_min_rotation_deg,
                                      config.odometry_fallback)
         self.tracker = LocalMapTracker(config.tracking_voxel_size or None)
+        self.gate = FitnessGate(config.min_tracking_fitness, config.tracking_fitness_ratio)
+        self._rejected_in_row = 0
 
     def reset(self) -> None:
         """Forget the odometry state (reference scan, pose, velocity, local map) and reseed subsampling."""
         self.odometry.reset()
         self.tracker.reset()
+        self.gate.reset()
+        self._rejected_in_row = 0
         self._rng = np.random.default_rng(self.config.seed)
 
     def prepare(self, cloud: Cloud) -> np.ndarray:
@@ -405,7 +416,8 @@ class Pipeline:
             track = self.tracker.align(points, ref.pose @ (np.eye(4) if predicted is None else predicted))
             timings["track"] = (time.perf_counter() - t1) * 1e3
             record.pose_source = "local_map"
-            if predicted is None or track.fitness < cfg.min_tracking_fitness:
+            self.gate.floor, self.gate.ratio = cfg.min_tracking_fitness, cfg.tracking_fitness_ratio
+            if predicted is None or not self.gate.accepts(track.fitness):
                 track = self._network_rescue(scan, points, track, predicted, record, timings)
         except RegistrationInputError as exc:
             record.reason = f"invalid input: {exc}"
@@ -416,16 +428,32 @@ class Pipeline:
         rot_ref = np.kron(np.eye(2), ref.pose[:3, :3].T)  # odom-frame covariance -> reference frame
         record.pose, record.covariance = relative, rot_ref @ track.covariance @ rot_ref.T
         record.confidence = track.fitness
-        if track.fitness >= cfg.min_tracking_fitness:
+        if self.gate.accepts(track.fitness):
             record.status = ACCEPTED
+            self.gate.record(track.fitness)
+            self._rejected_in_row = 0
             xyz = subsample(full, cfg.max_points, cfg.subsample, self._rng)
             record.odometry = self.odometry.update(scan.stamp_ns, relative, (scan, xyz), record.covariance)
             t2 = time.perf_counter()
             self.tracker.integrate(points, track.pose)
             timings["integrate"] = (time.perf_counter() - t2) * 1e3
-        else:
+        elif cfg.relocalize_after and self._rejected_in_row >= cfg.relocalize_after:
             record.status, record.reason = REJECTED, (
-                f"local-map fitness {track.fitness:.3f} < min_tracking_fitness {cfg.min_tracking_fitness:.3f}")
+                f"track lost for {self._rejected_in_row} scans (fitness {track.fitness:.3f}): local map restarted at "
+                f"the predicted pose")
+            predicted_state = self.odometry.reject(scan.stamp_ns)
+            xyz = subsample(full, cfg.max_points, cfg.subsample, self._rng)
+            record.odometry = self.odometry.restart_at(scan.stamp_ns, predicted_state.pose, (scan, xyz),
+                                                       predicted_state.covariance)
+            self.tracker.map.clear()
+            self.tracker.integrate(points, predicted_state.pose)
+            self.gate.reset()
+            self._rejected_in_row = 0
+        else:
+            self._rejected_in_row += 1
+            record.status, record.reason = REJECTED, (
+                f"local-map fitness {track.fitness:.3f} < threshold {self.gate.threshold:.3f} (min_tracking_fitness "
+                f"{cfg.min_tracking_fitness:.2f}, tracking_fitness_ratio {cfg.tracking_fitness_ratio:.2f} x recent)")
             record.odometry = self.odometry.reject(scan.stamp_ns)
         record.timings_ms = {**timings, "total": (time.perf_counter() - t0) * 1e3, **_timings(record.result)}
         record.latency_ms = self._latency(record.timings_ms["total"], scan)
@@ -433,8 +461,9 @@ class Pipeline:
 
     def _network_rescue(self, scan: Cloud, points: ScanPoints, track: TrackResult, predicted: Optional[np.ndarray],
                         record: RegistrationRecord, timings: dict) -> TrackResult:
-        """The network's pose of ``scan`` against the reference scan, tracked on the local map; returns
-        whichever of it and ``track`` fits the map better (and notes the network's result in ``record``)."""
+        """The network's pose of ``scan`` against the reference scan and the motion prediction, both tracked on
+        the local map with wide correspondences first; returns whichever of them and ``track`` fits the map
+        best (and notes the network's result and the winner in ``record``)."""
         ref = self.odometry.reference
         ref_scan, ref_xyz = ref.payload
         t0 = time.perf_counter()
@@ -445,8 +474,11 @@ class Pipeline:
             return track
         record.result, record.detail = net.result, net.detail
         record.inlier_keypoints = net.inlier_keypoints
-        rescued = self.tracker.align(points, ref.pose @ net.pose)
-        if rescued.fitness > track.fitness:
-            record.pose_source = "network+local_map"
-            return rescued
+        seeds = {"network+local_map": ref.pose @ net.pose}
+        if predicted is not None:  # the prediction was refused: try it again with wide correspondences
+            seeds["local_map"] = ref.pose @ predicted
+        for source, seed in seeds.items():
+            rescued = self.tracker.align(points, seed, wide=True)
+            if rescued.fitness > track.fitness:
+                record.pose_source, track = source, rescued
         return track

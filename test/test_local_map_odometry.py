@@ -132,3 +132,20 @@ def test_in_base_frame_moves_pose_twist_and_covariance():
     np.testing.assert_allclose(state.twist[:3], np.cross(base_to_sensor[:3, 3], [0.0, 0.0, 0.5]), atol=1e-12)
     assert state.covariance.shape == (6, 6) and np.allclose(state.covariance, state.covariance.T)
     assert state.stamp_ns == 7 and state.status == "chained"
+
+
+def test_fitness_gate_is_relative_to_recent_steps_with_a_floor():
+    from regtr_core.tracking import FitnessGate
+
+    gate = FitnessGate(floor=0.5, ratio=0.85, window=3)
+    assert gate.threshold == 0.5 and gate.accepts(0.55) and not gate.accepts(0.45)
+    for value in (0.95, 0.96, 0.94):
+        gate.record(value)
+    assert gate.threshold == pytest.approx(0.85 * 0.95) and not gate.accepts(0.75)  # an HDL-64 stream
+    for value in (0.6, 0.6, 0.6):  # a sparser sensor: the median follows, the floor stays
+        gate.record(value)
+    assert gate.threshold == pytest.approx(0.51) and gate.accepts(0.55)
+    gate.reset()
+    assert gate.threshold == 0.5
+    with pytest.raises(ValueError):
+        FitnessGate(floor=1.5)

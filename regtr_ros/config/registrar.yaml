@@ -56,5 +56,7 @@ registrar:
     odometry_method: "local_map"
     # odometry local_map: registration voxel (0 = the first scan's 99th-percentile range / 50) [0 .. 1e+06] (static)
     tracking_voxel_size: 0.0
-    # odometry local_map: accept a step when at least this fraction of the scan's registration points lies within one voxel of the map (docs/ODOMETRY.md) [0 .. 1]
-    min_tracking_fitness: 0.7
+    # odometry local_map: accept a step only when at least this fraction of the scan's registration points lies within one voxel of the map (docs/ODOMETRY.md) [0 .. 1]
+    min_tracking_fitness: 0.5
+    # odometry local_map: ... and at least this fraction of the median fitness of the last 20 accepted steps [0 .. 1]
+    tracking_fitness_ratio: 0.85
