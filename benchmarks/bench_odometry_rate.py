@@ -13,7 +13,8 @@ Input: the 50 consecutive raw KITTI-360 HDL-64E sweeps of ../shared/data/kitti36
 2. **node over DDS, end to end**: the real ``registrar`` node (mode odometry, reliable QoS, 2 torch
    threads) gets every sweep as a PointCloud2 and this process waits for its ``~/odometry`` before sending
    the next (lock-step): latency = publish -> odometry received (conversion, preprocessing, tracking /
-   network, publishing, both DDS hops), and the sustained rate = sweeps / wall time.
+   network, publishing, both DDS hops), and the sustained rate = sweeps / wall time from the third sweep
+   on (the second, the first motion, always runs the network).
 """
 from __future__ import annotations
 
@@ -93,7 +94,7 @@ def node_lockstep(sweeps: list[np.ndarray], threads: int) -> tuple[list[float], 
         t_start = None
         for k, msg in enumerate(tqdm(msgs, desc="node lock-step", unit="sweep")):
             stamp = SEC + k * PERIOD_NS
-            if k == 1:
+            if k == 2:  # after the first motion (the network step)
                 t_start = time.monotonic()
             t0 = time.monotonic_ns()
             pub.publish(msg)
@@ -109,7 +110,7 @@ def node_lockstep(sweeps: list[np.ndarray], threads: int) -> tuple[list[float], 
         wall = time.monotonic() - t_start
         s.spin_until(lambda: False, 1.5)
         diag = rec.diagnostics(NODE)
-    return latencies, (len(msgs) - 1) / wall, diag
+    return latencies, (len(msgs) - 2) / wall, diag
 
 
 def main() -> int:
