@@ -432,8 +432,8 @@ class Pipeline:
             record.status = ACCEPTED
             self.gate.record(track.fitness)
             self._rejected_in_row = 0
-            xyz = subsample(full, cfg.max_points, cfg.subsample, self._rng)
-            record.odometry = self.odometry.update(scan.stamp_ns, relative, (scan, xyz), record.covariance)
+            # the network's copy of the scan is subsampled only if the network ever needs it
+            record.odometry = self.odometry.update(scan.stamp_ns, relative, (scan, None), record.covariance)
             t2 = time.perf_counter()
             self.tracker.integrate(points, track.pose)
             timings["integrate"] = (time.perf_counter() - t2) * 1e3
@@ -442,8 +442,7 @@ class Pipeline:
                 f"track lost for {self._rejected_in_row} scans (fitness {track.fitness:.3f}): local map restarted at "
                 f"the predicted pose")
             predicted_state = self.odometry.reject(scan.stamp_ns)
-            xyz = subsample(full, cfg.max_points, cfg.subsample, self._rng)
-            record.odometry = self.odometry.restart_at(scan.stamp_ns, predicted_state.pose, (scan, xyz),
+            record.odometry = self.odometry.restart_at(scan.stamp_ns, predicted_state.pose, (scan, None),
                                                        predicted_state.covariance)
             self.tracker.map.clear()
             self.tracker.integrate(points, predicted_state.pose)
@@ -467,6 +466,8 @@ class Pipeline:
         ref = self.odometry.reference
         ref_scan, ref_xyz = ref.payload
         t0 = time.perf_counter()
+        if ref_xyz is None:
+            ref_xyz = self.prepare(ref_scan)
         guess = predicted if self._takes_guess and self.config.odometry_prior == "constant_velocity" else None
         net, _ = self._register(scan, ref_scan, target_xyz=ref_xyz, initial_guess=guess)
         timings["network"] = (time.perf_counter() - t0) * 1e3
