@@ -174,14 +174,15 @@ def main(argv: Optional[list[str]] = None) -> int:
 README_BEGIN, README_END = "<!-- results:begin -->", "<!-- results:end -->"
 
 
-def insert_into_readme(readme: Path, snippet: str) -> None:
-    """Replace the README's text between the results markers with ``snippet``."""
+def insert_into_readme(readme: Path, snippet: str, begin: str = README_BEGIN, end: str = README_END) -> None:
+    """Replace the README's text between the ``begin`` / ``end`` markers (default: the results table's) with
+    ``snippet``."""
     text = readme.read_text()
-    if README_BEGIN not in text or README_END not in text:
-        raise SystemExit(f"{readme}: results markers {README_BEGIN} / {README_END} not found")
-    head, rest = text.split(README_BEGIN, 1)
-    tail = rest.split(README_END, 1)[1]
-    readme.write_text(f"{head}{README_BEGIN}\n{snippet}{README_END}{tail}")
+    if begin not in text or end not in text:
+        raise SystemExit(f"{readme}: markers {begin} / {end} not found")
+    head, rest = text.split(begin, 1)
+    tail = rest.split(end, 1)[1]
+    readme.write_text(f"{head}{begin}\n{snippet}{end}{tail}")
 
 
 def readme_snippet(rows: list[tuple[str, list[dict[str, Any]]]]) -> str:

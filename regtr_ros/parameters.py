@@ -78,6 +78,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "the scan's registration points lies within one voxel of the map (docs/ODOMETRY.md)", 0.0, 1.0),
     ParamSpec("tracking_fitness_ratio", 0.85, "odometry local_map: ... and at least this fraction of the median "
               "fitness of the last 20 accepted steps", 0.0, 1.0),
+    ParamSpec("relocalize_after", 5, "odometry local_map: after this many rejected scans in a row the local map "
+              "restarts at the predicted pose (0 = never)", 0, INT_MAX),
     ParamSpec("odometry_prior", "constant_velocity", "odometry: also refine the constant-velocity prediction of "
               "each scan's motion and keep the better-fitting pose (none = the network's pose only)",
               choices=("constant_velocity", "none"), static=True),
@@ -138,7 +140,7 @@ def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
     """The :class:`PipelineConfig` of a full parameter mapping."""
     keys = ("max_points", "subsample", "voxel_size", "refine", "min_points", "min_confidence", "min_inlier_keypoints",
             "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior",
-            "odometry_method", "tracking_voxel_size", "min_tracking_fitness", "tracking_fitness_ratio")
+            "odometry_method", "tracking_voxel_size", "min_tracking_fitness", "tracking_fitness_ratio", "relocalize_after")
     return PipelineConfig(**{k: values[k] for k in keys})
 
 

@@ -7,8 +7,8 @@ One :class:`Pipeline` owns a :class:`regtr_core.Registrar` and turns input cloud
 * :meth:`Pipeline.odometry_step` (``odometry`` mode), chained by :class:`regtr_core.odometry.ScanOdometry`:
   ``odometry_method: local_map`` (default) tracks each full scan against a local map
   (:class:`regtr_core.tracking.LocalMapTracker`) from the constant-velocity prediction and calls the
-  network only where tracking cannot be trusted (the first motion, a fitness the acceptance rule refuses:
-  sudden large motions, lost track); ``scan_to_scan`` registers every scan
+  network only where tracking cannot be trusted (a first motion tracked from identity with a fitness below
+  FIRST_MOTION_FITNESS, a fitness the acceptance rule refuses: sudden large motions, lost track); ``scan_to_scan`` registers every scan
   against the previous scan / keyframe with the network (docs/ODOMETRY.md).
 
 Every call returns a record, never raises for bad data: a cloud that cannot be registered (empty,
@@ -41,6 +41,9 @@ ACCEPTED, REJECTED, INVALID, INITIAL = "accepted", "rejected", "invalid", "initi
 SUBSAMPLE_METHODS = ("random", "voxel")
 ODOMETRY_PRIORS = ("constant_velocity", "none")
 ODOMETRY_METHODS = ("local_map", "scan_to_scan")
+# local map: the first motion (no velocity yet, tracked from identity) needs the network unless its fitness is
+# at least this (98.6 % of wrong alignments refused on the calibration pairs, docs/ODOMETRY.md)
+FIRST_MOTION_FITNESS = 0.8
 MODES = ("pair", "odometry")
 
 
@@ -417,7 +420,8 @@ class Pipeline:
             timings["track"] = (time.perf_counter() - t1) * 1e3
             record.pose_source = "local_map"
             self.gate.floor, self.gate.ratio = cfg.min_tracking_fitness, cfg.tracking_fitness_ratio
-            if predicted is None or not self.gate.accepts(track.fitness):
+            first_motion_unsure = predicted is None and track.fitness < FIRST_MOTION_FITNESS
+            if first_motion_unsure or not self.gate.accepts(track.fitness):
                 track = self._network_rescue(scan, points, track, predicted, record, timings)
         except RegistrationInputError as exc:
             record.reason = f"invalid input: {exc}"

@@ -75,14 +75,14 @@ def _bundled_pipeline(**overrides):
 
 
 def test_pipeline_accepts_real_steps_and_refuses_a_jump_to_another_place(kitti_pairs):
-    """94 -> 95 is accepted (network on the first motion, then tracked); 198 next is 100+ m away with no
+    """94 -> 95 is accepted (tracked from identity: no velocity yet); 198 next is 100+ m away with no
     overlap the map can explain: rejected, the odometry predicts with an inflated covariance and the map is
     not polluted, so 199 is still judged against the map of 94-95 (rejected as well, not chained)."""
     (_, (s94, s95), (p94, p95)), (_, (s198, s199), _) = kitti_pairs
     pipe = _bundled_pipeline()
     records = [pipe.odometry_step(Cloud(xyz, SEC + k * PERIOD, "velodyne")) for k, xyz in enumerate((s94, s95))]
     assert [r.status for r in records] == [INITIAL, ACCEPTED]
-    assert records[1].pose_source in ("local_map", "network+local_map") and records[1].result is not None
+    assert records[1].pose_source == "local_map" and records[1].result is None  # the network was not needed
     trans, rot = relative_motion(np.linalg.inv(np.linalg.inv(p94) @ p95) @ records[1].odometry.pose)
     assert trans <= 0.03 and rot <= 0.1
     map_size = len(pipe.tracker.map)

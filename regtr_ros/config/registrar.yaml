@@ -60,3 +60,5 @@ registrar:
     min_tracking_fitness: 0.5
     # odometry local_map: ... and at least this fraction of the median fitness of the last 20 accepted steps [0 .. 1]
     tracking_fitness_ratio: 0.85
+    # odometry local_map: after this many rejected scans in a row the local map restarts at the predicted pose (0 = never) [0 .. 2.14748e+09]
+    relocalize_after: 5
