@@ -36,7 +36,7 @@ from regtr_ros.cli.demo import SHARED  # noqa: E402
 CORRECT_M, CORRECT_DEG = 0.3, 2.0
 THRESHOLDS = (0.4, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9)
 RATIOS = (0.7, 0.75, 0.8, 0.85, 0.9, 0.95)
-FLOOR = 0.4
+FLOOR = 0.5
 
 
 def keyframe_pairs(limit: int) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
