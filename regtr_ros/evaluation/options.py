@@ -122,7 +122,7 @@ def load_pairs(args: argparse.Namespace) -> PairInputs:
 def scan_source(args: argparse.Namespace) -> tuple[Any, int]:
     """(factory of a fresh scan iterator, number of scans) for odometry mode: every ``--scan-stride``-th
     scan, at most ``--limit`` of them."""
-    stride = int(getattr(args, "scan_stride", 1) or 1)
+    stride = int(getattr(args, "scan_stride", 1))
     if stride < 1:
         raise EvaluationInputError(f"--scan-stride must be >= 1, got {stride}")
     kept = -(-count_messages(args.bag, args.topic) // stride)
