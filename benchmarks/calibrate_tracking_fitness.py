@@ -144,15 +144,18 @@ def main() -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    bins = np.linspace(0, 1, 41)
-    ax.hist(correct, bins, alpha=0.6, label=f"correct ({len(correct)})")
-    ax.hist(wrong, bins, alpha=0.6, label=f"wrong ({len(wrong)})")
-    ax.axvline(0.7, color="k", ls="--", lw=1, label="default min_tracking_fitness 0.7")
+    fig, (ax, ax_rel) = plt.subplots(1, 2, figsize=(11, 3.6))
+    for axis, (c, w), (line, label), bins in (
+            (ax, (correct, wrong), (FLOOR, f"floor min_tracking_fitness {FLOOR}"), np.linspace(0, 1, 41)),
+            (ax_rel, (rel_c, rel_w), (0.85, "tracking_fitness_ratio 0.85"), np.linspace(0, 1.3, 53))):
+        axis.hist(c, bins, alpha=0.6, label=f"correct ({len(c)})")
+        axis.hist(w, bins, alpha=0.6, label=f"wrong ({len(w)})")
+        axis.axvline(line, color="k", ls="--", lw=1, label=label)
+        axis.set_ylabel("alignments")
+        axis.legend(fontsize=8)
     ax.set_xlabel("local-map fitness (fraction of registration points within one voxel)")
-    ax.set_ylabel("alignments")
-    ax.set_title("Tracker fitness on real (Livox, Ouster, HDL-64) and synthetic pairs")
-    ax.legend(fontsize=8)
+    ax_rel.set_xlabel("fitness / median fitness of correct steps of the same stream")
+    fig.suptitle("Tracker fitness on real (Livox, Ouster, HDL-64) and synthetic pairs")
     fig.tight_layout()
     args.out.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out / "tracking_fitness.png", dpi=110)
