@@ -191,14 +191,16 @@ class LocalMapTracker:
 
 class FitnessGate:
     """Acceptance of tracked steps: ``fitness >= max(floor, ratio x median of the last ``window`` accepted
-    fitness values)`` (only the floor before any step was accepted). Relative because the fitness of a
+    fitness values)`` (only the floor until ``min_history`` steps were accepted: the first steps of a stream
+    run on a map of one or two scans, whose fitness says little about the stream's). Relative because the fitness of a
     correct alignment depends on the sensor and scene (median 0.69 on a Livox, 0.95 on an HDL-64); the
     evidence for the defaults is in docs/ODOMETRY.md (benchmarks/calibrate_tracking_fitness.py)."""
 
-    def __init__(self, floor: float = 0.5, ratio: float = 0.85, window: int = 20) -> None:
-        if not (0.0 <= floor <= 1.0 and 0.0 <= ratio <= 1.0 and window >= 1):
-            raise ValueError(f"floor and ratio must be in [0, 1] and window >= 1, got {floor}, {ratio}, {window}")
-        self.floor, self.ratio, self.window = float(floor), float(ratio), int(window)
+    def __init__(self, floor: float = 0.5, ratio: float = 0.85, window: int = 20, min_history: int = 5) -> None:
+        if not (0.0 <= floor <= 1.0 and 0.0 <= ratio <= 1.0 and 1 <= min_history <= window):
+            raise ValueError(f"floor and ratio must be in [0, 1] and 1 <= min_history <= window, got {floor}, "
+                             f"{ratio}, {min_history}, {window}")
+        self.floor, self.ratio, self.window, self.min_history = float(floor), float(ratio), int(window), int(min_history)
         self.reset()
 
     def reset(self) -> None:
@@ -208,7 +210,7 @@ class FitnessGate:
     @property
     def threshold(self) -> float:
         """The fitness a step needs now."""
-        if not self._history:
+        if len(self._history) < self.min_history:
             return self.floor
         return max(self.floor, self.ratio * float(np.median(self._history)))
 

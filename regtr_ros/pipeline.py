@@ -464,9 +464,9 @@ class Pipeline:
 
     def _network_rescue(self, scan: Cloud, points: ScanPoints, track: TrackResult, predicted: Optional[np.ndarray],
                         record: RegistrationRecord, timings: dict) -> TrackResult:
-        """The network's pose of ``scan`` against the reference scan and the motion prediction, both tracked on
-        the local map with wide correspondences first; returns whichever of them and ``track`` fits the map
-        best (and notes the network's result and the winner in ``record``)."""
+        """The network's pose of ``scan`` against the reference scan, the reference pose itself (no motion) and
+        the motion prediction, each tracked on the local map with wide correspondences first; returns whichever
+        of them and ``track`` fits the map best (and notes the network's result and the winner in ``record``)."""
         ref = self.odometry.reference
         ref_scan, ref_xyz = ref.payload
         t0 = time.perf_counter()
@@ -479,10 +479,12 @@ class Pipeline:
             return track
         record.result, record.detail = net.result, net.detail
         record.inlier_keypoints = net.inlier_keypoints
-        seeds = {"network+local_map": ref.pose @ net.pose}
-        if predicted is not None:  # the prediction was refused: try it again with wide correspondences
-            seeds["local_map"] = ref.pose @ predicted
-        for source, seed in seeds.items():
+        # the network's pose, the refused prediction again and no motion since the reference, each with wide
+        # correspondences first
+        seeds = [("network+local_map", ref.pose @ net.pose), ("local_map", ref.pose)]
+        if predicted is not None:
+            seeds.append(("local_map", ref.pose @ predicted))
+        for source, seed in seeds:
             rescued = self.tracker.align(points, seed, wide=True)
             if rescued.fitness > track.fitness:
                 record.pose_source, track = source, rescued

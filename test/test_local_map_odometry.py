@@ -137,9 +137,11 @@ def test_in_base_frame_moves_pose_twist_and_covariance():
 def test_fitness_gate_is_relative_to_recent_steps_with_a_floor():
     from regtr_core.tracking import FitnessGate
 
-    gate = FitnessGate(floor=0.5, ratio=0.85, window=3)
+    gate = FitnessGate(floor=0.5, ratio=0.85, window=3, min_history=2)
     assert gate.threshold == 0.5 and gate.accepts(0.55) and not gate.accepts(0.45)
-    for value in (0.95, 0.96, 0.94):
+    gate.record(0.95)
+    assert gate.threshold == 0.5  # one step is too little history
+    for value in (0.96, 0.94):
         gate.record(value)
     assert gate.threshold == pytest.approx(0.85 * 0.95) and not gate.accepts(0.75)  # an HDL-64 stream
     for value in (0.6, 0.6, 0.6):  # a sparser sensor: the median follows, the floor stays
@@ -147,5 +149,6 @@ def test_fitness_gate_is_relative_to_recent_steps_with_a_floor():
     assert gate.threshold == pytest.approx(0.51) and gate.accepts(0.55)
     gate.reset()
     assert gate.threshold == 0.5
-    with pytest.raises(ValueError):
-        FitnessGate(floor=1.5)
+    for bad in ({"floor": 1.5}, {"min_history": 0}, {"window": 3, "min_history": 4}):
+        with pytest.raises(ValueError):
+            FitnessGate(**bad)

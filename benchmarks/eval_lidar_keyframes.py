@@ -1,0 +1,69 @@
+"""The default odometry on the real lidar_keyframes sequences (Livox, Ouster), scored on their ICP-verified steps.
+
+    .venv/bin/python benchmarks/eval_lidar_keyframes.py [--scans 120] [SEQUENCE ...]
+
+Each sequence's first ``--scans`` keyframes go through ``Pipeline.odometry_step`` (the node's processing,
+bundled weights, default parameters) at 10 Hz stamps. A step k -> k+1 whose pair is ``pair_verified`` counts
+as correct when the odometry's relative pose is within 0.3 m / 2 deg of the stored ``pair_icp_pose``. The
+scans are keyframes of a SLAM front end (irregular, partly large steps: Riverside02's median step is 6 m),
+harder than a sensor-rate stream. Prints one row per sequence.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from regtr_core.odometry import relative_motion  # noqa: E402
+from regtr_ros.cli.demo import SHARED  # noqa: E402
+from regtr_ros.pipeline import ACCEPTED, Cloud, Pipeline, PipelineConfig  # noqa: E402
+
+SEC, PERIOD = 1_000_000_000, 100_000_000
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("sequences", nargs="*", help="sequence names (default: all five)")
+    parser.add_argument("--scans", type=int, default=120)
+    args = parser.parse_args()
+    import torch
+
+    from regtr_core import Registrar
+
+    torch.set_num_threads(2)
+    registrar = Registrar.default()
+    folder = SHARED / "data" / "lidar_keyframes"
+    names = args.sequences or sorted(p.stem for p in folder.glob("*.npz"))
+    print("| sequence | scans | accepted | network used | verified steps correct | median step error m | "
+          "median ms / scan |\n|---|---:|---:|---:|---:|---:|---:|")
+    for name in names:
+        with np.load(folder / f"{name}.npz", allow_pickle=False) as z:
+            points = z["points_q"].astype(np.float32) * np.float32(z["quantisation_m"])
+            offsets, verified, reference = z["offsets"], z["pair_verified"], z["pair_icp_pose"]
+        count = min(len(offsets) - 1, args.scans)
+        pipe = Pipeline(registrar, PipelineConfig())
+        poses, times, accepted, network = [], [], 0, 0
+        for k in tqdm(range(count), desc=name, unit="scan"):
+            t0 = time.perf_counter()
+            record = pipe.odometry_step(Cloud(points[offsets[k]:offsets[k + 1]], SEC + k * PERIOD, "lidar"))
+            times.append((time.perf_counter() - t0) * 1e3)
+            poses.append(None if record.odometry is None else record.odometry.pose)
+            accepted += record.status == ACCEPTED
+            network += record.pose_source.startswith("network")
+        errors = [relative_motion(np.linalg.inv(reference[k]) @ np.linalg.inv(poses[k]) @ poses[k + 1])
+                  for k in range(count - 1) if verified[k] and poses[k] is not None and poses[k + 1] is not None]
+        good = sum(t < 0.3 and r < 2.0 for t, r in errors)
+        print(f"| {name} | {count} | {accepted} | {network} | {good} / {len(errors)} | "
+              f"{np.median([t for t, _ in errors]):.3f} | {np.median(times):.0f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
