@@ -89,6 +89,8 @@ def test_bootstrap_installs_from_the_lock(tmp_path):
     dependencies included, and reinstalls when the lock changes."""
     repo = tmp_path / "repo"
     (repo / "scripts").mkdir(parents=True)
+    for script in (REPO / "scripts").glob("*.sh"):  # the other set-up steps bootstrap calls: no-ops here
+        (repo / "scripts" / script.name).write_text("exit 0\n")
     shutil.copy2(REPO / "scripts" / "bootstrap.sh", repo / "scripts" / "bootstrap.sh")
     for name in STAMPED:
         shutil.copy2(REPO / name, repo / name)
@@ -101,8 +103,9 @@ def test_bootstrap_installs_from_the_lock(tmp_path):
 
     def bootstrap() -> list[str]:
         log.write_text("")
-        subprocess.run(["bash", str(repo / "scripts" / "bootstrap.sh")], env=env, check=True,
-                       capture_output=True, timeout=60)
+        run = subprocess.run(["bash", str(repo / "scripts" / "bootstrap.sh")], env=env, capture_output=True,
+                             text=True, timeout=60)
+        assert run.returncode == 0, run.stdout + run.stderr
         return [line for line in log.read_text().splitlines() if line.startswith("-m pip")]
 
     assert bootstrap() == ["-m pip install -q -c requirements.lock pip setuptools wheel",
