@@ -186,7 +186,9 @@ def test_odometry_mode(conformance_weights, registrar, shared_dir, tmp_path):
     from nav_msgs.msg import Odometry, Path
 
     scans = _scan_sequence(shared_dir)
-    proc = NodeProcess(_params(conformance_weights("modelnet"), mode="odometry", odom_frame="map_odom"),
+    # the network on every scan (the default local-map odometry over DDS: test_odometry_stream_dds.py)
+    proc = NodeProcess(_params(conformance_weights("modelnet"), mode="odometry", odom_frame="map_odom",
+                               odometry_method="scan_to_scan"),
                        node_name="registrar_odom", log_path=tmp_path / "odom.log")
     with proc, ClientSession("test_odom_client") as session:
         session.wait_for_node(proc)
