@@ -94,6 +94,7 @@ class LocalMapTracker:
         self.voxel_param = voxel
         self.max_iterations = int(max_iterations)
         self.reset()
+        import open3d  # noqa: F401  - imported here (about 1 s) rather than at the first scan of a stream
 
     def reset(self) -> None:
         """Drop the map (and the automatic voxel: the next :meth:`downsample` picks it anew)."""
