@@ -11,7 +11,7 @@ into the real ``registrar`` node (mode odometry, bundled weights, 2 threads, rel
   odometry latency percentiles per block of sweeps; the node's resident memory (RSS) per block, growth
   after warm-up (the first block);
 * **overload**: ``--overload`` x the measured capacity (sweeps / s the node sustained in lock-step) for
-  ``--overload-sweeps`` sweeps: the node keeps the newest sweep (one-slot queue), counts the dropped ones
+  ``--overload-sweeps`` sweeps: the node keeps the newest sweeps (a two-scan queue), counts the dropped ones
   in ``/diagnostics`` (``count/queue_drops``) and answers the rest.
 
 Prints the tables and a figure (``docs/figures/soak_odometry.png``); ``--write-doc`` writes them into
@@ -107,7 +107,9 @@ def main() -> int:
             s.spin_until(lambda: any(stamp_to_ns(m.header.stamp) == stamp for m in rec.on(topic)), 30.0)
         capacity = len(cap_order) / (time.monotonic() - t_cap)
         # overload
-        drops_before = int(rec.diagnostics(NODE).get("count/queue_drops", 0))
+        before = rec.diagnostics(NODE)
+        drops_before = int(before.get("count/queue_drops", 0))
+        received_before = int(before.get("count/received_points", 0))
         rec.clear()
         over_period = 1.0 / (args.overload * capacity)
         base = base + len(cap_order) * int(SEC / args.rate)
@@ -120,10 +122,12 @@ def main() -> int:
             msg.header.stamp.sec, msg.header.stamp.nanosec = stamp // SEC, stamp % SEC
             pub.publish(msg)
             s.spin_until(lambda: time.monotonic() >= t_over + (k + 1) * over_period, over_period + 1.0)
+        over_wall = time.monotonic() - t_over
         s.spin_until(lambda: False, 3.0)
         over_diag = rec.diagnostics(NODE)
         answered = len({stamp_to_ns(m.header.stamp) for m in rec.on(topic)})
         drops = int(over_diag.get("count/queue_drops", 0)) - drops_before
+        received = int(over_diag.get("count/received_points", 0)) - received_before
         alive = proc.alive()
     blocks = []
     for b in range(len(rss)):
@@ -141,7 +145,9 @@ def main() -> int:
                                       f"{soak_diag.get('count/rejected')}, queue drops {soak_diag.get('count/queue_drops')}"),
                ("capacity (lock-step, sweeps/s)", f"{capacity:.1f}"),
                (f"overload: sweeps sent at {args.overload:g}x capacity", len(over_order)),
-               ("overload: answered / dropped (count/queue_drops)", f"{answered} / {drops}"),
+               ("overload: received by the node / answered / dropped (count/queue_drops)",
+                f"{received} / {answered} / {drops}"),
+               ("overload: wall time (s)", f"{over_wall:.1f}"),
                ("node alive at the end", alive)]
     summary_table = "| quantity | value |\n|---|---:|\n" + "\n".join(f"| {k} | {v} |" for k, v in summary)
     print(table + "\n\n" + summary_table)

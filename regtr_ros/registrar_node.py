@@ -5,8 +5,9 @@ Topics, parameters, frames and the confidence rule: docs/NODE.md.
 
 Threads: the executor thread runs the subscription callbacks (convert + validate + pair + enqueue),
 the diagnostics timer and the reset service; one worker thread runs the registrations and publishes
-the results. Between them sits a one-slot queue holding only the newest pending job (older pending
-jobs are dropped and counted), so latency stays bounded when input outpaces the model.
+the results. Between them sits a short queue of the newest pending jobs (one in pair mode, two scans in
+odometry mode; older pending jobs are dropped and counted), so latency stays bounded when input
+outpaces the model.
 """
 from __future__ import annotations
 
@@ -35,6 +36,7 @@ from regtr_ros.pipeline import INVALID, REJECTED, Cloud, Pipeline, cloud_from_ms
 from regtr_ros.tf_output import TfOutput
 
 LOG_THROTTLE_S = 2.0
+ODOMETRY_QUEUE_DEPTH = 2
 
 
 @dataclass
@@ -47,30 +49,33 @@ class Job:
 
 
 class LatestSlot:
-    """Single-slot queue: :meth:`put` replaces a pending job (returns True when one was dropped)."""
+    """Queue of at most ``depth`` pending jobs, oldest first: :meth:`put` into a full queue drops the oldest
+    pending job (returns True), so the newest input always wins and the latency stays bounded."""
 
-    def __init__(self) -> None:
+    def __init__(self, depth: int = 1) -> None:
+        import collections
+
         self._cond = threading.Condition()
-        self._job: Optional[Job] = None
+        self._jobs: collections.deque = collections.deque(maxlen=max(1, int(depth)))
         self._closed = False
 
     def put(self, job: Job) -> bool:
         with self._cond:
-            dropped = self._job is not None
-            self._job = job
+            dropped = len(self._jobs) == self._jobs.maxlen
+            self._jobs.append(job)
             self._cond.notify()
             return dropped
 
     def take(self, timeout: float) -> Optional[Job]:
         with self._cond:
-            if self._job is None and not self._closed:
+            if not self._jobs and not self._closed:
                 self._cond.wait(timeout)
-            job, self._job = self._job, None
-            return job
+            return self._jobs.popleft() if self._jobs else None
 
     def clear(self) -> bool:
         with self._cond:
-            had, self._job = self._job is not None, None
+            had = bool(self._jobs)
+            self._jobs.clear()
             return had
 
     def close(self) -> None:
@@ -79,7 +84,7 @@ class LatestSlot:
             self._cond.notify_all()
 
     def __len__(self) -> int:
-        return int(self._job is not None)
+        return len(self._jobs)
 
 
 class RegistrarNode(Node):
@@ -95,7 +100,8 @@ class RegistrarNode(Node):
         self._lock = threading.Lock()
         self._generation = 0
         self._pipeline_generation = 0
-        self._slot = LatestSlot()
+        # odometry: one more pending scan absorbs a slow step of a sensor-rate stream without losing a scan
+        self._slot = LatestSlot(ODOMETRY_QUEUE_DEPTH if self.values["mode"] == "odometry" else 1)
         self._sync = self._new_sync()
         self.outputs = messages.output_builder(self.values)
         self.add_on_set_parameters_callback(self._on_set_parameters)
