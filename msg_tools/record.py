@@ -10,7 +10,9 @@ Library helpers (used by the synthetic-scene generator too):
 * :func:`write_sequence_bag` — scan k on ``/points`` in ``sensor_frame`` and its pose
   T_world_sensor on ``/tf`` (tf2_msgs/TFMessage, ``world_frame -> sensor_frame``), same stamp.
 
-Record time = header stamp; output is deterministic (same inputs, same bytes).
+Record time = header stamp; output is deterministic on one machine (same inputs, same bytes); on another CPU
+float payloads may differ in the last bits (numpy / torch pick SIMD kernels by CPU), so tests compare decoded
+content within float tolerances (test/bag_compare.py), never bytes.
 
 Command line (regenerates ``bags/3dmatch_demo``; writes bags of the real KITTI sweeps, which are
 academic-use data and never committed)::

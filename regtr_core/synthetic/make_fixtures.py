@@ -3,7 +3,9 @@
     python -m regtr_core.synthetic.make_fixtures --out bags/
 
 Seeds start at ``FIXTURE_SEED_BASE`` (9 000 000), disjoint from the train/val/test ranges of
-:mod:`regtr_core.datasets.synthetic`. Output is deterministic (same code, same bytes).
+:mod:`regtr_core.datasets.synthetic`. Output is deterministic on one machine (same code, same bytes);
+other CPUs may round the float payloads differently in the last bits (tests compare decoded content:
+test/bag_compare.py).
 
 * ``synthetic_pairs``: 6 pairs in the ``3dmatch_demo`` layout (``msg_tools.record.write_pair_bag``):
   indoor fragments (regular, 10-30 % low overlap, consecutive) then outdoor LiDAR sweeps (same three
