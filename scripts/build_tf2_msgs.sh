@@ -88,14 +88,18 @@ log "project venv: $VENV_PY (Python $PY_VER); pinning $(wc -l < "$CONSTRAINTS") 
     "geometry_msgs $(grep '^ros-geometry-msgs==' "$CONSTRAINTS" | cut -d= -f3))"
 
 # --- 1. build-tool venv ----------------------------------------------------------------------------
-tools_want="$({ echo "$BASE_PY"; printf '%s\n' "${EXTRA_PINS[@]}"; cat "$CONSTRAINTS"; } | sha256sum | cut -d' ' -f1)"
+# the project's lock pins every other package the tools share with it (pip, setuptools, numpy's deps ...)
+LOCK="$REPO/requirements.lock"
+tools_want="$({ echo "$BASE_PY"; printf '%s\n' "${EXTRA_PINS[@]}"; cat "$CONSTRAINTS" "$LOCK"; } | sha256sum | cut -d' ' -f1)"
 if [[ -x "$TOOLS/bin/python" && -f "$TOOLS/.installed" && "$(cat "$TOOLS/.installed")" == "$tools_want" ]]; then
   log "build tools: $TOOLS (up to date)"
 else
   log "build tools: installing the rosidl generator wheels into $TOOLS"
   rm -rf "$TOOLS"
   "$BASE_PY" -m venv "$TOOLS" || die "cannot create the venv $TOOLS with $BASE_PY"
-  "$TOOLS/bin/python" -m pip install -q --disable-pip-version-check -c "$CONSTRAINTS" \
+  "$TOOLS/bin/python" -m pip install -q --disable-pip-version-check -c "$LOCK" pip setuptools wheel \
+    || die "pip could not install the locked pip / setuptools / wheel into $TOOLS"
+  "$TOOLS/bin/python" -m pip install -q --disable-pip-version-check -c "$CONSTRAINTS" -c "$LOCK" \
       "${EXTRA_PINS[@]}" ros-geometry-msgs numpy \
     || die "pip could not install the generator wheels into $TOOLS"
   # every ROS package both venvs have must be the same version (same ABI, same generated code)
