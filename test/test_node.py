@@ -6,7 +6,7 @@ import pytest
 pytest.importorskip("rclpy")
 pytestmark = pytest.mark.timeout(900)  # DDS tests end by themselves; this is a backstop
 
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 
 from msg_tools.pointcloud2 import read_points  # noqa: E402
@@ -187,13 +187,16 @@ def test_odometry_mode(conformance_weights, registrar, shared_dir, tmp_path):
 
     scans = _scan_sequence(shared_dir)
     # the network on every scan (the default local-map odometry over DDS: test_odometry_stream_dds.py)
+    # reliable input: one lost scan (a best-effort sample sent before the node's reader matched) would leave
+    # this lock-step test waiting for an answer that never comes
     proc = NodeProcess(_params(conformance_weights("modelnet"), mode="odometry", odom_frame="map_odom",
-                               odometry_method="scan_to_scan"),
+                               odometry_method="scan_to_scan", qos_reliability="reliable"),
                        node_name="registrar_odom", log_path=tmp_path / "odom.log")
     with proc, ClientSession("test_odom_client") as session:
         session.wait_for_node(proc)
         rec = Recorder(session.node, {"/registrar_odom/odometry": Odometry, "/registrar_odom/path": Path})
-        pub = session.node.create_publisher(PointCloud2, "/points", qos_profile_sensor_data)
+        pub = session.node.create_publisher(PointCloud2, "/points",
+                                            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         session.spin_until(lambda: pub.get_subscription_count() > 0, 20.0)
         for k, scan in enumerate(scans):
             pub.publish(cloud_msg(scan, (100 + k) * SEC, "lidar"))
