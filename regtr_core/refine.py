@@ -60,13 +60,17 @@ class RefineResult:
 
 def target_normals(tree: cKDTree, tgt: np.ndarray) -> np.ndarray:
     """(M, 3) float64 unit normals of the (M, 3) target points from their k-NN covariance."""
-    k = min(NORMAL_NEIGHBOURS, len(tgt))
-    _, idx = tree.query(tgt, k=k)
-    nbrs = tgt[idx.reshape(len(tgt), k)]
+    return pca_normals(tree, tgt, tgt, NORMAL_NEIGHBOURS)
+
+
+def pca_normals(tree: cKDTree, cloud: np.ndarray, at: np.ndarray, neighbours: int) -> np.ndarray:
+    """(K, 3) unit normals at the (K, 3) points ``at``: the smallest-eigenvalue axis of the covariance of
+    their ``neighbours`` nearest points of ``cloud`` (M, 3; ``tree`` is its index), same frame."""
+    k = min(neighbours, len(cloud))
+    _, idx = tree.query(at, k=k, workers=-1)
+    nbrs = cloud[idx.reshape(len(at), k)]
     centred = nbrs - nbrs.mean(axis=1, keepdims=True)
-    cov = np.einsum("nki,nkj->nij", centred, centred)
-    _, vecs = np.linalg.eigh(cov)
-    return vecs[:, :, 0]
+    return np.linalg.eigh(np.einsum("nki,nkj->nij", centred, centred))[1][:, :, 0]
 
 
 def inlier_fraction(tree: cKDTree, src: np.ndarray, pose: np.ndarray, distance: float) -> float:

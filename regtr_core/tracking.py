@@ -23,10 +23,12 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from regtr_core.arrays import median_spacing
 from regtr_core.errors import RegistrationInputError
 from regtr_core.local_map import VoxelMap
+from regtr_core.refine import pca_normals
 
 #: registration voxels per unit of range (the voxel is range / VOXELS_PER_RANGE)
 VOXELS_PER_RANGE = 50.0
@@ -186,7 +188,8 @@ class LocalMapTracker:
         local = scan.map_points
         points = local @ rot.T + trans
         fresh = self.map.fresh_rows(points)
-        normals = pca_normals(local, local[fresh]) @ rot.T if fresh.size else points[:0]
+        normals = (pca_normals(cKDTree(local), local, local[fresh], NORMAL_NEIGHBOURS) @ rot.T if fresh.size
+                   else points[:0])
         return self.map.add(points[fresh], normals, trans)
 
 
@@ -222,15 +225,3 @@ class FitnessGate:
     def record(self, fitness: float) -> None:
         """Remember the fitness of an accepted step."""
         self._history = (self._history + [float(fitness)])[-self.window:]
-
-
-def pca_normals(cloud: np.ndarray, at: np.ndarray) -> np.ndarray:
-    """(K, 3) unit normals at the (K, 3) points ``at``: smallest-eigenvalue axis of the covariance of their
-    NORMAL_NEIGHBOURS nearest points of ``cloud`` (M, 3), same frame."""
-    from scipy.spatial import cKDTree
-
-    k = min(NORMAL_NEIGHBOURS, len(cloud))
-    _, idx = cKDTree(cloud).query(at, k=k, workers=-1)
-    nbrs = cloud[idx.reshape(len(at), k)]
-    centred = nbrs - nbrs.mean(axis=1, keepdims=True)
-    return np.linalg.eigh(np.einsum("nki,nkj->nij", centred, centred))[1][:, :, 0]
