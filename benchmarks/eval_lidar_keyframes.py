@@ -21,6 +21,7 @@ from tqdm import tqdm
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from msg_tools.real_sweeps import keyframe_sequences, lidar_keyframes  # noqa: E402
 from regtr_core.odometry import relative_motion  # noqa: E402
 from regtr_ros.cli.demo import SHARED  # noqa: E402
 from regtr_ros.pipeline import ACCEPTED, Cloud, Pipeline, PipelineConfig  # noqa: E402
@@ -39,20 +40,17 @@ def main() -> int:
 
     torch.set_num_threads(2)
     registrar = Registrar.default()
-    folder = SHARED / "data" / "lidar_keyframes"
-    names = args.sequences or sorted(p.stem for p in folder.glob("*.npz"))
+    names = args.sequences or keyframe_sequences(SHARED)
     print("| sequence | scans | accepted | network used | verified steps correct | median step error m | "
           "median ms / scan |\n|---|---:|---:|---:|---:|---:|---:|")
     for name in names:
-        with np.load(folder / f"{name}.npz", allow_pickle=False) as z:
-            points = z["points_q"].astype(np.float32) * np.float32(z["quantisation_m"])
-            offsets, verified, reference = z["offsets"], z["pair_verified"], z["pair_icp_pose"]
-        count = min(len(offsets) - 1, args.scans)
+        scans, verified, reference = lidar_keyframes(SHARED, name)
+        count = min(len(scans), args.scans)
         pipe = Pipeline(registrar, PipelineConfig())
         poses, times, accepted, network = [], [], 0, 0
         for k in tqdm(range(count), desc=name, unit="scan"):
             t0 = time.perf_counter()
-            record = pipe.odometry_step(Cloud(points[offsets[k]:offsets[k + 1]], SEC + k * PERIOD, "lidar"))
+            record = pipe.odometry_step(Cloud(scans[k], SEC + k * PERIOD, "lidar"))
             times.append((time.perf_counter() - t0) * 1e3)
             poses.append(None if record.odometry is None else record.odometry.pose)
             accepted += record.status == ACCEPTED

@@ -4,6 +4,8 @@
   and 198->199): ``[(name, [scan_a, scan_b], [T_world_a, T_world_b])]``, scans (N, 3) float32 in the Velodyne
   frame, poses (4, 4) float64 Velodyne -> the drive's first Velodyne frame (the dataset's ground truth).
 * :func:`kitti360_sweeps`: the 50 consecutive raw KITTI-360 sweeps (no poses), (N, 3) float32 each.
+* :func:`lidar_keyframes`: one ``lidar_keyframes`` sequence (Livox / Ouster keyframes with their ICP-checked
+  consecutive poses).
 
 Academic-use data: read in place from ``../shared``, never copied into the package.
 """
@@ -17,6 +19,23 @@ import numpy as np
 PathLike = Union[str, Path]
 KITTI00 = Path("data") / "kitti00_sample" / "kitti00_sample.npz"
 KITTI360 = Path("data") / "kitti360_sweeps" / "kitti360_sweeps.npz"
+KEYFRAMES = Path("data") / "lidar_keyframes"
+
+
+def keyframe_sequences(shared: PathLike) -> list[str]:
+    """Names of the lidar_keyframes sequences, sorted."""
+    return sorted(p.stem for p in (Path(shared) / KEYFRAMES).glob("*.npz"))
+
+
+def lidar_keyframes(shared: PathLike, name: str) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """(scans, verified, pair_poses) of sequence ``name``: scans (N_k, 3) float32 metres, sensor frame;
+    verified (F - 1,) bool and pair_poses (F - 1, 4, 4) float64 for each consecutive pair k -> k + 1
+    (``pair_verified`` and ``pair_icp_pose``: scan k + 1 into scan k's frame)."""
+    with np.load(Path(shared) / KEYFRAMES / f"{name}.npz", allow_pickle=False) as data:
+        points = data["points_q"].astype(np.float32) * np.float32(data["quantisation_m"])
+        offsets = np.asarray(data["offsets"])
+        verified, poses = np.asarray(data["pair_verified"], dtype=bool), np.asarray(data["pair_icp_pose"])
+    return [points[offsets[k]:offsets[k + 1]] for k in range(len(offsets) - 1)], verified, poses
 
 
 def kitti00_pairs(shared: PathLike) -> list[tuple[str, list[np.ndarray], list[np.ndarray]]]:
