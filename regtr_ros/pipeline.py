@@ -368,18 +368,21 @@ class Pipeline:
         return self._scan_to_scan_step(scan)
 
     def _initial_step(self, scan: Cloud, full: Optional[np.ndarray] = None) -> RegistrationRecord:
-        """Start the odometry at ``scan`` (``full`` = its finite points: also starts the local map)."""
+        """Start the odometry at ``scan`` (``full`` = its finite points: also starts the local map; the
+        network's subsampled copy is then made only if the network runs, as for every local-map step)."""
         try:
-            xyz = self.prepare(scan) if full is None else subsample(
-                full, self.config.max_points, self.config.subsample, self._rng)
-            if full is not None:
+            if full is None:
+                xyz = self.prepare(scan)
+                count = xyz.shape[0]
+            else:
                 self.tracker.integrate(self.tracker.downsample(full), np.eye(4))
+                xyz, count = None, full.shape[0]
         except RegistrationInputError as exc:
             self.tracker.reset()
             return RegistrationRecord(INVALID, f"invalid input: {exc}", scan.stamp_ns, scan.frame_id)
         state = self.odometry.initialize(scan.stamp_ns, (scan, xyz))
         return RegistrationRecord(INITIAL, "", scan.stamp_ns, scan.frame_id, scan.stamp_ns, scan.frame_id,
-                                  pose=np.eye(4), num_source_points=xyz.shape[0], odometry=state)
+                                  pose=np.eye(4), num_source_points=count, odometry=state)
 
     def _scan_to_scan_step(self, scan: Cloud) -> RegistrationRecord:
         """The network on ``scan`` against the reference scan (with the constant-velocity prior)."""

@@ -124,7 +124,7 @@ def run_offline(bag: Path, out: Path, values: dict[str, Any], topics: list[str],
                 records.append(record)
                 stats.record(record)
                 for name, msg in builder.build(record):
-                    if name != "tf":  # tf2_msgs is not part of this install; the live node needs tf2_ros too
+                    if name != "tf":  # /tf is not an output topic of the node (--live does not record it either)
                         writer.write(f"/{node_name}/{name}", msg, messages.record_stamp_ns(msg))
                 level, text, kv = stats.values([("mode", values["mode"]), ("weights", weights)], 0)
                 writer.write("/diagnostics", messages.diagnostics_msg(
