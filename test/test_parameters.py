@@ -61,3 +61,14 @@ def test_node_refuses_invalid_start_values(override, needle):
     proc = subprocess.run(cmd, env=ros_env(), capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert needle in proc.stderr and "registrar:" in proc.stderr
+
+
+@pytest.mark.parametrize("value", [[1.0, 2.0], [0.0] * 7, [0, 0, 0, 0, 0, 0, float("nan")], "x,y", None])
+def test_base_to_sensor_refuses_bad_poses(value):
+    with pytest.raises(ParameterValueError, match="base_to_sensor"):
+        validate("base_to_sensor", value)
+
+
+def test_base_to_sensor_normalises_a_nearly_unit_quaternion():
+    pose = validate("base_to_sensor", [1, 2, 3, 0.0, 0.0, 0.0, 1.0004])
+    assert pose[:3] == [1.0, 2.0, 3.0] and pose[6] == pytest.approx(1.0)
