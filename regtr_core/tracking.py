@@ -178,6 +178,12 @@ class LocalMapTracker:
             pass
         return float(np.count_nonzero(inlier)) / src_points.shape[0], rmse, covariance
 
+    def restart(self, scan: ScanPoints, pose: np.ndarray) -> int:
+        """Drop the map (keeping the voxel) and start it anew from the scan at ``pose`` (after a lost track)."""
+        if self.map is not None:
+            self.map.clear()
+        return self.integrate(scan, pose)
+
     def integrate(self, scan: ScanPoints, pose: np.ndarray) -> int:
         """Add the scan (:meth:`downsample`) at ``pose`` (4, 4) T_odom_scan to the map; returns the number of
         map points added. Normals are fitted (PCA of the NORMAL_NEIGHBOURS nearest points of the scan on the

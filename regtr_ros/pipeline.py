@@ -451,8 +451,7 @@ class Pipeline:
             predicted_state = self.odometry.reject(scan.stamp_ns)
             record.odometry = self.odometry.restart_at(scan.stamp_ns, predicted_state.pose, (scan, None),
                                                        predicted_state.covariance)
-            self.tracker.map.clear()
-            self.tracker.integrate(points, predicted_state.pose)
+            self.tracker.restart(points, predicted_state.pose)
             self.gate.reset()
             self._rejected_in_row = 0
         else:
