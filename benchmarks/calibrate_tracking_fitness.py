@@ -14,7 +14,9 @@ Sources: the ICP-verified consecutive pairs of the five ``lidar_keyframes`` sequ
 reference = the stored ICP pose), the 49 consecutive KITTI-360 sweep pairs (reference = the tracker's own
 sequential pose, which agrees with KISS-ICP's 1 m/sweep), the two kitti00_sample pairs (ground truth) and
 the synthetic sequence bag (ground truth). Prints, per threshold, the fraction of correct alignments accepted
-and of wrong ones refused, and writes a histogram (``tracking_fitness.png``).
+and of wrong ones refused, for the calibration set (lidar_keyframes + synthetic: the node's defaults are
+chosen from it) and, separately, for the KITTI pairs (issue 14's test data: a held-out check only), and writes
+a histogram of the calibration set (``tracking_fitness.png``).
 """
 from __future__ import annotations
 
@@ -28,7 +30,7 @@ from tqdm import tqdm
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from msg_tools.real_sweeps import kitti00_pairs, kitti360_sweeps  # noqa: E402
+from msg_tools.real_sweeps import kitti00_pairs, kitti360_sweeps, keyframe_sequences, lidar_keyframes  # noqa: E402
 from regtr_core.odometry import relative_motion  # noqa: E402
 from regtr_core.tracking import LocalMapTracker  # noqa: E402
 from regtr_ros.cli.demo import SHARED  # noqa: E402
@@ -36,18 +38,18 @@ from regtr_ros.cli.demo import SHARED  # noqa: E402
 CORRECT_M, CORRECT_DEG = 0.3, 2.0
 THRESHOLDS = (0.4, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9)
 RATIOS = (0.7, 0.75, 0.8, 0.85, 0.9, 0.95)
+HELD_OUT = ("kitti00", "kitti360")  # issue 14's test data: reported, never used to choose the defaults
 FLOOR = 0.5
 
 
 def keyframe_pairs(limit: int) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
     """(sequence, target scan, source scan, T_target_source) of verified lidar_keyframes pairs, evenly spread."""
     out = []
-    for path in sorted((SHARED / "data" / "lidar_keyframes").glob("*.npz")):
-        with np.load(path, allow_pickle=False) as z:
-            pts = z["points_q"].astype(np.float32) * np.float32(z["quantisation_m"])
-            off, ok, poses = z["offsets"], np.flatnonzero(z["pair_verified"]), z["pair_icp_pose"]
-        for k in ok[np.linspace(0, len(ok) - 1, min(limit, len(ok))).astype(int)]:
-            out.append((path.stem, pts[off[k]:off[k + 1]], pts[off[k + 1]:off[k + 2]], poses[k]))
+    for name in keyframe_sequences(SHARED):
+        scans, verified, poses = lidar_keyframes(SHARED, name)
+        ok = np.flatnonzero(verified)
+        picked = ok[np.linspace(0, len(ok) - 1, min(limit, len(ok))).astype(int)]
+        out += [(name, scans[k], scans[k + 1], poses[k]) for k in picked]
     return out
 
 
@@ -97,6 +99,27 @@ def perturbations(voxel: float, rng: np.random.Generator, count: int) -> list[np
     return out
 
 
+def rule_tables(by_source: dict[str, dict[str, list[float]]], title: str
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Print the absolute and relative rule tables of ``by_source``; returns (correct, wrong) fitness and
+    their relative values (over the median correct fitness of the same source: in operation the running
+    median of the last accepted steps, regtr_core.tracking.FitnessGate)."""
+    correct = np.concatenate([s["correct"] for s in by_source.values()])
+    wrong = np.concatenate([s["wrong"] for s in by_source.values()])
+    rel_c = np.concatenate([np.array(s["correct"]) / np.median(s["correct"]) for s in by_source.values()])
+    rel_w = np.concatenate([np.array(s["wrong"]) / np.median(s["correct"]) for s in by_source.values()])
+    print(f"\n**{title}**: {len(correct)} correct and {len(wrong)} wrong alignments\n")
+    print("| absolute rule: fitness >= | correct accepted | wrong refused |\n|---:|---:|---:|")
+    for t in THRESHOLDS:
+        print(f"| {t:.2f} | {np.mean(correct >= t) * 100:.1f} % | {np.mean(wrong < t) * 100:.1f} % |")
+    print(f"\n| relative rule: fitness >= r x running median and >= {FLOOR} | correct accepted | wrong refused |"
+          "\n|---:|---:|---:|")
+    for r in RATIOS:
+        ok_c, ok_w = (rel_c >= r) & (correct >= FLOOR), (rel_w >= r) & (wrong >= FLOOR)
+        print(f"| r = {r:.2f} | {np.mean(ok_c) * 100:.1f} % | {np.mean(~ok_w) * 100:.1f} % |")
+    return correct, wrong, rel_c, rel_w
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--pairs-per-sequence", type=int, default=40, help="lidar_keyframes pairs per sequence")
@@ -105,7 +128,6 @@ def main() -> int:
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     pairs = keyframe_pairs(args.pairs_per_sequence) + kitti_pairs() + synthetic_pairs()
-    samples: dict[str, list[float]] = {"correct": [], "wrong": []}
     by_source: dict[str, dict[str, list[float]]] = {}
     for name, target, source, reference in tqdm(pairs, desc="pairs", unit="pair"):
         tracker = LocalMapTracker()
@@ -115,30 +137,18 @@ def main() -> int:
             result = tracker.align(scan, guess)
             trans, rot = relative_motion(np.linalg.inv(reference) @ result.pose)
             kind = "correct" if trans < CORRECT_M and rot < CORRECT_DEG else "wrong"
-            samples[kind].append(result.fitness)
             by_source.setdefault(name, {"correct": [], "wrong": []})[kind].append(result.fitness)
-    correct, wrong = np.array(samples["correct"]), np.array(samples["wrong"])
-    print(f"{len(pairs)} pairs: {len(correct)} correct and {len(wrong)} wrong alignments\n")
     print("| source | correct: n, 5th pct / median fitness | wrong: n, median / 95th pct / max fitness |\n|---|---|---|")
     for name, s in by_source.items():
         c, w = np.array(s["correct"]), np.array(s["wrong"])
         cs = f"{len(c)}, {np.percentile(c, 5):.3f} / {np.median(c):.3f}" if len(c) else "0"
         ws = f"{len(w)}, {np.median(w):.3f} / {np.percentile(w, 95):.3f} / {w.max():.3f}" if len(w) else "0"
         print(f"| {name} | {cs} | {ws} |")
-    print("\n| absolute rule: fitness >= | correct accepted | wrong refused |\n|---:|---:|---:|")
-    for t in THRESHOLDS:
-        print(f"| {t:.2f} | {np.mean(correct >= t) * 100:.1f} % | {np.mean(wrong < t) * 100:.1f} % |")
-    # relative rule: fitness over the median fitness of the source's correct alignments (in operation: the
-    # running median of the last accepted steps, regtr_core.tracking.FitnessGate), with an absolute floor
-    rel_c = np.concatenate([np.array(s["correct"]) / np.median(s["correct"]) for s in by_source.values()])
-    rel_w = np.concatenate([np.array(s["wrong"]) / np.median(s["correct"]) for s in by_source.values() if s["wrong"]])
-    abs_c = np.concatenate([s["correct"] for s in by_source.values()])
-    abs_w = np.concatenate([s["wrong"] for s in by_source.values() if s["wrong"]])
-    print(f"\n| relative rule: fitness >= r x running median and >= {FLOOR} | correct accepted | wrong refused |"
-          "\n|---:|---:|---:|")
-    for r in RATIOS:
-        ok_c, ok_w = (rel_c >= r) & (abs_c >= FLOOR), (rel_w >= r) & (abs_w >= FLOOR)
-        print(f"| r = {r:.2f} | {np.mean(ok_c) * 100:.1f} % | {np.mean(~ok_w) * 100:.1f} % |")
+    calibration = {n: v for n, v in by_source.items() if n not in HELD_OUT}
+    correct, wrong, rel_c, rel_w = rule_tables(calibration, "calibration set: lidar_keyframes + synthetic "
+                                                            "(the defaults were chosen here)")
+    rule_tables({n: v for n, v in by_source.items() if n in HELD_OUT},
+                "held-out check: kitti00_sample + KITTI-360 (test data, not used to choose)")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -155,7 +165,7 @@ def main() -> int:
         axis.legend(fontsize=8)
     ax.set_xlabel("local-map fitness (fraction of registration points within one voxel)")
     ax_rel.set_xlabel("fitness / median fitness of correct steps of the same stream")
-    fig.suptitle("Tracker fitness on real (Livox, Ouster, HDL-64) and synthetic pairs")
+    fig.suptitle("Tracker fitness on the calibration pairs (real Livox / Ouster keyframes, synthetic)")
     fig.tight_layout()
     args.out.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out / "tracking_fitness.png", dpi=110)

@@ -42,7 +42,7 @@ SUBSAMPLE_METHODS = ("random", "voxel")
 ODOMETRY_PRIORS = ("constant_velocity", "none")
 ODOMETRY_METHODS = ("local_map", "scan_to_scan")
 # local map: the first motion (no velocity yet, tracked from identity) needs the network unless its fitness is
-# at least this (98.6 % of wrong alignments refused on the calibration pairs, docs/ODOMETRY.md)
+# at least this (98.8 % of wrong alignments refused on the calibration pairs, docs/ODOMETRY.md)
 FIRST_MOTION_FITNESS = 0.8
 MODES = ("pair", "odometry")
 
