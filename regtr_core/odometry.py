@@ -55,6 +55,11 @@ class OdometryState:
     covariance: np.ndarray
 
 
+def skew(v: np.ndarray) -> np.ndarray:
+    """(3, 3) cross-product matrix of a (3,) vector: ``skew(v) @ w == np.cross(v, w)``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
 def chain_covariance(ref_pose: np.ndarray, ref_cov: np.ndarray, relative: np.ndarray,
                      relative_cov: np.ndarray) -> np.ndarray:
     """First-order covariance (6,6, odom frame) of ``ref_pose @ relative``.
@@ -65,17 +70,16 @@ def chain_covariance(ref_pose: np.ndarray, ref_cov: np.ndarray, relative: np.nda
     rot = ref_pose[:3, :3]
     lever = rot @ relative[:3, 3]
     jac_ref = np.eye(6)
-    jac_ref[:3, 3:] = -np.array([[0, -lever[2], lever[1]], [lever[2], 0, -lever[0]], [-lever[1], lever[0], 0]])
+    jac_ref[:3, 3:] = -skew(lever)
     adj = np.kron(np.eye(2), rot)
     return jac_ref @ ref_cov @ jac_ref.T + adj @ relative_cov @ adj.T
 
 
 def adjoint(transform: np.ndarray) -> np.ndarray:
     """(6, 6) adjoint of a rigid transform (4, 4) for (x y z rx ry rz) twists / perturbations."""
-    rot, t = transform[:3, :3], transform[:3, 3]
-    skew = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+    rot = transform[:3, :3]
     out = np.kron(np.eye(2), rot)
-    out[:3, 3:] = skew @ rot
+    out[:3, 3:] = skew(transform[:3, 3]) @ rot
     return out
 
 
@@ -201,11 +205,6 @@ class ScanOdometry:
         self._unmeasured = 0
         return state
 
-    @property
-    def velocity_known(self) -> bool:
-        """True once a body-frame velocity was measured (after the first chained registration)."""
-        return self._velocity_measured
-
     def predict(self, stamp_ns: int) -> np.ndarray | None:
         """Constant-velocity guess of ``T_ref_scan`` (4,4) for a scan at ``stamp_ns``: the last measured
         body-frame twist applied from the last chained pose, expressed in the reference frame.
@@ -241,8 +240,8 @@ class ScanOdometry:
         base = self._last_chained
         dt = (int(stamp_ns) - base.stamp_ns) * 1e-9
         self._unmeasured += 1
-        moved = apply_twist(base.pose, self._velocity, max(dt, 0.0))
-        delta = np.linalg.inv(base.pose) @ moved
+        delta = apply_twist(np.eye(4), self._velocity, max(dt, 0.0))  # in the last chained scan's frame
+        moved = base.pose @ delta
         if self.fallback == "constant_velocity" and dt > 0.0:
             cov = chain_covariance(base.pose, base.covariance, delta, prediction_noise(delta, self._unmeasured))
             state = OdometryState(int(stamp_ns), moved, self._velocity.copy(), "predicted", False, cov)

@@ -19,6 +19,7 @@ least twice the median point spacing (sparse clouds); the map keeps points withi
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Optional
 
@@ -108,13 +109,10 @@ class LocalMapTracker:
         """True once a scan was integrated."""
         return self.map is not None and len(self.map) > 0
 
-    def _setup(self, xyz: np.ndarray) -> None:
-        self.voxel = auto_voxel(xyz)
-
     def downsample(self, xyz: np.ndarray) -> ScanPoints:
         """The scan (N, 3, sensor frame) on the map and registration grids (fixes the automatic voxel)."""
         if self.voxel is None:
-            self._setup(xyz)
+            self.voxel = auto_voxel(xyz)
         half = _o3d_cloud(xyz).voxel_down_sample(0.5 * self.voxel)
         return ScanPoints(np.asarray(half.points), np.asarray(half.voxel_down_sample(self.voxel).points))
 
@@ -125,8 +123,6 @@ class LocalMapTracker:
         metres off, after a sudden motion), then as usual.
         Raises RuntimeError before the first :meth:`integrate`, RegistrationInputError when the scan has
         fewer than MIN_REGISTRATION_POINTS registration points."""
-        import time
-
         import open3d as o3d
 
         if not self.initialized:
@@ -138,7 +134,7 @@ class LocalMapTracker:
                                          f"(< {MIN_REGISTRATION_POINTS})")
         reg = o3d.pipelines.registration
         voxel = float(self.voxel)
-        source, target = _o3d_cloud(src_points), self._target()
+        source, target = _o3d_cloud(src_points), _o3d_cloud(self.map.points, self.map.normals)
         criteria = reg.ICPConvergenceCriteria(relative_fitness=CONVERGENCE, relative_rmse=CONVERGENCE,
                                               max_iteration=self.max_iterations)
         start = np.asarray(guess, dtype=np.float64)
@@ -152,9 +148,6 @@ class LocalMapTracker:
         fitness, rmse, covariance = self._score(src_points, np.asarray(icp.correspondence_set), pose)
         return TrackResult(pose, fitness, rmse, covariance, int(src_points.shape[0]),
                            (time.perf_counter() - t0) * 1e3)
-
-    def _target(self):  # -> o3d.geometry.PointCloud of the map with its normals
-        return _o3d_cloud(self.map.points, self.map.normals)
 
     def _score(self, src_points: np.ndarray, pairs: np.ndarray, pose: np.ndarray) -> tuple[float, float, np.ndarray]:
         """(fitness, inlier rmse, covariance) of ``pose`` from the ICP's last correspondences ``pairs``
