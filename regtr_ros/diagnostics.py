@@ -7,8 +7,8 @@ and ``timing_ms/mean/<stage>`` (exponential mean, factor 0.1), ``queue_depth``,
 ``last/source_stamp_ns``, ``last/confidence``, ``last/inlier_keypoints``, ``last/latency_ms``,
 ``last/pose_source`` (``RegistrationRecord.pose_source``: "network", "initial_guess" when the odometry
 prior won, "local_map", "network+local_map", "" without a pose) and, in odometry mode,
-``last/odometry_status`` ("initial", "chained", or "predicted" / "held" when the scan's pose comes from
-the motion model, not a measurement) and ``last/pose_std_m`` (the largest translation standard deviation
+``last/odometry_status`` ("initial", "chained", "predicted" / "held" when the scan's pose comes from
+the motion model, not a measurement, or "relocalized" when the local map restarted there) and ``last/pose_std_m`` (the largest translation standard deviation
 of the published odometry pose) (the diagnostics published right after each job therefore identify
 that job's outcome). ``count/predicted`` counts scans whose odometry came from the motion model.
 """
