@@ -15,3 +15,7 @@ class SyncError(ValueError):
 
 class GroundTruthError(ValueError):
     """Ground truth cannot be obtained: unknown frames, no path between them, stamp outside the data, bad file."""
+
+
+class DataFileError(ValueError):
+    """A shared data file (../shared/data npz) is missing, corrupt, or lacks an array; the message names it."""

@@ -180,7 +180,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         else:
             n = write_kitti360_bag(args.shared, args.out, args.count)
             print(f"wrote {n} sweeps to {args.out}")
-    except (BagError, OSError, KeyError) as err:
+    except (ValueError, OSError) as err:  # BagError, DataFileError: both name the file
         parser.exit(2, f"error: {err}\n")
     return 0
 
