@@ -10,6 +10,9 @@ Layout under ``root``:
   read by :mod:`regtr_core.metrics` and ``regtr-benchmark 3dmatch``);
 * ``manifest.json`` (optional here): ``{"scenes": {<scene>: {"split": "train" | "test", ...}}}``.
 
+A scene file is read by :class:`~regtr_core.datasets.scene_fragments.SceneFragments` (numpy only, so
+``msg_tools`` can use it without torch; re-exported here).
+
 **Split.** The two test scenes (:data:`TEST_SCENES`, plus any scene the manifest marks ``test``) are for
 reporting only. This dataset never holds them: ``scenes`` naming one raises ``ValueError``, and the
 default scene lists are train scenes only. Validation comes from the train scenes: by default
@@ -28,7 +31,6 @@ points, random swap), randomness a function of ``(seed, epoch, index)``.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Optional, Sequence
 
@@ -37,9 +39,9 @@ import torch
 from scipy.spatial import cKDTree
 
 from regtr_core.datasets import register_dataset
+from regtr_core.datasets.scene_fragments import SceneFragments
 from regtr_core.datasets.threedmatch import OVERLAP_RADIUS
-from regtr_core.datasets.transforms import apply_pose, paper_augment, with_overlap
-from regtr_core.metrics import invert_poses
+from regtr_core.datasets.transforms import paper_augment, with_overlap
 
 __all__ = ["ThreeDMatchRealPairs", "SceneFragments", "TRAIN_SCENES", "TEST_SCENES", "VAL_SCENES",
            "MIN_OVERLAP", "fragment_overlaps", "scene_splits", "reporting_scenes", "check_trainable",
@@ -60,57 +62,6 @@ VAL_SCENES = ("sun3d-hotel_umd-maryland_hotel1",)
 MIN_OVERLAP = 0.1
 # conformance inputs (../shared/conformance), never training pairs: (scene, i, j) with pose j -> i
 CONFORMANCE_PAIRS = (("sun3d-home_at-home_at_scan1_2013_jan_1", 38, 41),)
-
-
-@dataclass(frozen=True)
-class SceneFragments:
-    """All fragments of one scene file (see module docstring for the arrays and their frames)."""
-
-    name: str
-    points: np.ndarray        # (P, 3) float32, fragment frames
-    offsets: np.ndarray       # (F + 1,) int64
-    fragment_ids: np.ndarray  # (F,) int64
-    poses: np.ndarray         # (F, 4, 4) float64 fragment -> world
-
-    @classmethod
-    def load(cls, root: str | Path, scene: str) -> "SceneFragments":
-        """Read ``root/<scene>.npz``; raises ``ValueError`` when absent or malformed."""
-        path = Path(root) / f"{scene}.npz"
-        if not path.is_file():
-            raise ValueError(f"scene file {path} does not exist")
-        with np.load(path, allow_pickle=False) as z:
-            missing = {"points", "offsets", "fragment_ids", "poses"} - set(z.files)
-            if missing:
-                raise ValueError(f"{path} lacks arrays {sorted(missing)}")
-            out = cls(scene, np.asarray(z["points"], dtype=np.float32), np.asarray(z["offsets"], dtype=np.int64),
-                      np.asarray(z["fragment_ids"], dtype=np.int64), np.asarray(z["poses"], dtype=np.float64))
-        if len(out.offsets) != len(out.fragment_ids) + 1 or out.poses.shape != (len(out.fragment_ids), 4, 4) \
-                or out.offsets[-1] != len(out.points):
-            raise ValueError(f"{path}: offsets / fragment_ids / poses / points do not agree in length")
-        return out
-
-    def __len__(self) -> int:
-        return len(self.fragment_ids)
-
-    def row(self, fragment_id: int) -> int:
-        """Row k of 3DMatch fragment number ``fragment_id``; ``KeyError`` when the scene lacks it."""
-        hits = np.flatnonzero(self.fragment_ids == int(fragment_id))
-        if not len(hits):
-            raise KeyError(f"{self.name} has no fragment {fragment_id}")
-        return int(hits[0])
-
-    def fragment(self, fragment_id: int) -> np.ndarray:
-        """(N, 3) float32 points of fragment ``fragment_id`` in its own frame (a view)."""
-        k = self.row(fragment_id)
-        return self.points[self.offsets[k]:self.offsets[k + 1]]
-
-    def world(self, fragment_id: int) -> np.ndarray:
-        """(N, 3) float64 points of fragment ``fragment_id`` in the scene frame."""
-        return apply_pose(self.poses[self.row(fragment_id)], self.fragment(fragment_id).astype(np.float64))
-
-    def relative_pose(self, i: int, j: int) -> np.ndarray:
-        """(4, 4) pose mapping fragment ``j`` into fragment ``i``'s frame: ``inv(poses[i]) @ poses[j]``."""
-        return invert_poses(self.poses[self.row(i)]) @ self.poses[self.row(j)]
 
 
 def fragment_overlaps(scene: SceneFragments, radius: float = OVERLAP_RADIUS,
