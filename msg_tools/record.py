@@ -25,12 +25,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any, Iterable, Optional, Sequence, Union
+from typing import Any, Iterable, NamedTuple, Optional, Sequence, Union
 
 import numpy as np
 
 from msg_tools.bags import BagWriter, from_rclpy, typestore
-from msg_tools.errors import BagError
+from msg_tools.errors import BagError, DataFileError
 from msg_tools.pointcloud2 import create_cloud_xyz32
 from msg_tools.transforms import fill_transform_msg
 
@@ -40,11 +40,32 @@ SRC_FRAME, TGT_FRAME = "src_camera", "tgt_camera"
 DEFAULT_START_NS = 1_700_000_000 * 1_000_000_000  # fixed epoch so fixtures are reproducible
 SECOND_NS = 1_000_000_000
 
-# (scene, source bin, target bin, info pickle, entry index); the pickles list these pairs reversed
+MIT_LAB = "sun3d-mit_lab_hj-lab_hj_tea_nov_2_2012_scan1_erika"
+REAL_3DMATCH = Path("data") / "3dmatch_real"
+
+
+class DemoPair(NamedTuple):
+    """One pair of ``bags/3dmatch_demo``: source = fragment ``cloud_bin_<src>``, target = ``cloud_bin_<tgt>``
+    (src < tgt). The benchmark lists hold it as ``i = src, j = tgt`` with the pose mapping j into i, so the
+    bag's ground truth (source -> target) is that pose inverted."""
+
+    scene: str
+    src: int
+    tgt: int
+    benchmark: str                    # "3DMatch" | "3DLoMatch": the pair list holding it
+    info_entry: Optional[int] = None  # entry of conformance data/3dmatch_info/test_<benchmark>_info.pkl;
+    #                                   None: read from data/3dmatch_real (npz + benchmarks/.../gt.log)
+
+
+# Only pairs no model was trained on: redkitchen is no 3dmatch_real scene, hotel3 and mit_lab_hj are its two
+# test scenes (test_bags checks the scenes against regtr_core.datasets.threedmatch_real.TRAIN_SCENES). The
+# mit_lab_hj pairs are, in each list, the first gt.log pair the 3DMatch protocol scores (j - i > 1, not the
+# first stored pair) that the other list does not also hold.
 DEMO_PAIRS = (
-    ("7-scenes-redkitchen", 0, 5, "test_3DMatch_info.pkl", 4),
-    ("sun3d-hotel_umd-maryland_hotel3", 8, 15, "test_3DMatch_info.pkl", 1210),
-    ("sun3d-home_at-home_at_scan1_2013_jan_1", 38, 41, "test_3DLoMatch_info.pkl", 766),
+    DemoPair("7-scenes-redkitchen", 0, 5, "3DMatch", 4),
+    DemoPair("sun3d-hotel_umd-maryland_hotel3", 8, 15, "3DMatch", 1210),
+    DemoPair(MIT_LAB, 0, 8, "3DMatch"),
+    DemoPair(MIT_LAB, 0, 7, "3DLoMatch"),
 )
 
 
@@ -124,43 +145,75 @@ def write_sequence_bag(out: PathLike, scans: Iterable[Any], poses: Iterable[np.n
 
 
 def demo_pairs(shared: PathLike) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """The three 3DMatch demo pairs: (src (N,3) float32, tgt (M,3) float32, T_src_to_tgt 4x4)."""
+    """The :data:`DEMO_PAIRS`, in order: (src (N,3) float32, tgt (M,3) float32, T_src_to_tgt 4x4)."""
+    infos: dict = {}
+    scenes: dict = {}
+    return [_conformance_pair(Path(shared) / "conformance" / "data", pair, infos) if pair.info_entry is not None
+            else _real_pair(Path(shared) / REAL_3DMATCH, pair, scenes) for pair in DEMO_PAIRS]
+
+
+def _conformance_pair(data: Path, pair: DemoPair, infos: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A pair of the conformance demo fragments; its info pickle entry lists it reversed (tgt -> src)."""
     from regtr_core.errors import PointCloudFileError
     from regtr_core.pointcloud_io import load_info_pickle, load_points  # numpy-only, restricted unpicklers
 
-    data = Path(shared) / "conformance" / "data"
-    infos: dict = {}
-    pairs = []
-    for scene, src_bin, tgt_bin, info_name, entry in DEMO_PAIRS:
-        try:
-            if info_name not in infos:
-                infos[info_name] = load_info_pickle(data / "3dmatch_info" / info_name)
-        except PointCloudFileError as err:
-            raise BagError(str(err)) from err
-        info = infos[info_name]
-        listed_src, listed_tgt = info["src"][entry], info["tgt"][entry]
-        if not (listed_src.endswith(f"{scene}/cloud_bin_{tgt_bin}.pth")
-                and listed_tgt.endswith(f"{scene}/cloud_bin_{src_bin}.pth")):
-            raise BagError(f"{info_name} entry {entry} is {listed_src} -> {listed_tgt}, not the "
-                           f"reversed demo pair {scene} {src_bin} -> {tgt_bin}")
-        t_listed = np.eye(4)
-        t_listed[:3, :3] = np.asarray(info["rot"][entry], dtype=np.float64)
-        t_listed[:3, 3] = np.asarray(info["trans"][entry], dtype=np.float64).reshape(3)
-        folder = data / "indoor" / "test" / scene
-        try:
-            src = load_points(folder / f"cloud_bin_{src_bin}.pth")
-            tgt = load_points(folder / f"cloud_bin_{tgt_bin}.pth")
-        except PointCloudFileError as err:
-            raise BagError(str(err)) from err
-        pairs.append((src, tgt, np.linalg.inv(t_listed)))  # listed maps tgt_bin -> src_bin: invert
-    return pairs
+    info_name, entry = f"test_{pair.benchmark}_info.pkl", pair.info_entry
+    try:
+        if info_name not in infos:
+            infos[info_name] = load_info_pickle(data / "3dmatch_info" / info_name)
+    except PointCloudFileError as err:
+        raise BagError(str(err)) from err
+    info = infos[info_name]
+    listed_src, listed_tgt = info["src"][entry], info["tgt"][entry]
+    if not (listed_src.endswith(f"{pair.scene}/cloud_bin_{pair.tgt}.pth")
+            and listed_tgt.endswith(f"{pair.scene}/cloud_bin_{pair.src}.pth")):
+        raise BagError(f"{info_name} entry {entry} is {listed_src} -> {listed_tgt}, not the "
+                       f"reversed demo pair {pair.scene} {pair.src} -> {pair.tgt}")
+    t_listed = np.eye(4)
+    t_listed[:3, :3] = np.asarray(info["rot"][entry], dtype=np.float64)
+    t_listed[:3, 3] = np.asarray(info["trans"][entry], dtype=np.float64).reshape(3)
+    folder = data / "indoor" / "test" / pair.scene
+    try:
+        src = load_points(folder / f"cloud_bin_{pair.src}.pth")
+        tgt = load_points(folder / f"cloud_bin_{pair.tgt}.pth")
+    except PointCloudFileError as err:
+        raise BagError(str(err)) from err
+    return src, tgt, np.linalg.inv(t_listed)  # listed maps tgt -> src: invert
+
+
+def _real_pair(root: Path, pair: DemoPair, scenes: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A pair of the ``3dmatch_real`` layout: fragments from ``<scene>.npz``; ground truth = the inverse of
+    its ``gt.log`` pose (fragment tgt into src), which must agree with the npz fragment poses."""
+    from regtr_core.datasets.scene_fragments import SceneFragments  # numpy only, like regtr_core.metrics
+    from regtr_core.metrics import invert_poses, read_gt_log
+
+    npz = root / f"{pair.scene}.npz"
+    log_path = root / "benchmarks" / pair.benchmark / pair.scene / "gt.log"
+    try:
+        if pair.scene not in scenes:
+            scenes[pair.scene] = SceneFragments.load(root, pair.scene)
+        scene = scenes[pair.scene]
+        src, tgt = scene.fragment(pair.src), scene.fragment(pair.tgt)
+        gt = read_gt_log(log_path)
+    except KeyError as err:  # a fragment the scene lacks
+        raise DataFileError(f"{npz}: {err.args[0]}") from err
+    except (ValueError, OSError) as err:  # missing or malformed npz / gt.log (the message names it)
+        raise DataFileError(f"cannot read the demo pair {pair.scene} {pair.src} -> {pair.tgt}: {err}") from err
+    hits = np.flatnonzero(np.all(gt.pairs == (pair.src, pair.tgt), axis=1))
+    if not len(hits):
+        raise DataFileError(f"{log_path} does not list the demo pair {pair.src} {pair.tgt}")
+    listed = gt.matrices[hits[0]]
+    if not np.allclose(listed, scene.relative_pose(pair.src, pair.tgt), atol=1e-4):
+        raise DataFileError(f"{log_path}: the pose of {pair.src} {pair.tgt} disagrees with the poses in {npz}")
+    return src, tgt, invert_poses(listed)  # listed maps tgt -> src: invert
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m msg_tools.record", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("3dmatch-demo", help="write the 3DMatch demo pairs bag")
-    demo.add_argument("--shared", type=Path, required=True, help="the shared/ folder (conformance data)")
+    demo.add_argument("--shared", type=Path, required=True,
+                      help="the shared/ folder (conformance data, data/3dmatch_real)")
     demo.add_argument("--out", type=Path, required=True, help="output bag directory (replaced if a bag)")
     demo.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     kitti = sub.add_parser("kitti00", help="one odometry bag per consecutive kitti00_sample pair (GT on /tf)")

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
@@ -22,7 +23,7 @@ from msg_tools.cli.bag import main as bag_main
 from msg_tools.ground_truth import (TransformBuffer, Trajectory, read_kitti, read_tum, trajectory_from_topic,
                                     write_kitti, write_tum)
 from msg_tools.pointcloud2 import create_cloud_xyz32, read_xyz
-from msg_tools.record import tf_message, transform_stamped, write_pair_bag, write_sequence_bag
+from msg_tools.record import DEMO_PAIRS, tf_message, transform_stamped, write_pair_bag, write_sequence_bag
 from msg_tools.transforms import make_transform, quat_to_matrix
 
 SEC = 1_000_000_000
@@ -348,13 +349,13 @@ def test_write_pair_and_sequence_bags(tmp_path):
 def test_3dmatch_demo_fixture():
     bag = REPO / "bags" / "3dmatch_demo"
     info = bag_info(bag)
-    assert info.storage == "mcap" and info.message_count == 9
+    assert info.storage == "mcap" and info.message_count == 12
     assert sum(f.stat().st_size for f in bag.iterdir()) < 10 * 2**20
     msgs = list(read_messages(bag))
     src = [m for t, _, m in msgs if t == "/source/points"]
     tgt = [m for t, _, m in msgs if t == "/target/points"]
     gts = [m for t, _, m in msgs if t == "/ground_truth"]
-    assert len(src) == len(tgt) == len(gts) == 3
+    assert len(src) == len(tgt) == len(gts) == len(DEMO_PAIRS) == 4
     for s, t, g in zip(src, tgt, gts):
         assert s.header.stamp == t.header.stamp == g.header.stamp
         assert (s.header.frame_id, t.header.frame_id) == ("src_camera", "tgt_camera")
@@ -369,16 +370,90 @@ def test_3dmatch_demo_fixture():
     np.testing.assert_allclose(gt.poses[0], ref["gt_pose"], atol=2e-4)  # pkl rotation is not orthonormal
 
 
+def test_3dmatch_demo_ground_truth_aligns_each_pair():
+    """The /ground_truth transform maps each source cloud onto its target: a fair share of the source points
+    land within 3.75 cm of a target point (the benchmarks' overlap radius), their median distance ~1-2 cm."""
+    bag = REPO / "bags" / "3dmatch_demo"
+    msgs = list(read_messages(bag))
+    src = [read_xyz(m) for t, _, m in msgs if t == "/source/points"]
+    tgt = [read_xyz(m) for t, _, m in msgs if t == "/target/points"]
+    poses = trajectory_from_topic(bag, "/ground_truth").poses
+    for pair, s, t, pose in zip(DEMO_PAIRS, src, tgt, poses):
+        dist, _ = cKDTree(t).query(s.astype(np.float64) @ pose[:3, :3].T + pose[:3, 3])
+        near = dist < 0.0375
+        assert near.mean() > 0.2 and np.median(dist[near]) < 0.025, pair  # the inverse pose gives ~3 %
+
+
+def test_3dmatch_demo_holds_no_training_pair():
+    """No pair of bags/3dmatch_demo comes from a scene a model was trained on (3dmatch_real train scenes).
+    DEMO_PAIRS describes the bag: same pair count here, same content in the regeneration test."""
+    from regtr_core.datasets.threedmatch_real import TEST_SCENES, TRAIN_SCENES, scene_splits
+
+    bag = REPO / "bags" / "3dmatch_demo"
+    assert len(list(read_messages(bag, ["/ground_truth"]))) == len(DEMO_PAIRS)
+    scenes = {pair.scene for pair in DEMO_PAIRS}
+    assert not scenes & set(TRAIN_SCENES)
+    assert {pair.scene for pair in DEMO_PAIRS if pair.info_entry is None} <= set(TEST_SCENES)
+    real = SHARED / "data" / "3dmatch_real"
+    if real.is_dir():  # the dataset's manifest may mark more scenes
+        splits = scene_splits(real)
+        assert all(splits.get(scene) != "train" for scene in scenes)
+
+
+def test_3dmatch_demo_real_pairs_follow_the_selection_rule():
+    """Each 3dmatch_real demo pair is the first gt.log pair of its list that the 3DMatch protocol scores and
+    the other list does not also hold (a rule on the lists, not on any registration result)."""
+    real = SHARED / "data" / "3dmatch_real" / "benchmarks"
+    if not real.is_dir():
+        pytest.skip("shared 3dmatch_real data not available")
+    from regtr_core.metrics import protocol_pair_mask, read_gt_log
+
+    picked = [pair for pair in DEMO_PAIRS if pair.info_entry is None]
+    assert {pair.benchmark for pair in picked} == {"3DMatch", "3DLoMatch"}
+    for pair in picked:
+        logs = {bench: read_gt_log(real / bench / pair.scene / "gt.log") for bench in ("3DMatch", "3DLoMatch")}
+        own = logs[pair.benchmark]
+        other = {tuple(p) for bench, log in logs.items() if bench != pair.benchmark for p in log.pairs.tolist()}
+        first = next(tuple(p) for p, scored in zip(own.pairs.tolist(), protocol_pair_mask(own))
+                     if scored and tuple(p) not in other)
+        assert (pair.src, pair.tgt) == first
+
+
 def test_3dmatch_demo_regenerates_same_content(tmp_path):
     """Same decoded content as the committed bag (not the same bytes: the ground truth is float64 math
     whose last bits depend on the CPU's SIMD kernels; tolerances in bag_compare)."""
-    if not (SHARED / "conformance" / "data" / "3dmatch_info").is_dir():
-        pytest.skip("shared conformance data not available")
+    if not ((SHARED / "conformance" / "data" / "3dmatch_info").is_dir()
+            and (SHARED / "data" / "3dmatch_real").is_dir()):
+        pytest.skip("shared conformance / 3dmatch_real data not available")
     from msg_tools.record import main as record_main
 
     out = tmp_path / "3dmatch_demo"
     assert record_main(["3dmatch-demo", "--shared", str(SHARED), "--out", str(out)]) == 0
     assert_bags_match(out, REPO / "bags" / "3dmatch_demo")
+
+
+def test_3dmatch_demo_readers_need_no_torch():
+    """msg_tools reads the 3dmatch_real pairs through numpy-only regtr_core modules (no torch import)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, msg_tools.record, regtr_core.datasets.scene_fragments, regtr_core.metrics; "
+            "assert 'torch' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True)
+
+
+def test_3dmatch_demo_without_3dmatch_real_is_a_named_error(tmp_path, capsys):
+    if not (SHARED / "conformance" / "data" / "3dmatch_info").is_dir():
+        pytest.skip("shared conformance data not available")
+    from msg_tools.record import main as record_main
+
+    (tmp_path / "shared").mkdir()
+    (tmp_path / "shared" / "conformance").symlink_to((SHARED / "conformance").resolve())
+    with pytest.raises(SystemExit) as exit_info:
+        record_main(["3dmatch-demo", "--shared", str(tmp_path / "shared"), "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and "3dmatch_real/sun3d-mit_lab_hj" in err and "does not exist" in err
+    assert not (tmp_path / "out").exists()
 
 
 def test_bag_comparison_tolerates_rounding_only(tmp_path):
@@ -404,8 +479,8 @@ def test_bag_comparison_tolerates_rounding_only(tmp_path):
 def test_cli_info(capsys, tmp_path):
     assert bag_main(["info", str(REPO / "bags" / "3dmatch_demo")]) == 0
     out = capsys.readouterr().out
-    assert "storage:   mcap" in out and "duration:  2.000 s" in out and "messages:  9" in out
-    assert "/source/points  sensor_msgs/msg/PointCloud2         3" in out
-    assert "/ground_truth   geometry_msgs/msg/TransformStamped  3" in out
+    assert "storage:   mcap" in out and "duration:  3.000 s" in out and "messages:  12" in out
+    assert "/source/points  sensor_msgs/msg/PointCloud2         4" in out
+    assert "/ground_truth   geometry_msgs/msg/TransformStamped  4" in out
     assert bag_main(["info", str(tmp_path / "missing")]) == 2
     assert "bag not found" in capsys.readouterr().err
