@@ -113,3 +113,21 @@ def test_stop_at_time_checkpoints_and_stops(tmp_path):
     path.write_text(yaml.safe_dump(tree))
     assert train_main([str(path), "--no-progress"]) == 0
     assert (tmp_path / "run" / "ckpt" / "model-1.pth").is_file()
+
+
+def test_init_weights_starts_from_a_checkpoint(tmp_path):
+    """``train.init_weights``: the run starts from another checkpoint's model weights (fine-tuning);
+    a checkpoint of another layout is refused by name."""
+    tree = tiny_run(tmp_path, "pre", max_steps=2)
+    tree["export"] = {"path": str(tmp_path / "pre.pth"), "metadata": {}}
+    Trainer(parse_run_config(tree)).fit()
+    pre = load_checkpoint(tmp_path / "pre.pth").model.state_dict()
+    tuned = Trainer(parse_run_config(tiny_run(tmp_path, "tuned", init_weights=str(tmp_path / "pre.pth"))))
+    for key, value in tuned.model.state_dict().items():
+        assert torch.equal(value, pre[key]), key
+    fresh = Trainer(parse_run_config(tiny_run(tmp_path, "fresh", seed=4)))
+    assert any(not torch.equal(v, pre[k]) for k, v in fresh.model.state_dict().items())
+    other = tiny_run(tmp_path, "other", init_weights=str(tmp_path / "pre.pth"))
+    other["model"]["d_embed"] = 32
+    with pytest.raises(ValueError, match="pre.pth"):
+        Trainer(parse_run_config(other))

@@ -53,6 +53,7 @@ class TrainSettings:
     device: str = "cpu"
     threads: Optional[int] = None
     stop_at_utc: Optional[str] = None  # ISO time; the run checkpoints and stops when reached
+    init_weights: Optional[str] = None  # checkpoint whose model weights start the run (fine-tuning)
     progress: bool = True
 
     def __post_init__(self) -> None:

@@ -28,7 +28,7 @@ from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
-from regtr_core.checkpoint import save_checkpoint
+from regtr_core.checkpoint import load_checkpoint, save_checkpoint
 from regtr_core.datasets import build_dataset
 from regtr_core.datasets.collate import PairBatch, PairCollate
 from regtr_core.losses import LossWeights, regtr_loss
@@ -104,7 +104,10 @@ class Trainer:
         self.out_dir = Path(self.s.out_dir)
         torch.manual_seed(self.s.seed)
         np.random.seed(self.s.seed)
-        self.model = RegTR(run.model).to(self.dist.device)
+        self.model = RegTR(run.model)
+        if self.s.init_weights:
+            self.model.load_state_dict(load_checkpoint(self.s.init_weights, run.model).model.state_dict())
+        self.model = self.model.to(self.dist.device)
         self.weights = _loss_weights(run)
         if self.weights.feature_un <= 0:
             self.model.feature_criterion_un.W.requires_grad_(False)
