@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Per-stage CPU timings of the bundled model (``Registrar.default()``) on raw held-out synthetic clouds.
+"""Per-stage CPU timings of the bundled "lidar"-profile model (``Registrar.default(profile="lidar")``, the
+general model) on raw held-out synthetic clouds.
 
 Pairs: ``synthetic_mix`` items with seeds from 2 000 000 (never used in training), alternately an
 indoor depth fragment (~18k points) and an outdoor 360° LiDAR sweep (~120k points), in metres, fed
@@ -32,7 +33,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
-    reg = Registrar.default()
+    reg = Registrar.default(profile="lidar")
     pairs = SyntheticMix(args.pairs, seed_offset=TEST_SEED_OFFSET)
     samples: dict[str, list[dict[str, float]]] = {}
     points: dict[str, list[int]] = {}

@@ -53,7 +53,7 @@ def in_process(sweeps: list[np.ndarray]) -> list[tuple[str, list[float], str]]:
     from regtr_ros.pipeline import Cloud, Pipeline, PipelineConfig
 
     rows = []
-    pipe = Pipeline(Registrar.default(), PipelineConfig())
+    pipe = Pipeline(Registrar.default(profile="lidar"), PipelineConfig())  # the node: lidar in odometry mode
     times, sources = [], []
     for k, xyz in enumerate(tqdm(sweeps, desc="regtr in-process", unit="sweep")):
         t0 = time.perf_counter()

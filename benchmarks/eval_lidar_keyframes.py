@@ -39,7 +39,7 @@ def main() -> int:
     from regtr_core import Registrar
 
     torch.set_num_threads(2)
-    registrar = Registrar.default()
+    registrar = Registrar.default(profile="lidar")  # odometry: the node's profile
     names = args.sequences or keyframe_sequences(SHARED)
     print("| sequence | scans | accepted | network used | verified steps correct | median step error m | "
           "median ms / scan |\n|---|---:|---:|---:|---:|---:|---:|")

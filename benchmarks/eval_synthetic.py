@@ -51,7 +51,7 @@ def regime_of(name: str) -> str:
 
 def evaluate(checkpoint: Optional[str], n_pairs: int, baseline: bool) -> list[dict]:
     """One row per (pair, method): kind, regime, rre, rte, ms, success."""
-    reg = Registrar.from_checkpoint(checkpoint) if checkpoint else Registrar.default()
+    reg = Registrar.from_checkpoint(checkpoint) if checkpoint else Registrar.default(profile="lidar")
     fpfh = icp = None
     if baseline:
         from regtr_core.baselines.fpfh_ransac import FpfhRansac

@@ -3,6 +3,8 @@
 ``Registrar.register`` follows the paper's pipeline, one sibling module per step:
 preprocess (``regtr_core.preprocess.build_pyramid``) -> KPConv backbone -> transformer
 cross-encoder -> correspondence decoder -> weighted Kabsch (``regtr_core.model.RegTR`` steps).
+:class:`ProfileRegistrar` registers each pair with the bundled model its clouds call for
+(:mod:`regtr_core.profiles`).
 """
 from __future__ import annotations
 
@@ -21,9 +23,9 @@ from regtr_core.config import RegTRConfig
 from regtr_core.errors import RegistrationInputError
 from regtr_core.model import RegTR
 from regtr_core.preprocess import build_pyramid, grid_subsample
+from regtr_core.profiles import AUTO, CUSTOM, PROFILES, bundled_weights, check_profile, choose_profile
 from regtr_core.refine import polish_best
 
-DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "default.pth"
 # Kabsch needs at least 3 correspondences; fewer coarsest-level points per cloud cannot give a pose.
 MIN_KEYPOINTS = 3
 
@@ -45,6 +47,8 @@ class RegistrationResult:
     "initial_guess" (the ICP refinement of the caller's ``initial_guess`` explained more of the source).
     fitness: fraction of the network's source points within the refinement's ``min_distance`` of a
     target point under ``pose`` (NaN when no refinement ran).
+    profile: the model that produced it: a bundled profile ("lidar", "rgbd"; :mod:`regtr_core.profiles`),
+    the checkpoint's metadata "profile", else "custom".
     """
 
     pose: np.ndarray
@@ -60,6 +64,7 @@ class RegistrationResult:
     refined: bool = False
     pose_source: str = "network"
     fitness: float = float("nan")
+    profile: str = CUSTOM
 
 
 def resolve_device(device: Union[str, torch.device]) -> torch.device:
@@ -128,30 +133,37 @@ class Registrar:
     point-to-plane ICP on the network's level-0 clouds (:mod:`regtr_core.refine`); ``register(...,
     refine=False)`` skips it, ``refine=True`` forces it (defaults ``8·dl`` / ``1.5·dl`` / 15 with
     ``dl = first_subsampling_dl`` when the metadata has none).  Official presets: off by default.
+
+    profile: the name every result carries (``RegistrationResult.profile``): the bundled profile of
+    :meth:`default`, else the metadata's "profile", else "custom".
     """
 
     def __init__(self, model: RegTR, config: RegTRConfig, metadata: Optional[Mapping[str, Any]] = None,
-                 device: Union[str, torch.device] = "cpu") -> None:
+                 device: Union[str, torch.device] = "cpu", profile: Optional[str] = None) -> None:
         self.device = resolve_device(device)
         self.model = model.to(self.device).eval()
         self.config = config
         self.metadata = dict(metadata or {})
+        self.profile = profile or str(self.metadata.get("profile", CUSTOM))
 
     @classmethod
     def from_checkpoint(cls, path: Union[str, Path], config: ConfigLike = None,
-                        device: Union[str, torch.device] = "cpu") -> "Registrar":
-        """Load a checkpoint (our format, or the official one with ``config`` = preset / yaml path)."""
+                        device: Union[str, torch.device] = "cpu", profile: Optional[str] = None) -> "Registrar":
+        """Load a checkpoint (our format, or the official one with ``config`` = preset / yaml path);
+        ``profile``: the name its results carry (None: see the class docstring)."""
         dev = resolve_device(device)
         loaded = load_checkpoint(path, config=config, device=dev)
-        return cls(loaded.model, loaded.config, loaded.metadata, dev)
+        return cls(loaded.model, loaded.config, loaded.metadata, dev, profile)
 
     @classmethod
-    def default(cls, device: Union[str, torch.device] = "cpu") -> "Registrar":
-        """The bundled model ``regtr_core/weights/default.pth`` (our format)."""
-        if not DEFAULT_WEIGHTS.is_file():
-            raise FileNotFoundError(f"bundled weights {DEFAULT_WEIGHTS} are not installed; use "
-                                    f"Registrar.from_checkpoint(<path>, config=...) with your own checkpoint")
-        return cls.from_checkpoint(DEFAULT_WEIGHTS, device=device)
+    def default(cls, profile: str = AUTO,
+                device: Union[str, torch.device] = "cpu") -> Union["Registrar", "ProfileRegistrar"]:
+        """The bundled model of ``profile`` (:mod:`regtr_core.profiles`): "lidar" loads
+        ``weights/default.pth``, "rgbd" ``weights/rgbd.pth``; "auto" gives a :class:`ProfileRegistrar`
+        that picks one per pair. ValueError for another name, FileNotFoundError when not installed."""
+        if check_profile(profile) == AUTO:
+            return ProfileRegistrar(device)
+        return cls.from_checkpoint(bundled_weights(profile), device=device, profile=profile)
 
     # ------------------------------------------------------------------ scale
     def input_scale(self, src: np.ndarray, tgt: np.ndarray, voxel_size: Optional[float]) -> float:
@@ -251,7 +263,7 @@ class Registrar:
             tgt_keypoints=points(state.tgt_xyz[:, 0]), tgt_corr=points(tgt_coor[-1, :, 0]),
             tgt_overlap=torch.sigmoid(tgt_logit[-1, :, 0, 0]).cpu().numpy().astype(np.float32),
             timings_ms=timings, scale=float(scale), coarse_pose=coarse_pose, refined=refined,
-            pose_source=source, fitness=fitness)
+            pose_source=source, fitness=fitness, profile=self.profile)
 
     @staticmethod
     def _to_input_units(pose: np.ndarray, scale: float) -> np.ndarray:
@@ -287,3 +299,42 @@ class Registrar:
         if self.device.type == "cuda":
             torch.cuda.synchronize(self.device)
         timings[key] = (time.perf_counter() - t0) * 1e3
+
+
+class ProfileRegistrar:
+    """The bundled models behind one ``register``: each pair goes to the profile
+    :func:`regtr_core.profiles.choose_profile` picks from its clouds; each model is loaded once, on
+    its first pair. Checks at construction that every bundled checkpoint is installed.
+
+    device: the torch device of the models; profile: "auto"; last_profile: the profile of the last
+    pair (None before the first).
+    """
+
+    def __init__(self, device: Union[str, torch.device] = "cpu") -> None:
+        self.device = resolve_device(device)
+        self.profile = AUTO
+        self.last_profile: Optional[str] = None
+        self._paths = {name: bundled_weights(name) for name in PROFILES}
+        self._loaded: dict[str, Registrar] = {}
+
+    def registrar(self, profile: str) -> Registrar:
+        """The :class:`Registrar` of bundled ``profile`` ("lidar" / "rgbd"), loaded on first use."""
+        if profile not in self._loaded:
+            self._loaded[profile] = Registrar.from_checkpoint(self._paths[profile], device=self.device,
+                                                              profile=profile)
+        return self._loaded[profile]
+
+    @property
+    def config(self) -> RegTRConfig:
+        """Model config of the last profile used ("lidar" before the first pair; the bundled models
+        share one architecture)."""
+        return self.registrar(self.last_profile or "lidar").config
+
+    def register(self, src_xyz: Any, tgt_xyz: Any, voxel_size: Optional[float] = None,
+                 refine: Optional[bool] = None, initial_guess: Optional[Any] = None) -> RegistrationResult:
+        """:meth:`Registrar.register` with the model of ``choose_profile(src_xyz, tgt_xyz)``; the result's
+        ``profile`` names it. Raises ``RegistrationInputError`` for unusable input, like the Registrar."""
+        src, tgt = validate_cloud(src_xyz, "src_xyz"), validate_cloud(tgt_xyz, "tgt_xyz")
+        self.last_profile = choose_profile(src, tgt)
+        return self.registrar(self.last_profile).register(src, tgt, voxel_size=voxel_size, refine=refine,
+                                                          initial_guess=initial_guess)

@@ -159,9 +159,9 @@ def test_usage_errors_exit_2(pair):
 
 def test_bundled_model(pair, capsys):
     """Without --checkpoint the bundled weights are used (or a clear error when not installed)."""
-    from regtr_core.registrar import DEFAULT_WEIGHTS
+    from regtr_core.profiles import PROFILES
 
-    if DEFAULT_WEIGHTS.is_file():
+    if all(path.is_file() for path in PROFILES.values()):
         assert main(pair) == 0
         assert "pose (source -> target)" in capsys.readouterr().out
     else:

@@ -71,7 +71,7 @@ def test_tracker_reaches_kiss_icp_accuracy_on_real_kitti_pairs(kitti_pairs):
 def _bundled_pipeline(**overrides):
     from regtr_core import Registrar
 
-    return Pipeline(Registrar.default(), PipelineConfig(**overrides))
+    return Pipeline(Registrar.default(profile="lidar"), PipelineConfig(**overrides))
 
 
 def test_pipeline_accepts_real_steps_and_refuses_a_jump_to_another_place(kitti_pairs):

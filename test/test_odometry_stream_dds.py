@@ -38,7 +38,7 @@ def reference(sweeps):
     from regtr_core import Registrar
     from regtr_ros.pipeline import Cloud, Pipeline, PipelineConfig
 
-    pipe = Pipeline(Registrar.default(), PipelineConfig())
+    pipe = Pipeline(Registrar.default(profile="lidar"), PipelineConfig())  # the node: lidar in odometry mode
     return {k: pipe.odometry_step(Cloud(sweeps[k], SEC + t * PERIOD, "velodyne")).odometry.pose for k, t in STREAM}
 
 

@@ -81,7 +81,7 @@ def test_refine_modes_map_to_register_flags():
 
 @pytest.fixture(scope="module")
 def default_registrar() -> Registrar:
-    return Registrar.default()
+    return Registrar.default(profile="lidar")
 
 
 def test_bundled_model_refines_by_default_and_can_skip_it(default_registrar):

@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-import regtr_core.registrar as registrar_mod
-from regtr_core import Registrar, RegistrationInputError, RegistrationResult
+from regtr_core import Registrar, RegistrationInputError, RegistrationResult, profiles
 from regtr_core.checkpoint import save_checkpoint
 from regtr_core.config import RegTRConfig
 from regtr_core.model import RegTR
@@ -101,10 +100,11 @@ def test_voxel_size_rescales_consistently(reg, clouds):
     assert np.allclose(big.tgt_corr, 2 * base.tgt_corr, atol=1e-5)
 
 
-def test_default_without_bundled_weights(monkeypatch, tmp_path):
-    monkeypatch.setattr(registrar_mod, "DEFAULT_WEIGHTS", tmp_path / "default.pth")
+@pytest.mark.parametrize("profile", ["auto", "lidar"])
+def test_default_without_bundled_weights(monkeypatch, tmp_path, profile):
+    monkeypatch.setitem(profiles.PROFILES, "lidar", tmp_path / "default.pth")
     with pytest.raises(FileNotFoundError, match="bundled weights"):
-        Registrar.default()
+        Registrar.default(profile=profile)
 
 
 def test_devices(tiny_ckpt):
