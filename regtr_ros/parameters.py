@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional
 
+from regtr_core.profiles import AUTO, PROFILE_CHOICES, PROFILES
 from regtr_core.refine import REFINE_MODES
 from regtr_ros.pipeline import PipelineConfig
 
@@ -32,7 +33,10 @@ class ParamSpec:
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("checkpoint", "", "checkpoint file (.pth, ours or official layout); empty = the bundled weights "
-              "(regtr_core/weights/default.pth)", static=True),
+              "of 'profile'", static=True),
+    ParamSpec("profile", AUTO, "bundled model when 'checkpoint' is empty: lidar (regtr_core/weights/default.pth), "
+              "rgbd (regtr_core/weights/rgbd.pth) or auto (picked per pair from the clouds' extent and density, "
+              "docs/DESIGN.md; lidar in odometry mode)", choices=PROFILE_CHOICES, static=True),
     ParamSpec("config", "", "model config: preset name ('3dmatch', 'modelnet') or an authors' yaml path; empty = "
               "the checkpoint's own", static=True),
     ParamSpec("device", "auto", "torch device", choices=("auto", "cpu", "cuda"), static=True),
@@ -144,20 +148,34 @@ def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
     return PipelineConfig(**{k: values[k] for k in keys})
 
 
+def registrar_profile(values: Mapping[str, Any]) -> str:
+    """The bundled profile the node loads: ``profile``, except that "auto" is "lidar" in odometry mode
+    (one sensor stream, the network only where scan tracking fails)."""
+    return "lidar" if values["profile"] == AUTO and values["mode"] == "odometry" else values["profile"]
+
+
 def load_registrar(values: dict[str, Any]) -> tuple[Any, str]:
-    """The ``regtr_core.Registrar`` named by ``checkpoint`` / ``config`` / ``device`` / ``num_threads``
-    and the path of the weights used (empty checkpoint = the bundled weights)."""
+    """The registrar named by ``checkpoint`` / ``config`` / ``profile`` / ``mode`` / ``device`` /
+    ``num_threads`` (a ``regtr_core.Registrar``, or a ``ProfileRegistrar`` for the "auto" profile) and
+    the weights used: the checkpoint path, else the bundled weights of the profile."""
     import torch
 
-    from regtr_core.registrar import DEFAULT_WEIGHTS, Registrar
+    from regtr_core.registrar import Registrar
 
     if values["num_threads"] > 0:
         torch.set_num_threads(values["num_threads"])
-    if not values["checkpoint"] and not DEFAULT_WEIGHTS.is_file():
-        raise FileNotFoundError(f"bundled weights {DEFAULT_WEIGHTS} are not installed; set the 'checkpoint' "
-                                f"parameter (and 'config' for an official-layout checkpoint)")
-    path = values["checkpoint"] or str(DEFAULT_WEIGHTS)
-    return Registrar.from_checkpoint(path, config=values["config"] or None, device=values["device"]), path
+    if values["checkpoint"]:
+        registrar = Registrar.from_checkpoint(values["checkpoint"], config=values["config"] or None,
+                                              device=values["device"])
+        return registrar, values["checkpoint"]
+    profile = registrar_profile(values)
+    try:
+        registrar = Registrar.default(profile=profile, device=values["device"])
+    except FileNotFoundError as err:
+        raise FileNotFoundError(f"{err}: set the 'checkpoint' parameter (and 'config' for an official-layout "
+                                f"checkpoint)") from err
+    names = PROFILES if profile == AUTO else (profile,)
+    return registrar, f"bundled profile {profile}: " + ", ".join(f"{n} {PROFILES[n]}" for n in names)
 
 
 def _descriptor(spec: ParamSpec) -> Any:

@@ -2,8 +2,10 @@
 # Use: ros2 run regtr_ros registrar --ros-args --params-file config/registrar.yaml
 registrar:
   ros__parameters:
-    # checkpoint file (.pth, ours or official layout); empty = the bundled weights (regtr_core/weights/default.pth) (static)
+    # checkpoint file (.pth, ours or official layout); empty = the bundled weights of 'profile' (static)
     checkpoint: ""
+    # bundled model when 'checkpoint' is empty: lidar (regtr_core/weights/default.pth), rgbd (regtr_core/weights/rgbd.pth) or auto (picked per pair from the clouds' extent and density, docs/DESIGN.md; lidar in odometry mode) [auto, lidar, rgbd] (static)
+    profile: "auto"
     # model config: preset name ('3dmatch', 'modelnet') or an authors' yaml path; empty = the checkpoint's own (static)
     config: ""
     # torch device [auto, cpu, cuda] (static)

@@ -5,8 +5,8 @@
     ros2 launch regtr_ros registrar.launch.py mode:=odometry points_topic:=/lidar/points
 
 Launch arguments: ``mode``, ``source_topic``, ``target_topic``, ``points_topic``, ``checkpoint``
-(empty = bundled weights), ``config`` (model config for official-layout checkpoints),
-``params_file`` (default: the package's config/registrar.yaml), ``namespace``.
+(empty = bundled weights), ``profile`` (bundled model: auto | lidar | rgbd), ``config`` (model config for
+official-layout checkpoints), ``params_file`` (default: the package's config/registrar.yaml), ``namespace``.
 """
 import os
 
@@ -25,6 +25,7 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("target_topic", default_value="target/points", description="pair mode target clouds"),
         DeclareLaunchArgument("points_topic", default_value="points", description="odometry mode scans"),
         DeclareLaunchArgument("checkpoint", default_value="", description="weights; empty = bundled"),
+        DeclareLaunchArgument("profile", default_value="auto", description="bundled model: auto | lidar | rgbd"),
         DeclareLaunchArgument("config", default_value="", description="model config of an official checkpoint"),
         DeclareLaunchArgument("params_file", default_value=default_params, description="parameter yaml"),
         DeclareLaunchArgument("namespace", default_value="", description="node namespace"),
@@ -38,6 +39,7 @@ def generate_launch_description() -> LaunchDescription:
         parameters=[LaunchConfiguration("params_file"),
                     {"mode": LaunchConfiguration("mode"),
                      "checkpoint": LaunchConfiguration("checkpoint"),
+                     "profile": LaunchConfiguration("profile"),
                      "config": LaunchConfiguration("config")}],
         remappings=[("source/points", LaunchConfiguration("source_topic")),
                     ("target/points", LaunchConfiguration("target_topic")),
