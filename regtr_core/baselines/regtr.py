@@ -11,13 +11,15 @@ from regtr_core.baselines.base import Timer, check_cloud
 
 @dataclass
 class RegtrMethod:
-    """``regtr_core.Registrar``: ``checkpoint`` None = the bundled default weights (``config`` = preset
-    name / yaml for official-layout checkpoints), or a ready ``registrar``; ``voxel_size`` passed
+    """``regtr_core.Registrar``: ``checkpoint`` None = the bundled weights of ``profile`` ("auto": picked
+    per pair, :mod:`regtr_core.profiles`; ``config`` = preset name / yaml for official-layout
+    checkpoints), or a ready ``registrar``; ``voxel_size`` passed
     to ``Registrar.register`` (None = its automatic choice). ``init`` is ignored (global method).
     ``last_result`` keeps the last ``RegistrationResult`` (keypoints, correspondences, overlap)."""
 
     checkpoint: Optional[str] = None
     config: Optional[str] = None
+    profile: str = "auto"
     device: str = "cpu"
     voxel_size: Optional[float] = None
     registrar: Any = None
@@ -28,7 +30,7 @@ class RegtrMethod:
         if self.registrar is None:
             from regtr_core import Registrar
 
-            self.registrar = (Registrar.default(device=self.device) if self.checkpoint is None
+            self.registrar = (Registrar.default(profile=self.profile, device=self.device) if self.checkpoint is None
                               else Registrar.from_checkpoint(self.checkpoint, config=self.config, device=self.device))
 
     def register(self, src_xyz: np.ndarray, tgt_xyz: np.ndarray,

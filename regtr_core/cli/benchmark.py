@@ -1,7 +1,7 @@
 """``regtr-benchmark``: the paper's evaluation protocols on the authors' data layouts (spec §12).
 
     regtr-benchmark 3dmatch --root DIR --benchmark 3DMatch|3DLoMatch [--scenes ...] [--method M] --out OUT
-    regtr-benchmark modelnet --data PATH --partial 0.7|0.5 [--checkpoint CK] --out OUT
+    regtr-benchmark modelnet --data PATH --partial 0.7|0.5 [--checkpoint CK | --profile P] --out OUT
 
 3DMatch / 3DLoMatch, two data layouts (``--layout auto`` tells them apart):
 
@@ -28,8 +28,9 @@ ModelNet40 by default; reports isotropic RRE / RTE (mean, RMSE), DCP-style error
 Chamfer distance.
 
 Outputs in ``--out``: ``pairs.csv``, ``summary.json``, ``summary.md`` (+ ``<scene>/est.log`` for 3DMatch).
-Any method of :mod:`regtr_core.baselines` can be benchmarked with ``--method``; torch runs on
-``--threads`` (2) CPU threads.
+Any method of :mod:`regtr_core.baselines` can be benchmarked with ``--method``; ``regtr`` without
+``--checkpoint`` is the bundled model of ``--profile`` (auto, lidar, rgbd; :mod:`regtr_core.profiles`).
+Torch runs on ``--threads`` (2) CPU threads.
 """
 from __future__ import annotations
 
@@ -48,6 +49,7 @@ from regtr_core import metrics
 from regtr_core.baselines import PAIR_METHODS, PairMethod, make_pair_method
 from regtr_core.errors import PointCloudFileError
 from regtr_core.pointcloud_io import load_info_pickle
+from regtr_core.profiles import AUTO, add_profile_argument
 
 BENCHMARKS = ("3DMatch", "3DLoMatch")
 LAYOUTS = ("auto", "predator", "3dmatch_real")
@@ -114,11 +116,12 @@ def progress(iterable: Iterable[Any], total: int, desc: str, enabled: bool = Tru
 
 # --------------------------------------------------------------------------------------- method
 def build_method(name: str, checkpoint: Optional[str] = None, config: Optional[str] = None,
-                 device: str = "cpu", voxel_size: Optional[float] = None) -> PairMethod:
-    """A pair method by name; "regtr" loads ``checkpoint`` (None = bundled default) with ``config``
-    (preset name / yaml; needed for official-layout checkpoints)."""
+                 device: str = "cpu", voxel_size: Optional[float] = None, profile: str = AUTO) -> PairMethod:
+    """A pair method by name; "regtr" loads ``checkpoint`` (None = the bundled weights of ``profile``)
+    with ``config`` (preset name / yaml; needed for official-layout checkpoints)."""
     if name == "regtr":
-        return make_pair_method("regtr", checkpoint=checkpoint, config=config, device=device, voxel_size=voxel_size)
+        return make_pair_method("regtr", checkpoint=checkpoint, config=config, profile=profile, device=device,
+                                voxel_size=voxel_size)
     return make_pair_method(name, voxel_size=voxel_size)
 
 
@@ -489,9 +492,10 @@ def write_reports(out: Path, summary: dict[str, Any], markdown: str) -> None:
 
 
 def add_method_arguments(parser: argparse.ArgumentParser) -> None:
-    """--checkpoint / --config / --device / --voxel-size (shared with regtr-compare)."""
+    """--checkpoint / --config / --profile / --device / --voxel-size."""
     parser.add_argument("--checkpoint", help="REGTR checkpoint (default: the bundled weights)")
     parser.add_argument("--config", help="preset name or yaml for official-layout checkpoints (3dmatch, modelnet)")
+    add_profile_argument(parser)
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--voxel-size", type=float, default=None,
                         help="voxel size passed to the method (default: each method's automatic choice)")
@@ -540,7 +544,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     set_threads(args.threads)
     try:
-        method = build_method(args.method, args.checkpoint, args.config, args.device, args.voxel_size)
+        method = build_method(args.method, args.checkpoint, args.config, args.device, args.voxel_size, args.profile)
         args.out.mkdir(parents=True, exist_ok=True)
         if args.dataset == "3dmatch":
             layout = locate_3dmatch(args.root, args.benchmark, args.info, args.gt_dir, args.layout)

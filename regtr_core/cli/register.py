@@ -1,11 +1,11 @@
 """``regtr-register``: register two point-cloud files with REGTR and print the 4x4 pose.
 
-    regtr-register SRC TGT [--checkpoint CK] [--config NAME|YAML] [--device cpu|cuda|auto]
-                   [--voxel-size V] [--refine auto|on|off] [--json OUT]
+    regtr-register SRC TGT [--checkpoint CK] [--config NAME|YAML] [--profile auto|lidar|rgbd]
+                   [--device cpu|cuda|auto] [--voxel-size V] [--refine auto|on|off] [--json OUT]
 
 SRC and TGT: .ply, .pcd, .npy, .npz or 3DMatch .pth fragments (``regtr_core.pointcloud_io``).
-Without ``--checkpoint`` the bundled model (``Registrar.default``) is used; an official-layout
-checkpoint needs ``--config`` (preset name ``3dmatch`` / ``modelnet`` or a yaml file).
+Without ``--checkpoint`` the bundled model of ``--profile`` (``Registrar.default``; auto = picked from the
+clouds, :mod:`regtr_core.profiles`) is used; an official-layout checkpoint needs ``--config`` (preset name ``3dmatch`` / ``modelnet`` or a yaml file).
 The printed pose maps SRC points into the TGT frame (``x_tgt = R x_src + t``), in the files'
 units.  Exit codes: 0 success, 2 unusable input (file, checkpoint, config, point cloud).
 """
@@ -22,6 +22,7 @@ import numpy as np
 
 from regtr_core.errors import PointCloudFileError
 from regtr_core.pointcloud_io import SUFFIXES, load_points
+from regtr_core.profiles import add_profile_argument
 from regtr_core.refine import REFINE_MODES, refine_flag
 
 EXIT_BAD_INPUT = 2
@@ -38,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="checkpoint file (our format or the official one); default: bundled model")
     parser.add_argument("--config", default=None,
                         help="preset name (3dmatch, modelnet) or yaml file; needed for official checkpoints")
+    add_profile_argument(parser)
     parser.add_argument("--device", default="cpu", choices=("cpu", "cuda", "auto"), help="torch device")
     parser.add_argument("--voxel-size", type=float, default=None,
                         help="first voxel size in the files' units; rescales the input so that it "
@@ -87,7 +89,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
     if args.checkpoint is None:
         if args.config is not None:
             raise ValueError("--config applies to --checkpoint only (the bundled model carries its own config)")
-        registrar = Registrar.default(device=args.device)
+        registrar = Registrar.default(profile=args.profile, device=args.device)
     else:
         if not args.checkpoint.is_file():
             raise ValueError(f"checkpoint {args.checkpoint} does not exist")
@@ -100,6 +102,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "src": str(args.src), "tgt": str(args.tgt),
         "checkpoint": str(args.checkpoint) if args.checkpoint is not None else "bundled",
+        "profile": result.profile,
         "device": str(registrar.device),
         "num_points": [int(src.shape[0]), int(tgt.shape[0])],
         "num_keypoints": [int(result.src_keypoints.shape[0]), int(result.tgt_keypoints.shape[0])],
@@ -121,7 +124,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         # PointCloudFileError, RegistrationInputError and CheckpointMismatchError are ValueErrors
         print(f"regtr-register: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    print(f"pose (source -> target), {report['num_keypoints'][0]} / {report['num_keypoints'][1]} keypoints:")
+    print(f"pose (source -> target), {report['num_keypoints'][0]} / {report['num_keypoints'][1]} keypoints, "
+          f"profile {report['profile']}:")
     print(format_pose(np.asarray(report["pose"])))
     print("timings [ms]: " + ", ".join(f"{k} {v:.1f}" for k, v in report["timings_ms"].items()))
     if args.json is not None:

@@ -1,12 +1,13 @@
 """``make demo`` / ``regtr-demo``: the registrar node, live, on the bundled pair bags.
 
-Starts ``registrar`` with the bundled weights and live-replays each bag into it (lock-step, real DDS on
+Starts ``registrar`` with the bundled weights (``--profile``, default auto: each pair's model picked from
+its clouds, :mod:`regtr_core.profiles`) and live-replays each bag into it (lock-step, real DDS on
 loopback): by default ``bags/3dmatch_demo`` (three real 3DMatch fragment pairs) and
 ``bags/synthetic_pairs`` (held-out procedural depth fragments and LiDAR sweeps). It records everything
 the node publishes and prints, per bag, one row per pair: rotation error (deg) and translation error
 (m) against the bag's ``/ground_truth``, confidence, accepted/rejected and the node's latency (arrival
-of the pair -> result). When the bundled weights
-(regtr_core/weights/default.pth) are not installed yet it says so and uses the best weights
+of the pair -> result). When the bundled weights of the profile
+(regtr_core/weights/default.pth, rgbd.pth) are not installed yet it says so and uses the best weights
 available, naming them: ``--checkpoint`` / ``$REGTR_DEMO_CHECKPOINT``, else the deterministic
 *untrained* conformance weights generated from ../shared (the pipeline runs end to end, the poses are
 meaningless).
@@ -24,6 +25,7 @@ from typing import Optional, Sequence
 
 from msg_tools.bags import bag_info, read_messages
 from regtr_core.metrics import relative_rotation_error, relative_translation_error
+from regtr_core.profiles import AUTO, PROFILES, add_profile_argument
 from regtr_ros.cli.replay import run_live
 from regtr_ros.diagnostics import parse_values
 from regtr_ros.messages import pose_from_msg, stamp_to_ns
@@ -46,16 +48,16 @@ def conformance_weights(shared: Path, config: str = "3dmatch", seed: int = 1234)
     return out
 
 
-def choose_weights(checkpoint: str, config: str, shared: Path) -> tuple[str, str, str]:
-    """(checkpoint parameter, config parameter, sentence naming the weights). The untrained fallback
-    sentence starts with "bundled weights ... are not installed"."""
-    from regtr_core.registrar import DEFAULT_WEIGHTS
-
+def choose_weights(checkpoint: str, config: str, shared: Path, profile: str = AUTO) -> tuple[str, str, str]:
+    """(checkpoint parameter, config parameter, sentence naming the weights) for bundled ``profile``. The
+    untrained fallback sentence starts with "bundled weights ... are not installed"."""
     if checkpoint:
         return checkpoint, config, f"weights: {checkpoint} (given)"
-    if DEFAULT_WEIGHTS.is_file():
-        return "", "", f"weights: bundled {DEFAULT_WEIGHTS}"
-    note = f"bundled weights {DEFAULT_WEIGHTS} are not installed yet; "
+    paths = [PROFILES[name] for name in (PROFILES if profile == AUTO else (profile,))]
+    missing = [str(path) for path in paths if not path.is_file()]
+    if not missing:
+        return "", "", f"weights: bundled, profile {profile} ({', '.join(map(str, paths))})"
+    note = f"bundled weights {', '.join(missing)} are not installed yet; "
     env = os.environ.get("REGTR_DEMO_CHECKPOINT", "")
     if env:
         return env, os.environ.get("REGTR_DEMO_CONFIG", config), note + f"using $REGTR_DEMO_CHECKPOINT = {env}"
@@ -113,12 +115,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--out", type=Path, help="output folder (default: a temporary directory)")
     parser.add_argument("--checkpoint", default="")
     parser.add_argument("--config", default="")
+    add_profile_argument(parser)
     parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
     parser.add_argument("--shared", type=Path, default=SHARED)
     args = parser.parse_args(argv)
     bags = args.bag or list(DEFAULT_BAGS)
     try:
-        checkpoint, config, sentence = choose_weights(args.checkpoint, args.config, args.shared)
+        checkpoint, config, sentence = choose_weights(args.checkpoint, args.config, args.shared, args.profile)
     except (FileNotFoundError, subprocess.CalledProcessError) as err:
         print(f"regtr-demo: {err}", file=sys.stderr)
         return 1
@@ -128,7 +131,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"regtr-demo: demo bag {missing[0]} not found (regenerate it: see bags/README.md)", file=sys.stderr)
         return 1
     out_root = args.out or Path(tempfile.mkdtemp(prefix="regtr_demo_"))
-    values = dict(DEFAULTS, checkpoint=checkpoint, config=config, device=args.device)
+    values = dict(DEFAULTS, checkpoint=checkpoint, config=config, profile=args.profile, device=args.device)
     if "UNTRAINED" in sentence:  # untrained weights never reach the confidence rule: show the poses anyway
         values.update(min_confidence=0.0, min_inlier_keypoints=0)
         sentence += "; confidence rule disabled (min_confidence 0, min_inlier_keypoints 0)"

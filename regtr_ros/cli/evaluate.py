@@ -1,7 +1,7 @@
 """``regtr-eval``: replay a bag through the registrar (the node's pipeline) and score it against ground truth.
 
     regtr-eval BAG [--mode pair|odometry] [topic options] [--gt-tf | --gt-topic T | --gt-file F]
-               [--checkpoint CK] --out DIR
+               [--checkpoint CK | --profile auto|lidar|rgbd] --out DIR
 
 Pair mode writes ``pairs.csv`` (stamps, RRE, RTE, correspondence RMSE inside the GT overlap,
 confidence, accepted, latency), registration recall at ``--recall-thresholds`` and, with

@@ -1,7 +1,8 @@
 """``regtr-replay``: run the registrar over a bag and record everything it publishes.
 
     regtr-replay BAG [--mode pair|odometry] [--source-topic T --target-topic T | --points-topic T]
-                 [--live | --offline] --out OUTBAG [--checkpoint CK] [--config C] [-p NAME=VALUE ...]
+                 [--live | --offline] --out OUTBAG [--checkpoint CK] [--config C] [--profile P]
+                 [-p NAME=VALUE ...]
                  [--rate R] [--node-name registrar]
 
 ``--offline`` (default) runs the node's processing code (:mod:`regtr_ros.pipeline` + the node's
@@ -25,6 +26,7 @@ from tqdm import tqdm
 
 from msg_tools.bags import BagWriter, read_messages
 from msg_tools.sync import ApproximateTimeSynchronizer
+from regtr_core.profiles import add_profile_argument
 from regtr_ros import messages
 from regtr_ros.diagnostics import Stats
 from regtr_ros.parameters import DEFAULTS, SPECS, ParameterValueError, load_registrar, pipeline_config, validate
@@ -64,6 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="output rosbag2 directory (replaced if it exists)")
     p.add_argument("--checkpoint", default="", help="weights (default: bundled)")
     p.add_argument("--config", default="", help="model config for an official-layout checkpoint")
+    add_profile_argument(p)
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUE",
                    help="any node parameter (see docs/NODE.md), repeatable")
     p.add_argument("--rate", type=float, default=0.0, help="live: bag speed factor; 0 = lock-step (default)")
@@ -73,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def node_values(args: argparse.Namespace) -> dict[str, Any]:
     """Full parameter mapping for the run (defaults + CLI)."""
-    values = dict(DEFAULTS, mode=args.mode, checkpoint=args.checkpoint, config=args.config)
+    values = dict(DEFAULTS, mode=args.mode, checkpoint=args.checkpoint, config=args.config, profile=args.profile)
     values.update(parse_param(t) for t in args.param)
     return values
 

@@ -10,6 +10,7 @@ from typing import Any, Optional
 import numpy as np
 
 from regtr_core import metrics
+from regtr_core.profiles import add_profile_argument
 from regtr_ros.evaluation.inputs import (EvaluationInputError, GroundTruth, GroundTruthSpec, count_messages,
                                          iter_jobs)
 from regtr_ros.evaluation.scoring import DEFAULT_THRESHOLDS, parse_thresholds
@@ -46,6 +47,7 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
                              "min_confidence, keyframe_min_translation, ... (voxel_size also goes to the baselines)")
     parser.add_argument("--checkpoint", help="REGTR checkpoint (default: the bundled weights)")
     parser.add_argument("--config", help="preset name / yaml for official-layout checkpoints")
+    add_profile_argument(parser)
     parser.add_argument("--device", help="torch device (default: the node's 'auto')")
     parser.add_argument("--out", required=True, type=Path, help="output folder (created)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -53,11 +55,11 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
 
 def node_values(args: argparse.Namespace) -> dict[str, Any]:
     """The node's full parameter mapping for this run: defaults, --mode / --checkpoint / --config /
-    --device, then every ``-p`` (validated like the node does)."""
+    --profile / --device, then every ``-p`` (validated like the node does)."""
     from regtr_ros.cli.replay import parse_param
 
     values = dict(parameters.DEFAULTS, mode=args.mode)
-    for key in ("checkpoint", "config", "device"):
+    for key in ("checkpoint", "config", "profile", "device"):
         if getattr(args, key):
             values[key] = getattr(args, key)
     values.update(parse_param(t) for t in args.param)
