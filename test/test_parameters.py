@@ -53,7 +53,8 @@ def test_validate_accepts():
 
 @pytest.mark.parametrize("override,needle", [("mode:=bogus", "mode"), ("sync_slop:=-1.0", "sync_slop"),
                                              ("min_confidence:=2.0", "min_confidence"),
-                                             ("device:=tpu", "device"), ("sync_queue_size:=abc", "sync_queue_size")])
+                                             ("device:=tpu", "device"), ("sync_queue_size:=abc", "sync_queue_size"),
+                                             ("profile:=kinect", "profile")])
 def test_node_refuses_invalid_start_values(override, needle):
     pytest.importorskip("rclpy")
     name, _, raw = override.partition(":=")
