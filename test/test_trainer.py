@@ -131,3 +131,20 @@ def test_init_weights_starts_from_a_checkpoint(tmp_path):
     other["model"]["d_embed"] = 32
     with pytest.raises(ValueError, match="pre.pth"):
         Trainer(parse_run_config(other))
+
+
+def test_cli_export_writes_a_step_with_the_run_metadata(tmp_path):
+    tree = tiny_run(tmp_path, "run", max_steps=2)
+    tree["export"] = {"path": str(tmp_path / "best_export.pth"), "metadata": {"input_scaling": {"mode": "none"}}}
+    run_file = tmp_path / "run.yaml"
+    run_file.write_text(yaml.safe_dump(tree))
+    assert train_main([str(run_file), "--no-progress"]) == 0
+    ckpt = tmp_path / "run" / "ckpt" / "model-2.pth"
+    assert train_main([str(run_file), "--export", str(ckpt), str(tmp_path / "step2.pth")]) == 0
+    loaded = load_checkpoint(tmp_path / "step2.pth")
+    assert loaded.step == 2 and loaded.metadata["input_scaling"] == {"mode": "none"}
+    assert loaded.metadata["training"]["source"] == str(ckpt)
+    state = torch.load(ckpt, map_location="cpu", weights_only=True)["state_dict"]
+    for key, value in loaded.model.state_dict().items():
+        assert torch.equal(value, state[key]), key
+    assert train_main([str(run_file), "--export", str(tmp_path / "missing.pth"), str(tmp_path / "x.pth")]) == 2

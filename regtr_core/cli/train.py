@@ -21,9 +21,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--out-dir", help="override train.out_dir")
     parser.add_argument("--max-steps", type=int, help="override train.max_steps")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--export", nargs=2, metavar=("CKPT", "OUT"),
+                        help="do not train: write CKPT's weights with the run's export metadata to OUT")
     args = parser.parse_args(argv)
     try:
         run = load_run_config(args.config)
+        if args.export:
+            from regtr_core.training.export import export_step
+
+            print(f"wrote {export_step(run, *args.export)}")
+            return 0
         if args.out_dir:
             run.train.out_dir = args.out_dir
         if args.max_steps:
