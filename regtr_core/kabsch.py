@@ -1,7 +1,8 @@
-"""Weighted Kabsch / Procrustes over both correspondence directions (spec §9)."""
+"""Weighted Kabsch / Procrustes over both correspondence directions (spec §9), and its robust
+(iteratively reweighted) variant that seeds the registrar's ICP polish."""
 from __future__ import annotations
 
-from typing import Optional
+from typing import Optional, Sequence
 
 import torch
 
@@ -41,7 +42,31 @@ def pose_from_correspondences(src_kp: torch.Tensor, src_kp_warped: torch.Tensor,
     target frame, tgt_kp_warped (..., N_t, 3) source frame, weights (..., N) overlap probabilities
     (zero for padding).  Returns (..., 3, 4) mapping source into target (``x_t = R x_s + t``).
     """
-    a = torch.cat([src_kp, tgt_kp_warped], -2)
-    b = torch.cat([src_kp_warped, tgt_kp], -2)
-    w = torch.cat([src_weight, tgt_weight], -1)
-    return weighted_kabsch(a, b, w)
+    return weighted_kabsch(*stack_directions(src_kp, src_kp_warped, src_weight, tgt_kp, tgt_kp_warped, tgt_weight))
+
+
+def stack_directions(src_kp: torch.Tensor, src_kp_warped: torch.Tensor, src_weight: torch.Tensor,
+                     tgt_kp: torch.Tensor, tgt_kp_warped: torch.Tensor,
+                     tgt_weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Both directions as one correspondence set (arguments as :func:`pose_from_correspondences`):
+    ``a`` (..., N_s + N_t, 3) source frame, ``b`` (..., N_s + N_t, 3) target frame, ``w`` (..., N_s + N_t)."""
+    return (torch.cat([src_kp, tgt_kp_warped], -2), torch.cat([src_kp_warped, tgt_kp], -2),
+            torch.cat([src_weight, tgt_weight], -1))
+
+
+def robust_kabsch(a: torch.Tensor, b: torch.Tensor, weights: torch.Tensor, scales: Sequence[float]) -> torch.Tensor:
+    """Weighted Kabsch re-solved with Geman-McClure weights ``w_n (s^2 / (s^2 + r_n^2))^2`` for each scale
+    ``s`` in turn (``r_n`` = residual of correspondence n under the previous pose; same units as a, b).
+
+    a, b (N, 3), weights (N,) as :func:`weighted_kabsch`. Correspondences the overlap-weighted fit
+    cannot explain lose their weight, so a consistent majority wins over scattered wrong predictions.
+    Stops early when every weight vanishes. Returns (3, 4) ``[R | t]``.
+    """
+    pose = weighted_kabsch(a, b, weights)
+    for scale in scales:
+        residual2 = ((a @ pose[:, :3].T + pose[:, 3] - b) ** 2).sum(-1)
+        robust = weights * (scale ** 2 / (scale ** 2 + residual2)) ** 2
+        if float(robust.sum()) < 1e-6:
+            break
+        pose = weighted_kabsch(a, b, robust)
+    return pose

@@ -21,6 +21,7 @@ from regtr_core.arrays import finite_row_mask
 from regtr_core.checkpoint import ConfigLike, load_checkpoint
 from regtr_core.config import RegTRConfig
 from regtr_core.errors import RegistrationInputError
+from regtr_core.kabsch import robust_kabsch, stack_directions
 from regtr_core.model import RegTR
 from regtr_core.preprocess import build_pyramid, grid_subsample
 from regtr_core.profiles import AUTO, CUSTOM, PROFILES, bundled_weights, check_profile, choose_profile
@@ -28,6 +29,8 @@ from regtr_core.refine import polish_best
 
 # Kabsch needs at least 3 correspondences; fewer coarsest-level points per cloud cannot give a pose.
 MIN_KEYPOINTS = 3
+#: reweighting steps of the robust Kabsch seed of the ICP polish (scales: first -> last polish gate)
+ROBUST_KABSCH_STEPS = 8
 
 
 @dataclass
@@ -130,8 +133,11 @@ class Registrar:
 
     Refinement: when the metadata holds ``refinement = {"method": "point_to_plane", "max_distance":
     a, "min_distance": b, "iterations": n}`` (network units) the Kabsch pose is polished by robust
-    point-to-plane ICP on the network's level-0 clouds (:mod:`regtr_core.refine`); ``register(...,
-    refine=False)`` skips it, ``refine=True`` forces it (defaults ``8·dl`` / ``1.5·dl`` / 15 with
+    point-to-plane ICP on the network's level-0 clouds (:mod:`regtr_core.refine`), run from the
+    network's pose and from robust (reweighted) Kabsch poses of the same correspondences (both
+    directions, and each direction alone: :meth:`_robust_poses`); the run that explains more of the
+    source is kept.
+    ``register(..., refine=False)`` skips it, ``refine=True`` forces it (defaults ``8·dl`` / ``1.5·dl`` / 15 with
     ``dl = first_subsampling_dl`` when the metadata has none).  Official presets: off by default.
 
     profile: the name every result carries (``RegistrationResult.profile``): the bundled profile of
@@ -244,12 +250,14 @@ class Registrar:
                                              "geometry or a broken checkpoint); no pose is returned")
             refined_pose, refined, source, fitness = net_pose, False, "network", float("nan")
             if icp is not None:
-                seeds = [net_pose] + ([] if guess is None else [self._to_network_units(guess, scale)])
+                seeds = [net_pose, *self._robust_poses(state, src_coor, src_logit, tgt_coor, tgt_logit, icp)]
+                n_network = len(seeds)
+                seeds += [] if guess is None else [self._to_network_units(guess, scale)]
                 with self._timed(timings, "refine"):
                     best, fit = polish_best(src_net, tgt_net, seeds, icp["max_distance"], icp["min_distance"],
                                             int(icp["iterations"]))
                 refined_pose, refined = fit.pose, fit.accepted or best > 0
-                source, fitness = ("network" if best == 0 else "initial_guess"), fit.fitness
+                source, fitness = ("network" if best < n_network else "initial_guess"), fit.fitness
         coarse_pose, pose = (self._to_input_units(p, scale) for p in (net_pose, refined_pose))
         timings["total"] = (time.perf_counter() - t_start) * 1e3
 
@@ -264,6 +272,25 @@ class Registrar:
             tgt_overlap=torch.sigmoid(tgt_logit[-1, :, 0, 0]).cpu().numpy().astype(np.float32),
             timings_ms=timings, scale=float(scale), coarse_pose=coarse_pose, refined=refined,
             pose_source=source, fitness=fitness, profile=self.profile)
+
+    @staticmethod
+    def _robust_poses(state: Any, src_coor: torch.Tensor, src_logit: torch.Tensor, tgt_coor: torch.Tensor,
+                      tgt_logit: torch.Tensor, icp: Mapping[str, Any]) -> list[np.ndarray]:
+        """(4, 4) network-unit poses of :func:`regtr_core.kabsch.robust_kabsch` over the last layer's
+        correspondences: both directions together, source -> target alone, target -> source alone
+        (scales from the polish's first to its last gate); non-finite fits are left out."""
+        a, b, w = stack_directions(state.src_xyz[:, 0], src_coor[-1, :, 0], torch.sigmoid(src_logit[-1, :, 0, 0]),
+                                   state.tgt_xyz[:, 0], tgt_coor[-1, :, 0], torch.sigmoid(tgt_logit[-1, :, 0, 0]))
+        a, b, w = a.double(), b.double(), w.double()
+        n_src = state.src_xyz.shape[0]
+        scales = np.geomspace(icp["max_distance"], icp["min_distance"], ROBUST_KABSCH_STEPS).tolist()
+        poses = []
+        for rows in (slice(None), slice(0, n_src), slice(n_src, None)):
+            pose = np.eye(4)
+            pose[:3, :] = robust_kabsch(a[rows], b[rows], w[rows], scales).cpu().numpy()
+            if np.isfinite(pose).all():
+                poses.append(pose)
+        return poses
 
     @staticmethod
     def _to_input_units(pose: np.ndarray, scale: float) -> np.ndarray:

@@ -87,6 +87,7 @@ class PipelineConfig:
     min_points: int = 16
     min_confidence: float = 0.3
     min_inlier_keypoints: int = 5
+    min_fitness: float = 0.0
     keyframe_min_translation: float = 0.0
     keyframe_min_rotation_deg: float = 0.0
     odometry_fallback: str = "constant_velocity"
@@ -107,6 +108,7 @@ class PipelineConfig:
             (self.min_points >= 1, "min_points must be >= 1"),
             (0.0 <= self.min_confidence <= 1.0, "min_confidence must be in [0, 1]"),
             (self.min_inlier_keypoints >= 0, "min_inlier_keypoints must be >= 0"),
+            (0.0 <= self.min_fitness <= 1.0, "min_fitness must be in [0, 1]"),
             (self.keyframe_min_translation >= 0.0, "keyframe_min_translation must be >= 0"),
             (self.keyframe_min_rotation_deg >= 0.0, "keyframe_min_rotation_deg must be >= 0"),
             (self.odometry_fallback in FALLBACKS, f"odometry_fallback must be one of {FALLBACKS}"),

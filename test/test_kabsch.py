@@ -69,3 +69,26 @@ def test_both_directions_are_combined():
     pose = pose_from_correspondences(src, src_w, torch.ones(25, dtype=torch.float64),
                                      tgt, tgt_w, torch.ones(17, dtype=torch.float64))
     assert torch.allclose(pose[:, :3], r, atol=1e-10) and torch.allclose(pose[:, 3], t, atol=1e-10)
+
+
+def test_robust_kabsch_ignores_a_scattered_minority():
+    """40 % of the correspondences point anywhere: the overlap-weighted fit is pulled off, the
+    reweighted one recovers the inliers' transform (within the noise) and stays finite with no weight."""
+    from scipy.spatial.transform import Rotation
+
+    from regtr_core.kabsch import robust_kabsch, weighted_kabsch
+
+    rng = np.random.default_rng(5)
+    a = torch.from_numpy(rng.uniform(-1, 1, (300, 3)))
+    rot = torch.from_numpy(Rotation.from_rotvec([0.3, -0.5, 0.8]).as_matrix())
+    t = torch.tensor([0.4, -0.2, 0.9], dtype=torch.float64)
+    b = a @ rot.T + t + torch.from_numpy(rng.normal(0, 0.005, (300, 3)))
+    b[:120] = torch.from_numpy(rng.uniform(-3, 3, (120, 3)))
+    w = torch.ones(300, dtype=torch.float64)
+    plain = weighted_kabsch(a, b, w)
+    robust = robust_kabsch(a, b, w, np.geomspace(0.4, 0.07, 8).tolist())
+    assert torch.linalg.norm(plain[:, 3] - t) > 0.1
+    torch.testing.assert_close(robust[:, :3], rot, atol=0.01, rtol=0)
+    torch.testing.assert_close(robust[:, 3], t, atol=0.01, rtol=0)
+    zero = robust_kabsch(a, b, torch.zeros(300, dtype=torch.float64), [0.1])
+    assert torch.isfinite(zero).all()
