@@ -15,6 +15,8 @@ Algorithm (all lengths in the network's units, so one setting serves every input
   ``d_i / 3`` and solves the damped 6x6 normal equations (rotation first, small-angle update);
 * the refined pose is kept only when it explains more of the source than the initial pose
   (:func:`inlier_fraction` at ``min_distance``); otherwise the initial pose is returned unchanged.
+  The returned pose also reports how tightly those inliers sit (:func:`inlier_stats`), the evidence
+  of the pair-mode acceptance rule (:mod:`regtr_core.acceptance`).
 
 :func:`polish_best` runs this from several seeds (the network's pose and, in odometry, a motion
 prediction) on one target index and keeps the result that explains most of the source.
@@ -45,12 +47,15 @@ def refine_flag(mode: str) -> Optional[bool]:
 class RefineResult:
     """pose (4, 4) float64 source -> target (refined, or the initial pose when refinement did not
     help); accepted: whether the refined pose was kept; fitness_before / fitness_after: fraction of
-    source points with a target point within ``min_distance`` under the initial / refined pose."""
+    source points with a target point within ``min_distance`` under the initial / refined pose;
+    inlier_rms_ratio: root mean square distance of those inliers of the returned pose to their
+    nearest target point, divided by ``min_distance`` (in [0, 1]; 1.0 without inliers)."""
 
     pose: np.ndarray
     accepted: bool
     fitness_before: float
     fitness_after: float
+    inlier_rms_ratio: float = 1.0
 
     @property
     def fitness(self) -> float:
@@ -75,9 +80,18 @@ def pca_normals(tree: cKDTree, cloud: np.ndarray, at: np.ndarray, neighbours: in
 
 def inlier_fraction(tree: cKDTree, src: np.ndarray, pose: np.ndarray, distance: float) -> float:
     """Fraction of (N, 3) source points that land within ``distance`` of a target point under pose."""
+    return inlier_stats(tree, src, pose, distance)[0]
+
+
+def inlier_stats(tree: cKDTree, src: np.ndarray, pose: np.ndarray, distance: float) -> tuple[float, float]:
+    """(inlier fraction, inlier RMS ratio) of (N, 3) source points under ``pose``: the fraction landing
+    within ``distance`` of a target point, and the root mean square of those distances over ``distance``
+    (1.0 when none lands)."""
     moved = src @ pose[:3, :3].T + pose[:3, 3]
     dist, _ = tree.query(moved, k=1, distance_upper_bound=distance)
-    return float(np.isfinite(dist).mean())
+    inliers = dist[np.isfinite(dist)]
+    rms = float(np.sqrt(np.mean(inliers ** 2)) / distance) if inliers.size else 1.0
+    return float(inliers.size / max(len(dist), 1)), rms
 
 
 def point_to_plane_icp(src: np.ndarray, tgt: np.ndarray, init: np.ndarray, max_distance: float,
@@ -138,8 +152,8 @@ def _icp(src64: np.ndarray, tgt64: np.ndarray, tree: cKDTree, normals: np.ndarra
         update[:3, :3] = Rotation.from_rotvec(step[:3]).as_matrix()
         update[:3, 3] = step[3:]
         pose = update @ pose
-    before = inlier_fraction(tree, src64, init, min_distance)
-    after = inlier_fraction(tree, src64, pose, min_distance)
-    accepted = bool(np.isfinite(pose).all() and after > before)
-    return RefineResult(pose=pose if accepted else init.copy(), accepted=accepted,
-                        fitness_before=before, fitness_after=after)
+    before, rms_before = inlier_stats(tree, src64, init, min_distance)
+    after, rms_after = inlier_stats(tree, src64, pose, min_distance) if np.isfinite(pose).all() else (0.0, 1.0)
+    accepted = bool(after > before)
+    return RefineResult(pose=pose if accepted else init.copy(), accepted=accepted, fitness_before=before,
+                        fitness_after=after, inlier_rms_ratio=rms_after if accepted else rms_before)

@@ -50,6 +50,11 @@ class RegistrationResult:
     "initial_guess" (the ICP refinement of the caller's ``initial_guess`` explained more of the source).
     fitness: fraction of the network's source points within the refinement's ``min_distance`` of a
     target point under ``pose`` (NaN when no refinement ran).
+    inlier_rms_ratio: root mean square distance of those inliers to their nearest target point over
+    ``min_distance``, in [0, 1] (NaN when no refinement ran): small when the clouds really coincide.
+    acceptance: the model's calibrated thresholds of the pair acceptance rule (checkpoint metadata
+    ``acceptance``, e.g. ``{"min_fitness": 0.3, "max_inlier_rms": 0.47}``; empty = the library defaults,
+    :mod:`regtr_core.acceptance`).
     profile: the model that produced it: a bundled profile ("lidar", "rgbd"; :mod:`regtr_core.profiles`),
     the checkpoint's metadata "profile", else "custom".
     """
@@ -67,7 +72,9 @@ class RegistrationResult:
     refined: bool = False
     pose_source: str = "network"
     fitness: float = float("nan")
+    inlier_rms_ratio: float = float("nan")
     profile: str = CUSTOM
+    acceptance: dict[str, float] = field(default_factory=dict)
 
 
 def resolve_device(device: Union[str, torch.device]) -> torch.device:
@@ -248,7 +255,7 @@ class Registrar:
             if not np.isfinite(net_pose).all():
                 raise RegistrationInputError("the network produced a non-finite pose for this pair (degenerate "
                                              "geometry or a broken checkpoint); no pose is returned")
-            refined_pose, refined, source, fitness = net_pose, False, "network", float("nan")
+            refined_pose, refined, source, fitness, rms = net_pose, False, "network", float("nan"), float("nan")
             if icp is not None:
                 seeds = [net_pose, *self._robust_poses(state, src_coor, src_logit, tgt_coor, tgt_logit, icp)]
                 n_network = len(seeds)
@@ -257,7 +264,8 @@ class Registrar:
                     best, fit = polish_best(src_net, tgt_net, seeds, icp["max_distance"], icp["min_distance"],
                                             int(icp["iterations"]))
                 refined_pose, refined = fit.pose, fit.accepted or best > 0
-                source, fitness = ("network" if best < n_network else "initial_guess"), fit.fitness
+                source, fitness, rms = ("network" if best < n_network else "initial_guess"), fit.fitness, \
+                    fit.inlier_rms_ratio
         coarse_pose, pose = (self._to_input_units(p, scale) for p in (net_pose, refined_pose))
         timings["total"] = (time.perf_counter() - t_start) * 1e3
 
@@ -271,7 +279,8 @@ class Registrar:
             tgt_keypoints=points(state.tgt_xyz[:, 0]), tgt_corr=points(tgt_coor[-1, :, 0]),
             tgt_overlap=torch.sigmoid(tgt_logit[-1, :, 0, 0]).cpu().numpy().astype(np.float32),
             timings_ms=timings, scale=float(scale), coarse_pose=coarse_pose, refined=refined,
-            pose_source=source, fitness=fitness, profile=self.profile)
+            pose_source=source, fitness=fitness, inlier_rms_ratio=rms, profile=self.profile,
+            acceptance=dict(self.metadata.get("acceptance") or {}))
 
     @staticmethod
     def _robust_poses(state: Any, src_coor: torch.Tensor, src_logit: torch.Tensor, tgt_coor: torch.Tensor,

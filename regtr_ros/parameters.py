@@ -54,8 +54,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("refine", "auto", "ICP refinement of the network's pose: auto (as the checkpoint says; on for the "
               "bundled model), on or off", choices=REFINE_MODES),
     ParamSpec("min_points", 16, "clouds with fewer finite points are rejected as invalid", 1, INT_MAX),
-    ParamSpec("min_confidence", 0.3, "reject results with a lower confidence (docs/COVARIANCE.md)", 0.0, 1.0),
-    ParamSpec("min_inlier_keypoints", 5, "reject results with fewer confident keypoints", 0, INT_MAX),
+    ParamSpec("min_fitness", -1.0, "reject results whose ICP polish lands a smaller fraction of the source "
+              "within its last gate of the target; -1 = the model's calibrated value (docs/ACCEPTANCE.md)", -1.0, 1.0),
+    ParamSpec("max_inlier_rms", -1.0, "reject results whose ICP inliers' RMS distance exceeds this fraction of "
+              "the gate; -1 = the model's calibrated value (docs/ACCEPTANCE.md)", -1.0, 1.0),
+    ParamSpec("min_confidence", 0.0, "reject results with a lower network confidence (docs/COVARIANCE.md; "
+              "0 = off)", 0.0, 1.0),
+    ParamSpec("min_inlier_keypoints", 0, "reject results with fewer confident keypoints (0 = off)", 0, INT_MAX),
     ParamSpec("marker_min_overlap", 0.5, "draw correspondence lines of keypoints with a higher overlap", 0.0, 1.0),
     ParamSpec("odom_frame", "odom", "odometry mode: fixed frame of ~/odometry, ~/path and tf", static=True),
     ParamSpec("base_frame", "", "odometry mode: child frame of ~/odometry and tf, the robot base (REP 105: "
@@ -142,7 +147,8 @@ def pose_matrix(pose: list[float]) -> Any:
 
 def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
     """The :class:`PipelineConfig` of a full parameter mapping."""
-    keys = ("max_points", "subsample", "voxel_size", "refine", "min_points", "min_confidence", "min_inlier_keypoints",
+    keys = ("max_points", "subsample", "voxel_size", "refine", "min_points", "min_fitness", "max_inlier_rms",
+            "min_confidence", "min_inlier_keypoints",
             "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior",
             "odometry_method", "tracking_voxel_size", "min_tracking_fitness", "tracking_fitness_ratio", "relocalize_after")
     return PipelineConfig(**{k: values[k] for k in keys})

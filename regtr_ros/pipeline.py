@@ -12,10 +12,13 @@ One :class:`Pipeline` owns a :class:`regtr_core.Registrar` and turns input cloud
   against the previous scan / keyframe with the network (docs/ODOMETRY.md).
 
 Every call returns a record, never raises for bad data: a cloud that cannot be registered (empty,
-all non-finite, too few points, registrar input error) gives ``status == "invalid"``, a result below
-the confidence rule ``status == "rejected"`` (both with a ``reason``). The confidence rule:
-``accepted  <=>  confidence >= min_confidence  and  inlier_keypoints >= min_inlier_keypoints``
-(see regtr_core.confidence and docs/COVARIANCE.md).
+all non-finite, too few points, registrar input error) gives ``status == "invalid"``, a result the
+acceptance rule refuses ``status == "rejected"`` (both with a ``reason``). The acceptance rule
+(docs/ACCEPTANCE.md): when the registrar's ICP polish ran, the geometric rule of
+:func:`regtr_core.acceptance.geometric_rejection` (``fitness >= min_fitness`` and ``inlier_rms_ratio <=
+max_inlier_rms``); then, without a motion prior, the network's own confidence
+``confidence >= min_confidence  and  inlier_keypoints >= min_inlier_keypoints`` (regtr_core.confidence,
+docs/COVARIANCE.md; off by default: both 0).
 
 Stamps are integer nanoseconds (``sec * 10**9 + nanosec``); ``received_ns`` are
 ``time.monotonic_ns()`` arrival times used for latency. Not thread-safe: use one worker thread.
@@ -29,6 +32,7 @@ from typing import Any, Optional
 
 import numpy as np
 
+from regtr_core.acceptance import geometric_rejection, rule_thresholds
 from regtr_core.arrays import column_max, column_min, finite_row_mask
 from regtr_core.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.errors import RegistrationInputError
@@ -67,7 +71,9 @@ class PipelineConfig:
     with at most ``max_points`` occupied cells); voxel_size: passed to ``Registrar.register`` (0 = the
     registrar's own choice); refine: "auto" (as the checkpoint says), "on" or "off" — the
     registrar's ICP refinement of its Kabsch pose; min_points: fewer finite points than this -> invalid;
-    min_confidence, min_inlier_keypoints: acceptance rule; keyframe_* and odometry_fallback:
+    min_fitness, max_inlier_rms, min_confidence, min_inlier_keypoints: acceptance rule (module docstring;
+    negative for the first two = the model's calibrated value, ``RegistrationResult.acceptance``);
+    keyframe_* and odometry_fallback:
     see regtr_core.odometry; odometry_prior: "constant_velocity" gives the registrar the
     constant-velocity prediction of each scan's motion as ``initial_guess`` (refined next to the
     network's pose, the better-fitting one wins) or "none"; odometry_method: "local_map" (scan-to-map
@@ -85,9 +91,10 @@ class PipelineConfig:
     voxel_size: float = 0.0
     refine: str = "auto"
     min_points: int = 16
-    min_confidence: float = 0.3
-    min_inlier_keypoints: int = 5
-    min_fitness: float = 0.0
+    min_confidence: float = 0.0
+    min_inlier_keypoints: int = 0
+    min_fitness: float = -1.0
+    max_inlier_rms: float = -1.0
     keyframe_min_translation: float = 0.0
     keyframe_min_rotation_deg: float = 0.0
     odometry_fallback: str = "constant_velocity"
@@ -108,7 +115,8 @@ class PipelineConfig:
             (self.min_points >= 1, "min_points must be >= 1"),
             (0.0 <= self.min_confidence <= 1.0, "min_confidence must be in [0, 1]"),
             (self.min_inlier_keypoints >= 0, "min_inlier_keypoints must be >= 0"),
-            (0.0 <= self.min_fitness <= 1.0, "min_fitness must be in [0, 1]"),
+            (-1.0 <= self.min_fitness <= 1.0, "min_fitness must be in [-1, 1] (negative: the model's value)"),
+            (-1.0 <= self.max_inlier_rms <= 1.0, "max_inlier_rms must be in [-1, 1] (negative: the model's value)"),
             (self.keyframe_min_translation >= 0.0, "keyframe_min_translation must be >= 0"),
             (self.keyframe_min_rotation_deg >= 0.0, "keyframe_min_rotation_deg must be >= 0"),
             (self.odometry_fallback in FALLBACKS, f"odometry_fallback must be one of {FALLBACKS}"),
@@ -322,15 +330,16 @@ class Pipeline:
         record.latency_ms = self._latency(record.timings_ms["total"], source, target)
         record.pose_source = str(getattr(result, "pose_source", "network"))
         fitness = float(getattr(result, "fitness", float("nan")))
+        thresholds = rule_thresholds(getattr(result, "acceptance", {}), cfg.min_fitness, cfg.max_inlier_rms)
+        geometric = geometric_rejection(fitness, float(getattr(result, "inlier_rms_ratio", float("nan"))), *thresholds)
         if initial_guess is not None and np.isfinite(fitness):
             # odometry with a motion prior: the pose is the better-fitting of the refined network pose
             # and the refined prediction, so its evidence is geometric (the ICP inlier fraction)
             record.confidence = fitness
-            if fitness >= cfg.min_confidence:
-                record.status = ACCEPTED
-            else:
-                record.status, record.reason = REJECTED, (
-                    f"ICP inlier fraction {fitness:.3f} < min_confidence {cfg.min_confidence:.3f}")
+        if geometric:
+            record.status, record.reason = REJECTED, geometric
+        elif initial_guess is not None and np.isfinite(fitness):
+            record.status = ACCEPTED
         elif detail.score < cfg.min_confidence:
             record.status, record.reason = REJECTED, (
                 f"confidence {detail.score:.3f} < min_confidence {cfg.min_confidence:.3f}")

@@ -2,8 +2,8 @@
 
 Starts ``registrar`` with the bundled weights (``--profile``, default auto: each pair's model picked from
 its clouds, :mod:`regtr_core.profiles`) and live-replays each bag into it (lock-step, real DDS on
-loopback): by default ``bags/3dmatch_demo`` (three real 3DMatch fragment pairs) and
-``bags/synthetic_pairs`` (held-out procedural depth fragments and LiDAR sweeps). It records everything
+loopback): by default ``bags/3dmatch_demo`` (four real 3DMatch fragment pairs of scenes no bundled model
+was trained on) and ``bags/synthetic_pairs`` (held-out procedural depth fragments and LiDAR sweeps). It records everything
 the node publishes and prints, per bag, one row per pair: rotation error (deg) and translation error
 (m) against the bag's ``/ground_truth``, confidence, accepted/rejected and the node's latency (arrival
 of the pair -> result). When the bundled weights of the profile
@@ -132,9 +132,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 1
     out_root = args.out or Path(tempfile.mkdtemp(prefix="regtr_demo_"))
     values = dict(DEFAULTS, checkpoint=checkpoint, config=config, profile=args.profile, device=args.device)
-    if "UNTRAINED" in sentence:  # untrained weights never reach the confidence rule: show the poses anyway
-        values.update(min_confidence=0.0, min_inlier_keypoints=0)
-        sentence += "; confidence rule disabled (min_confidence 0, min_inlier_keypoints 0)"
+    if "UNTRAINED" in sentence:  # untrained weights never pass the acceptance rule: show the poses anyway
+        values.update(min_confidence=0.0, min_inlier_keypoints=0, min_fitness=0.0, max_inlier_rms=1.0)
+        sentence += "; acceptance rule disabled (min_fitness 0, max_inlier_rms 1, min_confidence 0)"
     report, answered = [sentence], True
     for bag in bags:
         out = out_root / f"{bag.name}_outputs"

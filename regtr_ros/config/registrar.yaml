@@ -30,10 +30,14 @@ registrar:
     refine: "auto"
     # clouds with fewer finite points are rejected as invalid [1 .. 2.14748e+09]
     min_points: 16
-    # reject results with a lower confidence (docs/COVARIANCE.md) [0 .. 1]
-    min_confidence: 0.3
-    # reject results with fewer confident keypoints [0 .. 2.14748e+09]
-    min_inlier_keypoints: 5
+    # reject results whose ICP polish lands a smaller fraction of the source within its last gate of the target; -1 = the model's calibrated value (docs/ACCEPTANCE.md) [-1 .. 1]
+    min_fitness: -1.0
+    # reject results whose ICP inliers' RMS distance exceeds this fraction of the gate; -1 = the model's calibrated value (docs/ACCEPTANCE.md) [-1 .. 1]
+    max_inlier_rms: -1.0
+    # reject results with a lower network confidence (docs/COVARIANCE.md; 0 = off) [0 .. 1]
+    min_confidence: 0.0
+    # reject results with fewer confident keypoints (0 = off) [0 .. 2.14748e+09]
+    min_inlier_keypoints: 0
     # draw correspondence lines of keypoints with a higher overlap [0 .. 1]
     marker_min_overlap: 0.5
     # odometry mode: fixed frame of ~/odometry, ~/path and tf (static)

@@ -1,0 +1,282 @@
+"""Calibrate the pair-mode acceptance rule on real pairs (docs/ACCEPTANCE.md).
+
+    python benchmarks/calibrate_pair_acceptance.py [--test] [--rgbd-checkpoint P] [--out docs/figures] [--cache runs/accept]
+
+The rule (:func:`regtr_core.acceptance.geometric_rejection`): accept when ``fitness >= min_fitness`` (the
+fraction of the source the ICP polish lands within its last gate of the target) and ``inlier_rms_ratio <=
+max_inlier_rms`` (how tightly those inliers sit, RMS over the gate). Every pair goes through
+``regtr_ros.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, so the evidence
+is the node's own (:func:`regtr_core.acceptance.pair_evidence`).
+
+* **RGB-D** (the ``rgbd`` profile, or ``--rgbd-checkpoint``): the scored ``gt.log`` pairs of the 3DMatch and
+  3DLoMatch protocols of ``3dmatch_real`` (a pair in both lists once); correct = the 3DMatch criterion
+  (RMSE proxy over ``gt.info`` below 0.2 m). ``min_fitness`` stays at its floor (0.3, the old odometry
+  fitness threshold); ``max_inlier_rms`` is chosen on the **validation** scene only (the held-back train
+  scene): the largest grid value whose validation precision is at least ``--precision`` (0.95). With
+  ``--test`` the two **test** scenes are then reported with it: precision (accepted pairs that are
+  correct) and recall (correct pairs that are accepted).
+* **LiDAR** (the ``lidar`` profile): the pairs ``(k, k + 2)`` of the five real ``lidar_keyframes``
+  sequences (reference = the chained verified ICP poses; correct = RRE < 5 deg and RTE < 2 m) choose the
+  lidar model's ``max_inlier_rms`` the same way; ``bags/synthetic_pairs`` is the check (no wrong pair
+  accepted, its pair 4 included).
+
+``--write`` stores each profile's thresholds in its bundled checkpoint (metadata ``acceptance``), which is
+where the node's default (``-1`` = the model's value) takes them from.
+
+Per-pair evidence is cached as CSV under ``--cache`` (delete it after changing a model). Prints the tables
+of docs/ACCEPTANCE.md and writes ``pair_acceptance.png`` (inlier RMS histograms) to ``--out``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+from typing import Any, Callable, Iterable, Optional, Sequence
+
+import numpy as np
+from tqdm import tqdm
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from regtr_core import metrics  # noqa: E402
+from regtr_core.acceptance import MIN_FITNESS, pair_evidence  # noqa: E402
+from regtr_core.cli.benchmark import RealLayout  # noqa: E402
+from regtr_core.profiles import PROFILES  # noqa: E402
+from regtr_ros.pipeline import Cloud, Pipeline, PipelineConfig  # noqa: E402
+
+BENCHMARKS = ("3DMatch", "3DLoMatch")
+LIDAR_RRE_DEG, LIDAR_RTE_M = 5.0, 2.0
+GRID = np.round(np.arange(0.20, 0.801, 0.01), 2)
+
+
+def rgbd_pairs(root: Path, scenes: Sequence[str]) -> Iterable[tuple[dict, np.ndarray, np.ndarray, Callable]]:
+    """(row, source, target, correctness test of a pose) of every scored pair of ``scenes``, each once."""
+    seen: set = set()
+    for bench in BENCHMARKS:
+        layout = RealLayout(root, root / "benchmarks" / bench)
+        infos: dict = {}
+        for pair in layout.pairs(scenes):
+            key = (pair.scene, pair.tgt_index, pair.src_index)
+            if key in seen:
+                continue
+            seen.add(key)
+            if pair.scene not in infos:
+                info = metrics.read_gt_info(layout.gt_dir / pair.scene / "gt.info")
+                infos[pair.scene] = {(int(i), int(j)): m for (i, j), m in zip(info.pairs, info.matrices)}
+            info = infos[pair.scene][(pair.tgt_index, pair.src_index)]
+
+            def correct(pose: np.ndarray, gt=pair.pose_gt, info=info) -> bool:
+                delta = metrics.invert_poses(gt) @ pose
+                return bool(metrics.transformation_error_3dmatch(delta, info) <= metrics.THREEDMATCH_RMSE_THRESHOLD_M ** 2)
+
+            src, tgt = layout.clouds(pair)
+            yield ({"set": pair.scene, "benchmark": bench, "pair": f"{pair.src_index}->{pair.tgt_index}"},
+                   src, tgt, correct)
+
+
+def _lidar_correct(gt: np.ndarray) -> Callable[[np.ndarray], bool]:
+    def correct(pose: np.ndarray) -> bool:
+        return bool(metrics.relative_rotation_error(gt, pose) < LIDAR_RRE_DEG
+                    and metrics.relative_translation_error(gt, pose) < LIDAR_RTE_M)
+    return correct
+
+
+def lidar_pairs(shared: Path) -> Iterable[tuple[dict, np.ndarray, np.ndarray, Callable]]:
+    """Keyframe pairs (k, k + 2) with both steps verified (source = k + 2, target = k), then the
+    synthetic pair bag."""
+    from msg_tools.real_sweeps import keyframe_sequences, lidar_keyframes
+    from regtr_core.datasets import build_dataset
+
+    for name in keyframe_sequences(shared):
+        scans, verified, poses = lidar_keyframes(shared, name)
+        for k in range(0, len(scans) - 2, 4):
+            if verified[k] and verified[k + 1]:
+                gt = poses[k] @ poses[k + 1]
+                yield {"set": name, "benchmark": "keyframes", "pair": f"{k + 2}->{k}"}, scans[k + 2], scans[k], \
+                    _lidar_correct(gt)
+    bag = build_dataset("bag", path=str(REPO / "bags" / "synthetic_pairs"), src_topic="/source/points",
+                        tgt_topic="/target/points", gt_topic="/ground_truth")
+    for k in range(len(bag)):
+        sample = bag[k]
+        yield {"set": "synthetic_pairs", "benchmark": "bag", "pair": str(k)}, sample["src_xyz"], sample["tgt_xyz"], \
+            _lidar_correct(sample["pose"])
+
+
+def write_acceptance(path: Path, values: dict[str, float]) -> Path:
+    """Set ``metadata["acceptance"] = values`` in the our-format checkpoint at ``path`` (weights unchanged)."""
+    import torch
+
+    ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    ckpt.setdefault("metadata", {})["acceptance"] = dict(values)
+    torch.save(ckpt, path)
+    return path
+
+
+def evidence_rows(pipeline: Pipeline, pairs: Iterable[tuple[dict, np.ndarray, np.ndarray, Callable]],
+                  desc: str) -> list[dict[str, Any]]:
+    """Register every pair through ``pipeline``; row = identity + correct + evidence."""
+    rows = []
+    for row, src, tgt, correct in tqdm(list(pairs), desc=desc, dynamic_ncols=True):
+        record = pipeline.register_pair(Cloud(src, 0, "src"), Cloud(tgt, 0, "tgt"))
+        if record.pose is None:
+            rows.append({**row, "correct": False, "fitness": 0.0, "inlier_rms_ratio": 1.0})
+            continue
+        rows.append({**row, "correct": correct(record.pose), **pair_evidence(record.result, record.detail)})
+    return rows
+
+
+def cached(path: Path, make: Callable[[], list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Rows from the CSV at ``path``, computing and writing it first when absent."""
+    if not path.is_file():
+        rows = make()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+            writer.writeheader()
+            writer.writerows(rows)
+    with path.open() as f:
+        return [{**r, "correct": r["correct"] == "True", "fitness": float(r["fitness"] or 0.0),
+                 "inlier_rms_ratio": float(r.get("inlier_rms_ratio") or 1.0)} for r in csv.DictReader(f)]
+
+
+def rates(rows: Sequence[dict], min_fitness: float, max_rms: float) -> dict[str, float]:
+    """Counts, precision and recall of the rule over ``rows``."""
+    correct = np.array([r["correct"] for r in rows], dtype=bool)
+    accepted = np.array([r["fitness"] >= min_fitness and r["inlier_rms_ratio"] <= max_rms for r in rows], dtype=bool)
+    tp = int((correct & accepted).sum())
+    return {"pairs": len(rows), "correct": int(correct.sum()), "accepted": int(accepted.sum()), "tp": tp,
+            "wrong_accepted": int((accepted & ~correct).sum()),
+            "precision": tp / accepted.sum() if accepted.any() else float("nan"),
+            "recall": tp / correct.sum() if correct.any() else float("nan")}
+
+
+def choose_max_rms(rows: Sequence[dict], min_fitness: float, precision: float) -> float:
+    """Largest grid ``max_inlier_rms`` up to which every grid value keeps the precision over ``rows`` at
+    least ``precision`` (values accepting nothing do not count)."""
+    chosen = float(GRID[0])
+    for t in GRID:
+        p = rates(rows, min_fitness, t)["precision"]
+        if np.isfinite(p) and p < precision:
+            break
+        chosen = float(t)
+    return chosen
+
+
+def _pct(value: float) -> str:
+    return "–" if not np.isfinite(value) else f"{100 * value:.1f}"
+
+
+def table(groups: dict[str, Sequence[dict]], min_fitness: float, max_rms: float) -> str:
+    lines = [f"| pairs (min_fitness {min_fitness:.2f}, max_inlier_rms {max_rms:.2f}) | scored | correct poses | "
+             "accepted | accepted wrong | precision % | recall % |", "|---|---|---|---|---|---|---|"]
+    for label, rows in groups.items():
+        r = rates(rows, min_fitness, max_rms)
+        lines.append(f"| {label} | {r['pairs']} | {r['correct']} | {r['accepted']} | {r['wrong_accepted']} | "
+                     f"{_pct(r['precision'])} | {_pct(r['recall'])} |")
+    return "\n".join(lines)
+
+
+def sweep(val: Sequence[dict], test: Sequence[dict], lidar: Sequence[dict], min_fitness: float) -> str:
+    lines = ["| max_inlier_rms | val precision % | val recall % | test precision % | test recall % | "
+             "LiDAR wrong accepted |", "|---|---|---|---|---|---|"]
+    for t in np.round(np.arange(0.36, 0.561, 0.02), 2):
+        v, s, li = (rates(rows, min_fitness, t) for rows in (val, test, lidar))
+        lines.append(f"| {t:.2f} | {_pct(v['precision'])} | {_pct(v['recall'])} | {_pct(s['precision'])} | "
+                     f"{_pct(s['recall'])} | {li['wrong_accepted']} / {li['pairs'] - li['correct']} |")
+    return "\n".join(lines)
+
+
+def plot(path: Path, groups: dict[str, Sequence[dict]], min_fitness: float, chosen: dict[str, float]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = {k: v for k, v in groups.items() if v}
+    fig, axes = plt.subplots(1, len(groups), figsize=(4.2 * len(groups), 3.4))
+    bins = np.linspace(0, 1, 51)
+    for ax, (label, rows) in zip(np.atleast_1d(axes), groups.items()):
+        rms = np.array([r["inlier_rms_ratio"] if r["fitness"] >= min_fitness else np.nan for r in rows])
+        ok = np.array([r["correct"] for r in rows], dtype=bool)
+        ax.hist(rms[~ok], bins=bins, alpha=0.6, color="tab:red", label=f"wrong ({(~ok).sum()})")
+        ax.hist(rms[ok], bins=bins, alpha=0.6, color="tab:green", label=f"correct ({ok.sum()})")
+        ax.axvline(chosen["lidar" if label.startswith("LiDAR") else "rgbd"], color="k", ls="--", lw=1)
+        ax.set_title(f"{label} (fitness >= {min_fitness:.2f})", fontsize=9)
+        ax.set_xlabel("inlier RMS / ICP gate")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--shared", default=str(REPO.parent / "shared"))
+    parser.add_argument("--rgbd-checkpoint", default=None, help="our-format checkpoint instead of the rgbd profile")
+    parser.add_argument("--precision", type=float, default=0.95, help="validation precision to reach")
+    parser.add_argument("--test", action="store_true", help="also report the test scenes (never used to choose)")
+    parser.add_argument("--write", action="store_true",
+                        help="store the chosen thresholds in the bundled checkpoints' metadata (acceptance)")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--cache", default=str(REPO / "runs" / "accept"))
+    parser.add_argument("--out", default=str(REPO / "docs" / "figures"))
+    args = parser.parse_args(argv)
+    import torch
+
+    from regtr_core import Registrar
+
+    torch.set_num_threads(args.threads)
+    shared, cache = Path(args.shared), Path(args.cache)
+    root = shared / "data" / "3dmatch_real"
+    config = PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, min_fitness=0.0, max_inlier_rms=1.0)
+    loaders = {
+        "rgbd": lambda: (Registrar.from_checkpoint(args.rgbd_checkpoint) if args.rgbd_checkpoint
+                         else Registrar.default(profile="rgbd")),
+        "lidar": lambda: Registrar.default(profile="lidar"),
+    }
+    pipelines: dict[str, Pipeline] = {}
+
+    def pipeline(profile: str) -> Pipeline:
+        if profile not in pipelines:
+            pipelines[profile] = Pipeline(loaders[profile](), config)
+        return pipelines[profile]
+
+    val = cached(cache / "rgbd_val.csv", lambda: evidence_rows(pipeline("rgbd"), rgbd_pairs(root, ["val"]), "val"))
+    lidar = cached(cache / "lidar.csv", lambda: evidence_rows(pipeline("lidar"), lidar_pairs(shared), "lidar"))
+    test = (cached(cache / "rgbd_test.csv", lambda: evidence_rows(pipeline("rgbd"), rgbd_pairs(root, ["test"]), "test"))
+            if args.test else [])
+    by = (lambda rows, key, value: [r for r in rows if r[key] == value])
+    keyframes, bag = by(lidar, "benchmark", "keyframes"), by(lidar, "benchmark", "bag")
+    min_fitness = MIN_FITNESS
+    chosen = {"rgbd": choose_max_rms(val, min_fitness, args.precision),
+              "lidar": choose_max_rms(keyframes, min_fitness, args.precision)}
+    for profile, source in (("rgbd", "RGB-D validation scene"), ("lidar", "LiDAR keyframe pairs")):
+        print(f"{profile}: max_inlier_rms = {chosen[profile]:.2f} (largest grid value keeping the precision on the "
+              f"{source} >= {args.precision}; min_fitness {min_fitness:.2f})")
+    rgbd = {"RGB-D validation (hotel1), all": val}
+    if test:
+        rgbd |= {"RGB-D test scenes, all": test, "RGB-D test, 3DMatch": by(test, "benchmark", "3DMatch"),
+                 "RGB-D test, 3DLoMatch": by(test, "benchmark", "3DLoMatch")}
+    print()
+    print(table(rgbd, min_fitness, chosen["rgbd"]))
+    print()
+    print(table({"LiDAR keyframes (k, k+2)": keyframes, "LiDAR bags/synthetic_pairs": bag}, min_fitness,
+                chosen["lidar"]))
+    print()
+    print(sweep(val, test, lidar, min_fitness))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    plot(out / "pair_acceptance.png", {"RGB-D validation": val, "RGB-D test": test, "LiDAR keyframes": keyframes},
+         min_fitness, chosen)
+    print(f"\nwrote {out / 'pair_acceptance.png'}")
+    if args.write:
+        for profile, value in chosen.items():
+            path = write_acceptance(PROFILES[profile], {"min_fitness": min_fitness, "max_inlier_rms": value})
+            print(f"wrote acceptance {{min_fitness: {min_fitness}, max_inlier_rms: {value}}} into {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

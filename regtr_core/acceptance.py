@@ -1,0 +1,76 @@
+"""Pair-mode acceptance: the evidence one registration carries about its own correctness.
+
+A pair result is trusted or refused from what it measures itself (no ground truth): the network's
+confidence (:mod:`regtr_core.confidence`), and the geometric check of the ICP polish
+(:mod:`regtr_core.refine`): the fraction of the network's level-0 source points that land within
+the polish's final gate of a target point (``fitness``) and how far the polish had to move the
+network's pose. docs/ACCEPTANCE.md shows how these separate correct from wrong poses on real pairs.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from regtr_core.confidence import CONFIDENT_OVERLAP, Confidence
+from regtr_core.metrics import rotation_angle_deg
+
+__all__ = ["pair_evidence", "geometric_rejection", "rule_thresholds", "MIN_FITNESS", "MAX_INLIER_RMS"]
+
+#: library defaults of the geometric rule, for checkpoints whose metadata has no ``acceptance`` block; the
+#: bundled models carry their own, calibrated by benchmarks/calibrate_pair_acceptance.py (docs/ACCEPTANCE.md)
+MIN_FITNESS = 0.3
+MAX_INLIER_RMS = 0.5
+
+
+def pair_evidence(result: Any, confidence: Confidence) -> dict[str, float]:
+    """Evidence of one :class:`~regtr_core.registrar.RegistrationResult` and its :class:`Confidence`.
+
+    Keys: ``score``, ``agreement``, ``certainty``, ``inlier_keypoints`` (Confidence);
+    ``confident_fraction`` (keypoints, both clouds, with predicted overlap >= 0.5);
+    ``fitness`` (ICP inlier fraction of the returned pose, nan without refinement);
+    ``inlier_rms_ratio`` (RMS distance of those inliers over the polish's last gate, nan without refinement);
+    ``polish_rotation_deg`` / ``polish_translation`` (coarse -> returned pose; translation in network
+    units, i.e. input units times ``result.scale``).
+    """
+    overlap = np.concatenate([np.asarray(result.src_overlap, dtype=np.float64).ravel(),
+                              np.asarray(result.tgt_overlap, dtype=np.float64).ravel()])
+    coarse, pose = np.asarray(result.coarse_pose, dtype=np.float64), np.asarray(result.pose, dtype=np.float64)
+    delta = pose @ np.linalg.inv(coarse)
+    return {
+        "score": float(confidence.score),
+        "agreement": float(confidence.agreement),
+        "certainty": float(confidence.certainty),
+        "inlier_keypoints": float(confidence.inlier_keypoints),
+        "confident_fraction": float(np.mean(overlap >= CONFIDENT_OVERLAP)) if overlap.size else 0.0,
+        "fitness": float(result.fitness),
+        "inlier_rms_ratio": float(result.inlier_rms_ratio),
+        "polish_rotation_deg": float(rotation_angle_deg(delta[:3, :3])),
+        "polish_translation": float(np.linalg.norm(delta[:3, 3]) * result.scale),
+    }
+
+
+def rule_thresholds(model_values: Mapping[str, float], min_fitness: float,
+                    max_inlier_rms: float) -> tuple[float, float]:
+    """(min_fitness, max_inlier_rms) in force: each given value, or where it is negative (the node's "the
+    model's own") the model's calibrated ``model_values`` entry, else the library default."""
+    fit = min_fitness if min_fitness >= 0 else float(model_values.get("min_fitness", MIN_FITNESS))
+    rms = max_inlier_rms if max_inlier_rms >= 0 else float(model_values.get("max_inlier_rms", MAX_INLIER_RMS))
+    return fit, rms
+
+
+def geometric_rejection(fitness: float, inlier_rms_ratio: float, min_fitness: float, max_inlier_rms: float) -> str:
+    """Why the polished pose fails the geometric rule, or "" when it passes (or was not measured: nan).
+
+    Accepted when at least ``min_fitness`` of the source lands within the polish's last gate of the target
+    and those inliers sit tightly: RMS distance at most ``max_inlier_rms`` of that gate. A wrong pose can
+    still lay some planes onto each other (indoor floors and walls), but its inliers then spread over the
+    whole gate, while the surfaces of a right pose coincide to well within it.
+    """
+    if not np.isfinite(fitness):
+        return ""
+    if fitness < min_fitness:
+        return f"ICP inlier fraction {fitness:.3f} < min_fitness {min_fitness:.3f}"
+    if np.isfinite(inlier_rms_ratio) and inlier_rms_ratio > max_inlier_rms:
+        return f"inlier RMS {inlier_rms_ratio:.3f} of the ICP gate > max_inlier_rms {max_inlier_rms:.3f}"
+    return ""
