@@ -32,6 +32,8 @@ from scipy.spatial.transform import Rotation
 
 NORMAL_NEIGHBOURS = 8
 _DAMPING = 1e-6
+#: seeds closer than this rotation (degrees) and a tenth of the last gate are polished once (polish_best)
+SAME_SEED_DEG = 0.5
 #: User-facing switch of the refinement (CLI ``--refine``, node / pipeline parameter ``refine``).
 REFINE_MODES = ("auto", "on", "off")
 
@@ -88,7 +90,7 @@ def inlier_stats(tree: cKDTree, src: np.ndarray, pose: np.ndarray, distance: flo
     within ``distance`` of a target point, and the root mean square of those distances over ``distance``
     (1.0 when none lands)."""
     moved = src @ pose[:3, :3].T + pose[:3, 3]
-    dist, _ = tree.query(moved, k=1, distance_upper_bound=distance)
+    dist, _ = tree.query(moved, k=1, distance_upper_bound=distance, workers=-1)
     inliers = dist[np.isfinite(dist)]
     rms = float(np.sqrt(np.mean(inliers ** 2)) / distance) if inliers.size else 1.0
     return float(inliers.size / max(len(dist), 1)), rms
@@ -111,7 +113,8 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     """:func:`point_to_plane_icp` from every (4, 4) seed (source -> target) on one target index.
 
     Returns the index of the seed whose result explains most of the source (``RefineResult.fitness``;
-    the earlier seed wins ties) and that result.
+    the earlier seed wins ties) and that result. A seed within ``SAME_SEED_DEG`` and a tenth of
+    ``min_distance`` of an earlier one shares its run.
     """
     if not (max_distance > 0 and min_distance > 0):
         raise ValueError(f"ICP distances must be positive, got {max_distance}, {min_distance}")
@@ -124,9 +127,20 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
         return 0, RefineResult(pose=inits[0].copy(), accepted=False, fitness_before=0.0, fitness_after=0.0)
     tree = cKDTree(tgt64)
     normals = target_normals(tree, tgt64)
-    results = [_icp(src64, tgt64, tree, normals, init, max_distance, min_distance, iterations) for init in inits]
+    results: list[RefineResult] = []
+    for i, init in enumerate(inits):
+        twin = next((j for j in range(i) if _same_pose(inits[j], init, 0.1 * min_distance)), None)
+        results.append(results[twin] if twin is not None else
+                       _icp(src64, tgt64, tree, normals, init, max_distance, min_distance, iterations))
     best = max(range(len(results)), key=lambda i: (results[i].fitness, -i))
     return best, results[best]
+
+
+def _same_pose(a: np.ndarray, b: np.ndarray, translation: float) -> bool:
+    """(4, 4) poses within ``SAME_SEED_DEG`` of rotation and ``translation`` of each other (one ICP run serves both)."""
+    delta = np.linalg.solve(a, b)
+    cos = np.clip((np.trace(delta[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
+    return bool(np.degrees(np.arccos(cos)) < SAME_SEED_DEG and np.linalg.norm(delta[:3, 3]) < translation)
 
 
 def _icp(src64: np.ndarray, tgt64: np.ndarray, tree: cKDTree, normals: np.ndarray, init: np.ndarray,
@@ -136,7 +150,7 @@ def _icp(src64: np.ndarray, tgt64: np.ndarray, tree: cKDTree, normals: np.ndarra
     pose = init.copy()
     for gate in gates:
         moved = src64 @ pose[:3, :3].T + pose[:3, 3]
-        dist, idx = tree.query(moved, k=1, distance_upper_bound=gate)
+        dist, idx = tree.query(moved, k=1, distance_upper_bound=gate, workers=-1)
         found = np.isfinite(dist)
         if found.sum() < 6:
             break

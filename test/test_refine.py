@@ -136,3 +136,17 @@ def test_official_presets_do_not_refine_unless_asked(conformance_weights):
     settings = reg.refinement(True)
     dl = reg.config.first_subsampling_dl
     assert settings == {"max_distance": 8 * dl, "min_distance": 1.5 * dl, "iterations": 15}
+
+
+def test_polish_best_runs_near_identical_seeds_once(monkeypatch):
+    import regtr_core.refine as refine
+
+    tgt = room().astype(np.float32)
+    src = moved_room(make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03)))
+    calls = []
+    real = refine._icp
+    monkeypatch.setattr(refine, "_icp", lambda *a: calls.append(1) or real(*a))
+    nudged = make_pose((0.1, 0.0, 0.0), (0.001, 0.0, 0.0))  # 0.1 deg, 1 mm: the same start
+    other = make_pose((3.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    best, fit = polish_best(src, tgt, [np.eye(4), nudged, other], 0.5, 0.05)
+    assert len(calls) == 2 and fit.fitness > 0.9
