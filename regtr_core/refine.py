@@ -90,7 +90,7 @@ def inlier_stats(tree: cKDTree, src: np.ndarray, pose: np.ndarray, distance: flo
     within ``distance`` of a target point, and the root mean square of those distances over ``distance``
     (1.0 when none lands)."""
     moved = src @ pose[:3, :3].T + pose[:3, 3]
-    dist, _ = tree.query(moved, k=1, distance_upper_bound=distance, workers=-1)
+    dist, _ = tree.query(moved, k=1, distance_upper_bound=distance)
     inliers = dist[np.isfinite(dist)]
     rms = float(np.sqrt(np.mean(inliers ** 2)) / distance) if inliers.size else 1.0
     return float(inliers.size / max(len(dist), 1)), rms
@@ -150,7 +150,7 @@ def _icp(src64: np.ndarray, tgt64: np.ndarray, tree: cKDTree, normals: np.ndarra
     pose = init.copy()
     for gate in gates:
         moved = src64 @ pose[:3, :3].T + pose[:3, 3]
-        dist, idx = tree.query(moved, k=1, distance_upper_bound=gate, workers=-1)
+        dist, idx = tree.query(moved, k=1, distance_upper_bound=gate)
         found = np.isfinite(dist)
         if found.sum() < 6:
             break
