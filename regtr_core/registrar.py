@@ -257,10 +257,10 @@ class Registrar:
                                              "geometry or a broken checkpoint); no pose is returned")
             refined_pose, refined, source, fitness, rms = net_pose, False, "network", float("nan"), float("nan")
             if icp is not None:
-                seeds = [net_pose, *self._robust_poses(state, src_coor, src_logit, tgt_coor, tgt_logit, icp)]
-                n_network = len(seeds)
-                seeds += [] if guess is None else [self._to_network_units(guess, scale)]
                 with self._timed(timings, "refine"):
+                    seeds = [net_pose, *self._robust_poses(state, src_coor, src_logit, tgt_coor, tgt_logit, icp)]
+                    n_network = len(seeds)
+                    seeds += [] if guess is None else [self._to_network_units(guess, scale)]
                     best, fit = polish_best(src_net, tgt_net, seeds, icp["max_distance"], icp["min_distance"],
                                             int(icp["iterations"]))
                 refined_pose, refined = fit.pose, fit.accepted or best > 0
