@@ -1,0 +1,67 @@
+"""Pair-mode acceptance (regtr_core.acceptance, docs/ACCEPTANCE.md): the geometric rule, the thresholds in
+force (node value or the model's calibrated one), the inlier statistics it reads, and the rule on the
+bundled pair bag with the bundled models (the wrong LiDAR pair 4 of bags/synthetic_pairs is refused)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from regtr_core.acceptance import MAX_INLIER_RMS, MIN_FITNESS, geometric_rejection, rule_thresholds
+from regtr_core.refine import inlier_stats
+from regtr_ros.pipeline import ACCEPTED, REJECTED, Cloud, Pipeline, PipelineConfig
+
+
+def test_geometric_rule_reasons():
+    assert geometric_rejection(float("nan"), float("nan"), 0.3, 0.5) == ""  # no polish: not measured
+    assert geometric_rejection(0.8, 0.4, 0.3, 0.5) == ""
+    assert "min_fitness" in geometric_rejection(0.2, 0.1, 0.3, 0.5)
+    assert "max_inlier_rms" in geometric_rejection(0.8, 0.6, 0.3, 0.5)
+
+
+def test_thresholds_come_from_the_model_unless_given():
+    model = {"min_fitness": 0.4, "max_inlier_rms": 0.45}
+    assert rule_thresholds(model, -1.0, -1.0) == (0.4, 0.45)
+    assert rule_thresholds(model, 0.2, -1.0) == (0.2, 0.45)
+    assert rule_thresholds({}, -1.0, 0.6) == (MIN_FITNESS, 0.6)
+    assert rule_thresholds({}, -1.0, -1.0) == (MIN_FITNESS, MAX_INLIER_RMS)
+    with pytest.raises(ValueError, match="max_inlier_rms"):
+        PipelineConfig(max_inlier_rms=1.5)
+
+
+def test_inlier_stats_of_a_known_offset():
+    rng = np.random.default_rng(0)
+    tgt = rng.uniform(-1, 1, (4000, 3))
+    tree = cKDTree(tgt)
+    pose = np.eye(4)
+    assert inlier_stats(tree, tgt, pose, 0.1) == (1.0, 0.0)
+    pose[0, 3] = 5.0  # nothing lands: fraction 0, RMS ratio 1
+    assert inlier_stats(tree, tgt, pose, 0.1) == (0.0, 1.0)
+    shifted = tgt[:10] + np.array([0.0, 0.0, 0.05])  # far from every other point of the sparse set
+    fraction, rms = inlier_stats(cKDTree(tgt[:10]), shifted, np.eye(4), 0.1)
+    assert fraction == 1.0 and rms == pytest.approx(0.5, abs=0.05)
+
+
+@pytest.fixture(scope="module")
+def synthetic_pairs(repo_root):
+    from regtr_core.datasets import build_dataset
+
+    bag = build_dataset("bag", path=str(repo_root / "bags" / "synthetic_pairs"), src_topic="/source/points",
+                        tgt_topic="/target/points", gt_topic="/ground_truth")
+    return [bag[k] for k in range(len(bag))]
+
+
+def test_bundled_rule_refuses_the_wrong_lidar_pair(synthetic_pairs):
+    """Pair 4 (outdoor LiDAR, general pose): the bundled LiDAR model's pose is 14 m off along the street;
+    the node's defaults used to accept it (confidence 0.496). The calibrated rule refuses it and still
+    accepts the correct outdoor pair 5 (bags/synthetic_pairs, docs/ACCEPTANCE.md; pair 3 sits at the
+    threshold, 0.51-0.56 depending on the random subsample)."""
+    from regtr_core import Registrar, metrics
+
+    pipe = Pipeline(Registrar.default(profile="lidar"), PipelineConfig())
+    records = {k: pipe.register_pair(Cloud(p["src_xyz"], 0, "src"), Cloud(p["tgt_xyz"], 0, "tgt"))
+               for k, p in enumerate(synthetic_pairs) if k in (4, 5)}
+    assert records[4].status == REJECTED, records[4].reason
+    assert metrics.relative_translation_error(synthetic_pairs[4]["pose"], records[4].pose) > 5.0
+    assert records[5].status == ACCEPTED, records[5].reason
+    assert metrics.relative_translation_error(synthetic_pairs[5]["pose"], records[5].pose) < 2.0  # outdoor criterion
