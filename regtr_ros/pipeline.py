@@ -332,13 +332,14 @@ class Pipeline:
         fitness = float(getattr(result, "fitness", float("nan")))
         thresholds = rule_thresholds(getattr(result, "acceptance", {}), cfg.min_fitness, cfg.max_inlier_rms)
         geometric = geometric_rejection(fitness, float(getattr(result, "inlier_rms_ratio", float("nan"))), *thresholds)
-        if initial_guess is not None and np.isfinite(fitness):
-            # odometry with a motion prior: the pose is the better-fitting of the refined network pose
-            # and the refined prediction, so its evidence is geometric (the ICP inlier fraction)
+        # odometry with a motion prior: the pose is the better-fitting of the refined network pose and the
+        # refined prediction, so its evidence is geometric only (the ICP inlier fraction)
+        geometric_only = initial_guess is not None and np.isfinite(fitness)
+        if geometric_only:
             record.confidence = fitness
         if geometric:
             record.status, record.reason = REJECTED, geometric
-        elif initial_guess is not None and np.isfinite(fitness):
+        elif geometric_only:
             record.status = ACCEPTED
         elif detail.score < cfg.min_confidence:
             record.status, record.reason = REJECTED, (
