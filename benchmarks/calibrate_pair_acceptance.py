@@ -188,6 +188,17 @@ def sweep(val: Sequence[dict], test: Sequence[dict], lidar: Sequence[dict], min_
     return "\n".join(lines)
 
 
+def evidence_ranges(rows: Sequence[dict], keys: Sequence[str]) -> str:
+    """5-95 % ranges of evidence ``keys`` for the correct and the wrong poses of ``rows``."""
+    lines = ["| evidence | correct poses, 5-95 % | wrong poses, 5-95 % |", "|---|---|---|"]
+    for key in keys:
+        for_ok = [float(r[key]) for r in rows if r["correct"] and r.get(key) not in (None, "")]
+        for_bad = [float(r[key]) for r in rows if not r["correct"] and r.get(key) not in (None, "")]
+        cells = [("–" if not v else "%.3f – %.3f" % tuple(np.nanpercentile(v, [5, 95]))) for v in (for_ok, for_bad)]
+        lines.append(f"| {key} | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines)
+
+
 def plot(path: Path, groups: dict[str, Sequence[dict]], min_fitness: float, chosen: dict[str, float]) -> None:
     import matplotlib
 
@@ -266,6 +277,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 chosen["lidar"]))
     print()
     print(sweep(val, test, lidar, min_fitness))
+    print()
+    print("Validation scene, evidence of correct and wrong poses:\n")
+    print(evidence_ranges(val, ("inlier_rms_ratio", "fitness", "score", "agreement", "certainty")))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plot(out / "pair_acceptance.png", {"RGB-D validation": val, "RGB-D test": test, "LiDAR keyframes": keyframes},
