@@ -3,8 +3,11 @@
 A pair result is trusted or refused from what it measures itself (no ground truth): the network's
 confidence (:mod:`regtr_core.confidence`), and the geometric check of the ICP polish
 (:mod:`regtr_core.refine`): the fraction of the network's level-0 source points that land within
-the polish's final gate of a target point (``fitness``) and how far the polish had to move the
-network's pose. docs/ACCEPTANCE.md shows how these separate correct from wrong poses on real pairs.
+the polish's final gate of a target point (``fitness``), how tightly those inliers sit, how far the polish
+had to move the network's pose, whether those inliers fix the translation in every direction
+(:func:`regtr_core.refine.translation_conditioning`) and whether the pose leaves each sensor's observed free
+space empty (:mod:`regtr_core.free_space`). docs/ACCEPTANCE.md shows how these separate correct from wrong poses on real
+pairs.
 """
 from __future__ import annotations
 
@@ -15,12 +18,22 @@ import numpy as np
 from regtr_core.confidence import CONFIDENT_OVERLAP, Confidence
 from regtr_core.metrics import rotation_angle_deg
 
-__all__ = ["pair_evidence", "geometric_rejection", "rule_thresholds", "MIN_FITNESS", "MAX_INLIER_RMS"]
+__all__ = ["pair_evidence", "geometric_rejection", "rule_thresholds", "MIN_FITNESS", "MAX_INLIER_RMS",
+           "MAX_FREE_SPACE_VIOLATION", "MIN_TRANSLATION_CONDITIONING", "RULE_KEYS"]
 
 #: library defaults of the geometric rule, for checkpoints whose metadata has no ``acceptance`` block; the
 #: bundled models carry their own, calibrated by benchmarks/calibrate_pair_acceptance.py (docs/ACCEPTANCE.md)
 MIN_FITNESS = 0.3
 MAX_INLIER_RMS = 0.5
+#: 1.0 = the free-space test off: it holds only for clouds in their sensor's frame, which a checkpoint's
+#: calibration establishes for its data
+MAX_FREE_SPACE_VIOLATION = 1.0
+#: 0.0 = the conditioning test off (a checkpoint's calibration sets it)
+MIN_TRANSLATION_CONDITIONING = 0.0
+#: the thresholds of the rule, in the order of :func:`rule_thresholds` and :func:`geometric_rejection`
+RULE_KEYS = ("min_fitness", "max_inlier_rms", "max_free_space_violation", "min_translation_conditioning")
+_DEFAULTS = dict(zip(RULE_KEYS, (MIN_FITNESS, MAX_INLIER_RMS, MAX_FREE_SPACE_VIOLATION,
+                                 MIN_TRANSLATION_CONDITIONING)))
 
 
 def pair_evidence(result: Any, confidence: Confidence) -> dict[str, float]:
@@ -30,6 +43,8 @@ def pair_evidence(result: Any, confidence: Confidence) -> dict[str, float]:
     ``confident_fraction`` (keypoints, both clouds, with predicted overlap >= 0.5);
     ``fitness`` (ICP inlier fraction of the returned pose, nan without refinement);
     ``inlier_rms_ratio`` (RMS distance of those inliers over the polish's last gate, nan without refinement);
+    ``free_space_violation``, ``translation_conditioning`` (result fields of those names, nan without
+    refinement);
     ``polish_rotation_deg`` / ``polish_translation`` (coarse -> returned pose; translation in network
     units, i.e. input units times ``result.scale``).
     """
@@ -45,27 +60,34 @@ def pair_evidence(result: Any, confidence: Confidence) -> dict[str, float]:
         "confident_fraction": float(np.mean(overlap >= CONFIDENT_OVERLAP)) if overlap.size else 0.0,
         "fitness": float(result.fitness),
         "inlier_rms_ratio": float(result.inlier_rms_ratio),
+        "free_space_violation": float(result.free_space_violation),
+        "translation_conditioning": float(result.translation_conditioning),
         "polish_rotation_deg": float(rotation_angle_deg(delta[:3, :3])),
         "polish_translation": float(np.linalg.norm(delta[:3, 3]) * result.scale),
     }
 
 
-def rule_thresholds(model_values: Mapping[str, float], min_fitness: float,
-                    max_inlier_rms: float) -> tuple[float, float]:
-    """(min_fitness, max_inlier_rms) in force: each given value, or where it is negative (the node's "the
-    model's own") the model's calibrated ``model_values`` entry, else the library default."""
-    fit = min_fitness if min_fitness >= 0 else float(model_values.get("min_fitness", MIN_FITNESS))
-    rms = max_inlier_rms if max_inlier_rms >= 0 else float(model_values.get("max_inlier_rms", MAX_INLIER_RMS))
-    return fit, rms
+def rule_thresholds(model_values: Mapping[str, float], *given: float) -> tuple[float, ...]:
+    """The thresholds in force, in RULE_KEYS order: each ``given`` value, or where it is negative (the node's
+    "the model's own") the model's calibrated ``model_values`` entry, else the library default."""
+    if len(given) != len(RULE_KEYS):
+        raise TypeError(f"rule_thresholds needs {len(RULE_KEYS)} values ({', '.join(RULE_KEYS)}), got {len(given)}")
+    return tuple(value if value >= 0 else float(model_values.get(key, _DEFAULTS[key]))
+                 for key, value in zip(RULE_KEYS, given))
 
 
-def geometric_rejection(fitness: float, inlier_rms_ratio: float, min_fitness: float, max_inlier_rms: float) -> str:
+def geometric_rejection(fitness: float, inlier_rms_ratio: float, free_space: float, conditioning: float,
+                        min_fitness: float, max_inlier_rms: float, max_free_space_violation: float,
+                        min_translation_conditioning: float) -> str:
     """Why the polished pose fails the geometric rule, or "" when it passes (or was not measured: nan).
 
-    Accepted when at least ``min_fitness`` of the source lands within the polish's last gate of the target
-    and those inliers sit tightly: RMS distance at most ``max_inlier_rms`` of that gate. A wrong pose can
-    still lay some planes onto each other (indoor floors and walls), but its inliers then spread over the
-    whole gate, while the surfaces of a right pose coincide to well within it.
+    Accepted when at least ``min_fitness`` of the source lands within the polish's last gate of the target,
+    those inliers sit tightly (RMS distance at most ``max_inlier_rms`` of that gate), at most
+    ``max_free_space_violation`` of either cloud lies in the other sensor's observed free space
+    (``free_space``, :mod:`regtr_core.free_space`) and the matched surfaces fix the translation in every
+    direction (``conditioning`` at least ``min_translation_conditioning``). A wrong pose can still lay some
+    planes onto each other (indoor floors and walls); its inliers then spread over the gate, the rest of the
+    cloud ends up where the other sensor saw nothing, or the planes leave it free to slide.
     """
     if not np.isfinite(fitness):
         return ""
@@ -73,4 +95,10 @@ def geometric_rejection(fitness: float, inlier_rms_ratio: float, min_fitness: fl
         return f"ICP inlier fraction {fitness:.3f} < min_fitness {min_fitness:.3f}"
     if np.isfinite(inlier_rms_ratio) and inlier_rms_ratio > max_inlier_rms:
         return f"inlier RMS {inlier_rms_ratio:.3f} of the ICP gate > max_inlier_rms {max_inlier_rms:.3f}"
+    if np.isfinite(free_space) and free_space > max_free_space_violation:
+        return (f"free-space violation {free_space:.3f} > max_free_space_violation "
+                f"{max_free_space_violation:.3f}")
+    if np.isfinite(conditioning) and conditioning < min_translation_conditioning:
+        return (f"translation conditioning {conditioning:.3f} < min_translation_conditioning "
+                f"{min_translation_conditioning:.3f} (the matched surfaces let the clouds slide)")
     return ""

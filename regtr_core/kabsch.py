@@ -58,15 +58,18 @@ def robust_kabsch(a: torch.Tensor, b: torch.Tensor, weights: torch.Tensor, scale
     """Weighted Kabsch re-solved with Geman-McClure weights ``w_n (s^2 / (s^2 + r_n^2))^2`` for each scale
     ``s`` in turn (``r_n`` = residual of correspondence n under the previous pose; same units as a, b).
 
-    a, b (N, 3), weights (N,) as :func:`weighted_kabsch`. Correspondences the overlap-weighted fit
-    cannot explain lose their weight, so a consistent majority wins over scattered wrong predictions.
-    Stops early when every weight vanishes. Returns (3, 4) ``[R | t]``.
+    a, b (..., N, 3), weights (..., N) as :func:`weighted_kabsch` (leading dimensions: independent fits,
+    solved together). Correspondences the overlap-weighted fit cannot explain lose their weight, so a
+    consistent majority wins over scattered wrong predictions. A fit whose weights all vanish keeps its
+    previous pose. Returns (..., 3, 4) ``[R | t]``.
     """
     pose = weighted_kabsch(a, b, weights)
     for scale in scales:
-        residual2 = ((a @ pose[:, :3].T + pose[:, 3] - b) ** 2).sum(-1)
+        moved = a @ pose[..., :3].transpose(-1, -2) + pose[..., None, :, 3]
+        residual2 = ((moved - b) ** 2).sum(-1)
         robust = weights * (scale ** 2 / (scale ** 2 + residual2)) ** 2
-        if float(robust.sum()) < 1e-6:
+        alive = robust.sum(-1) >= 1e-6
+        if not bool(alive.any()):
             break
-        pose = weighted_kabsch(a, b, robust)
+        pose = torch.where(alive[..., None, None], weighted_kabsch(a, b, robust), pose)
     return pose

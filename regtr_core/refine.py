@@ -9,21 +9,22 @@ never do (conformance), and ``Registrar.register(..., refine=False)`` turns it o
 Algorithm (all lengths in the network's units, so one setting serves every input scale):
 
 * target normals: PCA of each target point's ``NORMAL_NEIGHBOURS`` nearest neighbours;
-* ``iterations`` Gauss-Newton steps; step ``i`` pairs every transformed source point with its nearest
+* ``iterations`` Gauss-Newton steps; step ``i`` pairs the transformed source points with their nearest
   target point within ``d_i`` (``d`` shrinks geometrically from ``max_distance`` to ``min_distance``),
   weights the point-to-plane residual ``r = n . (T p - q)`` with a Geman-McClure kernel of scale
   ``d_i / 3`` and solves the damped 6x6 normal equations (rotation first, small-angle update);
 * the refined pose is kept only when it explains more of the source than the initial pose
   (:func:`inlier_fraction` at ``min_distance``); otherwise the initial pose is returned unchanged.
-  The returned pose also reports how tightly those inliers sit (:func:`inlier_stats`), the evidence
-  of the pair-mode acceptance rule (:mod:`regtr_core.acceptance`).
+  The returned pose also reports how tightly those inliers sit (:func:`inlier_stats`) and how well
+  they pin the translation down (:func:`translation_conditioning`), evidence of the pair-mode acceptance
+  rule (:mod:`regtr_core.acceptance`).
 
 :func:`polish_best` runs this from several seeds (the network's pose and, in odometry, a motion
 prediction) on one target index and keeps the result that explains most of the source.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional, Sequence
 
 import numpy as np
@@ -51,13 +52,16 @@ class RefineResult:
     help); accepted: whether the refined pose was kept; fitness_before / fitness_after: fraction of
     source points with a target point within ``min_distance`` under the initial / refined pose;
     inlier_rms_ratio: root mean square distance of those inliers of the returned pose to their
-    nearest target point, divided by ``min_distance`` (in [0, 1]; 1.0 without inliers)."""
+    nearest target point, divided by ``min_distance`` (in [0, 1]; 1.0 without inliers);
+    translation_conditioning: :func:`translation_conditioning` of the returned pose (set by
+    :func:`polish_best` for the result it returns; 0.0 otherwise)."""
 
     pose: np.ndarray
     accepted: bool
     fitness_before: float
     fitness_after: float
     inlier_rms_ratio: float = 1.0
+    translation_conditioning: float = 0.0
 
     @property
     def fitness(self) -> float:
@@ -65,9 +69,15 @@ class RefineResult:
         return self.fitness_after if self.accepted else self.fitness_before
 
 
-def target_normals(tree: cKDTree, tgt: np.ndarray) -> np.ndarray:
-    """(M, 3) float64 unit normals of the (M, 3) target points from their k-NN covariance."""
-    return pca_normals(tree, tgt, tgt, NORMAL_NEIGHBOURS)
+def target_normals(tgt: np.ndarray) -> np.ndarray:
+    """(M, 3) float64 unit normals (sign arbitrary) of the (M, 3) target points: the smallest-eigenvalue axis
+    of the covariance of their ``NORMAL_NEIGHBOURS`` nearest points (Open3D's estimate_normals, as
+    :func:`pca_normals` computes it, faster)."""
+    import open3d as o3d
+
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(tgt, dtype=np.float64)))
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(min(NORMAL_NEIGHBOURS, len(tgt))))
+    return np.asarray(cloud.normals)
 
 
 def pca_normals(tree: cKDTree, cloud: np.ndarray, at: np.ndarray, neighbours: int) -> np.ndarray:
@@ -96,6 +106,22 @@ def inlier_stats(tree: cKDTree, src: np.ndarray, pose: np.ndarray, distance: flo
     return float(inliers.size / max(len(dist), 1)), rms
 
 
+def translation_conditioning(tree: cKDTree, normals: np.ndarray, src: np.ndarray, pose: np.ndarray,
+                             distance: float) -> float:
+    """How well the point-to-plane inliers of ``pose`` fix its translation, in [0, 1]: the smallest over the
+    largest eigenvalue of ``sum n n^T`` over the (N, 3) source points that land within ``distance`` of a
+    target point (``normals``: the (M, 3) target normals, ``tree`` its index). Near 0 when every matched
+    surface is parallel to one direction (a corridor, a floor alone): the clouds can slide along it and
+    the pose is not determined there. 0.0 with fewer than 3 inliers."""
+    moved = src @ pose[:3, :3].T + pose[:3, 3]
+    dist, idx = tree.query(moved, k=1, distance_upper_bound=distance)
+    n = normals[idx[np.isfinite(dist)]]
+    if len(n) < 3:
+        return 0.0
+    eig = np.linalg.eigvalsh(n.T @ n)
+    return float(eig[0] / eig[2]) if eig[2] > 0 else 0.0
+
+
 def point_to_plane_icp(src: np.ndarray, tgt: np.ndarray, init: np.ndarray, max_distance: float,
                        min_distance: float, iterations: int = 15) -> RefineResult:
     """Refine ``init`` (4, 4) source -> target with robust point-to-plane ICP.
@@ -113,7 +139,7 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     """:func:`point_to_plane_icp` from every (4, 4) seed (source -> target) on one target index.
 
     Returns the index of the seed whose result explains most of the source (``RefineResult.fitness``;
-    the earlier seed wins ties) and that result. A seed within ``SAME_SEED_DEG`` and a tenth of
+    the earlier seed wins ties) and that result (with its ``translation_conditioning``). A seed within ``SAME_SEED_DEG`` and a tenth of
     ``min_distance`` of an earlier one shares its run.
     """
     if not (max_distance > 0 and min_distance > 0):
@@ -126,14 +152,15 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     if len(src64) < 6 or len(tgt64) < NORMAL_NEIGHBOURS:
         return 0, RefineResult(pose=inits[0].copy(), accepted=False, fitness_before=0.0, fitness_after=0.0)
     tree = cKDTree(tgt64)
-    normals = target_normals(tree, tgt64)
+    normals = target_normals(tgt64)
     results: list[RefineResult] = []
     for i, init in enumerate(inits):
         twin = next((j for j in range(i) if _same_pose(inits[j], init, 0.1 * min_distance)), None)
         results.append(results[twin] if twin is not None else
                        _icp(src64, tgt64, tree, normals, init, max_distance, min_distance, iterations))
     best = max(range(len(results)), key=lambda i: (results[i].fitness, -i))
-    return best, results[best]
+    conditioning = translation_conditioning(tree, normals, src64, results[best].pose, min_distance)
+    return best, replace(results[best], translation_conditioning=conditioning)
 
 
 def _same_pose(a: np.ndarray, b: np.ndarray, translation: float) -> bool:

@@ -21,6 +21,7 @@ from regtr_core.arrays import finite_row_mask
 from regtr_core.checkpoint import ConfigLike, load_checkpoint
 from regtr_core.config import RegTRConfig
 from regtr_core.errors import RegistrationInputError
+from regtr_core.free_space import free_space_violation
 from regtr_core.kabsch import robust_kabsch, stack_directions
 from regtr_core.model import RegTR
 from regtr_core.preprocess import build_pyramid, grid_subsample
@@ -31,6 +32,8 @@ from regtr_core.refine import polish_best
 MIN_KEYPOINTS = 3
 #: reweighting steps of the robust Kabsch seed of the ICP polish (scales: first -> last polish gate)
 ROBUST_KABSCH_STEPS = 8
+#: depth tolerance of the free-space check of a polished pose, in last polish gates (regtr_core.free_space)
+FREE_SPACE_MARGIN = 2.0
 
 
 @dataclass
@@ -45,13 +48,21 @@ class RegistrationResult:
     refinement ran), 'total'.
     scale: factor s applied to the input before the network (1.0 = raw input).
     coarse_pose (4, 4) float64: the network's own weighted-Kabsch pose; equals ``pose`` unless the
-    ICP refinement (:mod:`regtr_core.refine`) ran and improved it (``refined``).
-    pose_source: "network" (``pose`` comes from the network's pose, refined or not) or
+    refinement (robust refits of the network's correspondences and ICP, :mod:`regtr_core.refine`) ran
+    and moved it (``refined``).
+    pose_source: "network" (``pose`` comes from the network's correspondences, refined or not) or
     "initial_guess" (the ICP refinement of the caller's ``initial_guess`` explained more of the source).
     fitness: fraction of the network's source points within the refinement's ``min_distance`` of a
     target point under ``pose`` (NaN when no refinement ran).
     inlier_rms_ratio: root mean square distance of those inliers to their nearest target point over
     ``min_distance``, in [0, 1] (NaN when no refinement ran): small when the clouds really coincide.
+    free_space_violation: fraction of each cloud's points that ``pose`` puts into the other sensor's
+    observed free space, the larger of the two (:func:`regtr_core.free_space.free_space_violation`, tolerance
+    ``FREE_SPACE_MARGIN`` last gates; each cloud taken in its sensor's frame), in [0, 1]; NaN when no
+    refinement ran.
+    translation_conditioning: how well the matched surfaces fix the translation, in [0, 1]
+    (:func:`regtr_core.refine.translation_conditioning`; near 0: the clouds can slide along a direction);
+    NaN when no refinement ran.
     acceptance: the model's calibrated thresholds of the pair acceptance rule (checkpoint metadata
     ``acceptance``, e.g. ``{"min_fitness": 0.3, "max_inlier_rms": 0.47}``; empty = the library defaults,
     :mod:`regtr_core.acceptance`).
@@ -73,6 +84,8 @@ class RegistrationResult:
     pose_source: str = "network"
     fitness: float = float("nan")
     inlier_rms_ratio: float = float("nan")
+    free_space_violation: float = float("nan")
+    translation_conditioning: float = float("nan")
     profile: str = CUSTOM
     acceptance: dict[str, float] = field(default_factory=dict)
 
@@ -140,10 +153,10 @@ class Registrar:
 
     Refinement: when the metadata holds ``refinement = {"method": "point_to_plane", "max_distance":
     a, "min_distance": b, "iterations": n}`` (network units) the Kabsch pose is polished by robust
-    point-to-plane ICP on the network's level-0 clouds (:mod:`regtr_core.refine`), run from the
-    network's pose and from robust (reweighted) Kabsch poses of the same correspondences (both
-    directions, and each direction alone: :meth:`_robust_poses`); the run that explains more of the
-    source is kept.
+    point-to-plane ICP on the network's level-0 clouds (:mod:`regtr_core.refine`), run from robust
+    (reweighted) Kabsch poses of the network's correspondences, each direction alone
+    (:meth:`_robust_poses`; the network's own pose when neither is finite); the run that explains more
+    of the source is kept.
     ``register(..., refine=False)`` skips it, ``refine=True`` forces it (defaults ``8·dl`` / ``1.5·dl`` / 15 with
     ``dl = first_subsampling_dl`` when the metadata has none).  Official presets: off by default.
 
@@ -255,17 +268,21 @@ class Registrar:
             if not np.isfinite(net_pose).all():
                 raise RegistrationInputError("the network produced a non-finite pose for this pair (degenerate "
                                              "geometry or a broken checkpoint); no pose is returned")
-            refined_pose, refined, source, fitness, rms = net_pose, False, "network", float("nan"), float("nan")
+            refined_pose, refined, source = net_pose, False, "network"
+            fitness = rms = free_space = conditioning = float("nan")
             if icp is not None:
                 with self._timed(timings, "refine"):
-                    seeds = [net_pose, *self._robust_poses(state, src_coor, src_logit, tgt_coor, tgt_logit, icp)]
+                    seeds = self._robust_poses(state, src_coor, src_logit, tgt_coor, tgt_logit, icp) or [net_pose]
                     n_network = len(seeds)
                     seeds += [] if guess is None else [self._to_network_units(guess, scale)]
                     best, fit = polish_best(src_net, tgt_net, seeds, icp["max_distance"], icp["min_distance"],
                                             int(icp["iterations"]))
-                refined_pose, refined = fit.pose, fit.accepted or best > 0
+                    free_space = free_space_violation(src_net, tgt_net, fit.pose,
+                                                      FREE_SPACE_MARGIN * icp["min_distance"])
+                refined_pose, refined = fit.pose, not np.array_equal(fit.pose, net_pose)
                 source, fitness, rms = ("network" if best < n_network else "initial_guess"), fit.fitness, \
                     fit.inlier_rms_ratio
+                conditioning = fit.translation_conditioning
         coarse_pose, pose = (self._to_input_units(p, scale) for p in (net_pose, refined_pose))
         timings["total"] = (time.perf_counter() - t_start) * 1e3
 
@@ -279,24 +296,26 @@ class Registrar:
             tgt_keypoints=points(state.tgt_xyz[:, 0]), tgt_corr=points(tgt_coor[-1, :, 0]),
             tgt_overlap=torch.sigmoid(tgt_logit[-1, :, 0, 0]).cpu().numpy().astype(np.float32),
             timings_ms=timings, scale=float(scale), coarse_pose=coarse_pose, refined=refined,
-            pose_source=source, fitness=fitness, inlier_rms_ratio=rms, profile=self.profile,
+            pose_source=source, fitness=fitness, inlier_rms_ratio=rms, free_space_violation=free_space,
+            translation_conditioning=conditioning, profile=self.profile,
             acceptance=dict(self.metadata.get("acceptance") or {}))
 
     @staticmethod
     def _robust_poses(state: Any, src_coor: torch.Tensor, src_logit: torch.Tensor, tgt_coor: torch.Tensor,
                       tgt_logit: torch.Tensor, icp: Mapping[str, Any]) -> list[np.ndarray]:
         """(4, 4) network-unit poses of :func:`regtr_core.kabsch.robust_kabsch` over the last layer's
-        correspondences: both directions together, source -> target alone, target -> source alone
-        (scales from the polish's first to its last gate); non-finite fits are left out."""
+        correspondences of each direction alone (source -> target, target -> source; solved as one batch,
+        scales from the polish's first to its last gate); non-finite fits are left out."""
         a, b, w = stack_directions(state.src_xyz[:, 0], src_coor[-1, :, 0], torch.sigmoid(src_logit[-1, :, 0, 0]),
                                    state.tgt_xyz[:, 0], tgt_coor[-1, :, 0], torch.sigmoid(tgt_logit[-1, :, 0, 0]))
-        a, b, w = a.double(), b.double(), w.double()
-        n_src = state.src_xyz.shape[0]
+        from_src = torch.arange(len(w), device=w.device) < state.src_xyz.shape[0]
+        per_direction = torch.stack([w * from_src, w * ~from_src]).double()
         scales = np.geomspace(icp["max_distance"], icp["min_distance"], ROBUST_KABSCH_STEPS).tolist()
+        fits = robust_kabsch(a.double().expand(2, -1, -1), b.double().expand(2, -1, -1), per_direction, scales)
         poses = []
-        for rows in (slice(None), slice(0, n_src), slice(n_src, None)):
+        for fit in fits.cpu().numpy():
             pose = np.eye(4)
-            pose[:3, :] = robust_kabsch(a[rows], b[rows], w[rows], scales).cpu().numpy()
+            pose[:3, :] = fit
             if np.isfinite(pose).all():
                 poses.append(pose)
         return poses

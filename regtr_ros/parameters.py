@@ -58,6 +58,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "within its last gate of the target; -1 = the model's calibrated value (docs/ACCEPTANCE.md)", -1.0, 1.0),
     ParamSpec("max_inlier_rms", -1.0, "reject results whose ICP inliers' RMS distance exceeds this fraction of "
               "the gate; -1 = the model's calibrated value (docs/ACCEPTANCE.md)", -1.0, 1.0),
+    ParamSpec("max_free_space_violation", -1.0, "reject results that put a larger fraction of either cloud into "
+              "the other sensor's observed free space (clouds in their sensor frames); -1 = the model's "
+              "calibrated value, 1 = off (docs/ACCEPTANCE.md)", -1.0, 1.0),
+    ParamSpec("min_translation_conditioning", -1.0, "reject results whose matched surfaces leave a direction the "
+              "clouds can slide along (smallest / largest eigenvalue of the inliers' normal scatter below this); "
+              "-1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md)", -1.0, 1.0),
     ParamSpec("min_confidence", 0.0, "reject results with a lower network confidence (docs/COVARIANCE.md; "
               "0 = off)", 0.0, 1.0),
     ParamSpec("min_inlier_keypoints", 0, "reject results with fewer confident keypoints (0 = off)", 0, INT_MAX),
@@ -148,7 +154,7 @@ def pose_matrix(pose: list[float]) -> Any:
 def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
     """The :class:`PipelineConfig` of a full parameter mapping."""
     keys = ("max_points", "subsample", "voxel_size", "refine", "min_points", "min_fitness", "max_inlier_rms",
-            "min_confidence", "min_inlier_keypoints",
+            "max_free_space_violation", "min_translation_conditioning", "min_confidence", "min_inlier_keypoints",
             "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior",
             "odometry_method", "tracking_voxel_size", "min_tracking_fitness", "tracking_fitness_ratio", "relocalize_after")
     return PipelineConfig(**{k: values[k] for k in keys})

@@ -15,9 +15,10 @@ Every call returns a record, never raises for bad data: a cloud that cannot be r
 all non-finite, too few points, registrar input error) gives ``status == "invalid"``, a result the
 acceptance rule refuses ``status == "rejected"`` (both with a ``reason``). The acceptance rule
 (docs/ACCEPTANCE.md): when the registrar's ICP polish ran, the geometric rule of
-:func:`regtr_core.acceptance.geometric_rejection` (``fitness >= min_fitness`` and ``inlier_rms_ratio <=
-max_inlier_rms``); then, without a motion prior, the network's own confidence
-``confidence >= min_confidence  and  inlier_keypoints >= min_inlier_keypoints`` (regtr_core.confidence,
+:func:`regtr_core.acceptance.geometric_rejection` (``fitness >= min_fitness``, ``inlier_rms_ratio <=
+max_inlier_rms``, ``free_space_violation <= max_free_space_violation`` and ``translation_conditioning >=
+min_translation_conditioning``); then, without a motion prior,
+the network's own confidence ``confidence >= min_confidence  and  inlier_keypoints >= min_inlier_keypoints`` (regtr_core.confidence,
 docs/COVARIANCE.md; off by default: both 0).
 
 Stamps are integer nanoseconds (``sec * 10**9 + nanosec``); ``received_ns`` are
@@ -71,8 +72,9 @@ class PipelineConfig:
     with at most ``max_points`` occupied cells); voxel_size: passed to ``Registrar.register`` (0 = the
     registrar's own choice); refine: "auto" (as the checkpoint says), "on" or "off" — the
     registrar's ICP refinement of its Kabsch pose; min_points: fewer finite points than this -> invalid;
-    min_fitness, max_inlier_rms, min_confidence, min_inlier_keypoints: acceptance rule (module docstring;
-    negative for the first two = the model's calibrated value, ``RegistrationResult.acceptance``);
+    min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning, min_confidence,
+    min_inlier_keypoints: acceptance rule (module docstring; negative for the first four = the model's
+    calibrated value, ``RegistrationResult.acceptance``);
     keyframe_* and odometry_fallback:
     see regtr_core.odometry; odometry_prior: "constant_velocity" gives the registrar the
     constant-velocity prediction of each scan's motion as ``initial_guess`` (refined next to the
@@ -95,6 +97,8 @@ class PipelineConfig:
     min_inlier_keypoints: int = 0
     min_fitness: float = -1.0
     max_inlier_rms: float = -1.0
+    max_free_space_violation: float = -1.0
+    min_translation_conditioning: float = -1.0
     keyframe_min_translation: float = 0.0
     keyframe_min_rotation_deg: float = 0.0
     odometry_fallback: str = "constant_velocity"
@@ -117,6 +121,10 @@ class PipelineConfig:
             (self.min_inlier_keypoints >= 0, "min_inlier_keypoints must be >= 0"),
             (-1.0 <= self.min_fitness <= 1.0, "min_fitness must be in [-1, 1] (negative: the model's value)"),
             (-1.0 <= self.max_inlier_rms <= 1.0, "max_inlier_rms must be in [-1, 1] (negative: the model's value)"),
+            (-1.0 <= self.max_free_space_violation <= 1.0,
+             "max_free_space_violation must be in [-1, 1] (negative: the model's value)"),
+            (-1.0 <= self.min_translation_conditioning <= 1.0,
+             "min_translation_conditioning must be in [-1, 1] (negative: the model's value)"),
             (self.keyframe_min_translation >= 0.0, "keyframe_min_translation must be >= 0"),
             (self.keyframe_min_rotation_deg >= 0.0, "keyframe_min_rotation_deg must be >= 0"),
             (self.odometry_fallback in FALLBACKS, f"odometry_fallback must be one of {FALLBACKS}"),
@@ -330,8 +338,11 @@ class Pipeline:
         record.latency_ms = self._latency(record.timings_ms["total"], source, target)
         record.pose_source = str(getattr(result, "pose_source", "network"))
         fitness = float(getattr(result, "fitness", float("nan")))
-        thresholds = rule_thresholds(getattr(result, "acceptance", {}), cfg.min_fitness, cfg.max_inlier_rms)
-        geometric = geometric_rejection(fitness, float(getattr(result, "inlier_rms_ratio", float("nan"))), *thresholds)
+        thresholds = rule_thresholds(getattr(result, "acceptance", {}), cfg.min_fitness, cfg.max_inlier_rms,
+                                     cfg.max_free_space_violation, cfg.min_translation_conditioning)
+        evidence = (float(getattr(result, key, float("nan")))
+                    for key in ("inlier_rms_ratio", "free_space_violation", "translation_conditioning"))
+        geometric = geometric_rejection(fitness, *evidence, *thresholds)
         # odometry with a motion prior: the pose is the better-fitting of the refined network pose and the
         # refined prediction, so its evidence is geometric only (the ICP inlier fraction)
         geometric_only = initial_guess is not None and np.isfinite(fitness)

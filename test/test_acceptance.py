@@ -7,26 +7,55 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from regtr_core.acceptance import MAX_INLIER_RMS, MIN_FITNESS, geometric_rejection, rule_thresholds
+from regtr_core.acceptance import (MAX_FREE_SPACE_VIOLATION, MAX_INLIER_RMS, MIN_FITNESS, MIN_TRANSLATION_CONDITIONING,
+                                   RULE_KEYS, geometric_rejection, rule_thresholds)
 from regtr_core.refine import inlier_stats
 from regtr_ros.pipeline import ACCEPTED, REJECTED, Cloud, Pipeline, PipelineConfig
 
 
 def test_geometric_rule_reasons():
-    assert geometric_rejection(float("nan"), float("nan"), 0.3, 0.5) == ""  # no polish: not measured
-    assert geometric_rejection(0.8, 0.4, 0.3, 0.5) == ""
-    assert "min_fitness" in geometric_rejection(0.2, 0.1, 0.3, 0.5)
-    assert "max_inlier_rms" in geometric_rejection(0.8, 0.6, 0.3, 0.5)
+    nan = float("nan")
+    rule = (0.3, 0.5, 0.1, 0.05)  # min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning
+    assert geometric_rejection(nan, nan, nan, nan, *rule) == ""  # no polish: not measured
+    assert geometric_rejection(0.8, 0.4, 0.05, 0.2, *rule) == ""
+    assert "min_fitness" in geometric_rejection(0.2, 0.1, 0.0, 0.2, *rule)
+    assert "max_inlier_rms" in geometric_rejection(0.8, 0.6, 0.0, 0.2, *rule)
+    assert "max_free_space_violation" in geometric_rejection(0.8, 0.4, 0.3, 0.2, *rule)
+    assert "min_translation_conditioning" in geometric_rejection(0.8, 0.4, 0.05, 0.01, *rule)
+    defaults = (0.3, 0.5, MAX_FREE_SPACE_VIOLATION, MIN_TRANSLATION_CONDITIONING)
+    assert geometric_rejection(0.8, 0.4, 0.3, 0.0, *defaults) == ""  # library defaults: both new tests off
 
 
 def test_thresholds_come_from_the_model_unless_given():
-    model = {"min_fitness": 0.4, "max_inlier_rms": 0.45}
-    assert rule_thresholds(model, -1.0, -1.0) == (0.4, 0.45)
-    assert rule_thresholds(model, 0.2, -1.0) == (0.2, 0.45)
-    assert rule_thresholds({}, -1.0, 0.6) == (MIN_FITNESS, 0.6)
-    assert rule_thresholds({}, -1.0, -1.0) == (MIN_FITNESS, MAX_INLIER_RMS)
-    with pytest.raises(ValueError, match="max_inlier_rms"):
-        PipelineConfig(max_inlier_rms=1.5)
+    model = {"min_fitness": 0.4, "max_inlier_rms": 0.45, "max_free_space_violation": 0.07,
+             "min_translation_conditioning": 0.04}
+    assert rule_thresholds(model, -1.0, -1.0, -1.0, -1.0) == (0.4, 0.45, 0.07, 0.04)
+    assert rule_thresholds(model, 0.2, -1.0, 1.0, 0.0) == (0.2, 0.45, 1.0, 0.0)
+    assert rule_thresholds({}, -1.0, 0.6, -1.0, -1.0) == (MIN_FITNESS, 0.6, MAX_FREE_SPACE_VIOLATION,
+                                                          MIN_TRANSLATION_CONDITIONING)
+    assert rule_thresholds({}, -1.0, -1.0, -1.0, -1.0) == tuple(
+        {"min_fitness": MIN_FITNESS, "max_inlier_rms": MAX_INLIER_RMS, "max_free_space_violation":
+         MAX_FREE_SPACE_VIOLATION, "min_translation_conditioning": MIN_TRANSLATION_CONDITIONING}[k] for k in RULE_KEYS)
+    with pytest.raises(TypeError, match="needs 4 values"):
+        rule_thresholds(model, -1.0)
+    for name in ("max_inlier_rms", "max_free_space_violation", "min_translation_conditioning"):
+        with pytest.raises(ValueError, match=name):
+            PipelineConfig(**{name: 1.5})
+
+
+def test_translation_conditioning_sees_a_corridor():
+    """Floor + one wall leave the clouds free to slide along the wall (conditioning 0); a corner of three
+    planes fixes every direction."""
+    from regtr_core.refine import target_normals, translation_conditioning
+
+    grid = np.stack(np.meshgrid(np.linspace(0, 2, 21), np.linspace(0, 2, 21)), -1).reshape(-1, 2)
+    floor = np.c_[grid, np.zeros(len(grid))]
+    wall_x = np.c_[np.zeros(len(grid)), grid]
+    wall_y = np.c_[grid[:, 0], np.zeros(len(grid)), grid[:, 1]]
+    for planes, low in (((floor, wall_x), True), ((floor, wall_x, wall_y), False)):
+        cloud = np.concatenate(planes)
+        value = translation_conditioning(cKDTree(cloud), target_normals(cloud), cloud, np.eye(4), 0.05)
+        assert (value < 0.01) if low else (value > 0.2), value
 
 
 def test_inlier_stats_of_a_known_offset():
@@ -54,8 +83,8 @@ def synthetic_pairs(repo_root):
 def test_bundled_rule_refuses_the_wrong_lidar_pair(synthetic_pairs):
     """Pair 4 (outdoor LiDAR, general pose): the bundled LiDAR model's pose is 14 m off along the street;
     the node's defaults used to accept it (confidence 0.496). The calibrated rule refuses it and still
-    accepts the correct outdoor pair 5 (bags/synthetic_pairs, docs/ACCEPTANCE.md; pair 3 sits at the
-    threshold, 0.51-0.56 depending on the random subsample)."""
+    accepts the correct outdoor pair 5 (bags/synthetic_pairs, docs/ACCEPTANCE.md). The accepted result
+    carries all four pieces of evidence, each inside the model's calibrated thresholds."""
     from regtr_core import Registrar, metrics
 
     pipe = Pipeline(Registrar.default(profile="lidar"), PipelineConfig())
@@ -65,3 +94,9 @@ def test_bundled_rule_refuses_the_wrong_lidar_pair(synthetic_pairs):
     assert metrics.relative_translation_error(synthetic_pairs[4]["pose"], records[4].pose) > 5.0
     assert records[5].status == ACCEPTED, records[5].reason
     assert metrics.relative_translation_error(synthetic_pairs[5]["pose"], records[5].pose) < 2.0  # outdoor criterion
+    result = records[5].result
+    rule = dict(zip(RULE_KEYS, rule_thresholds(result.acceptance, -1.0, -1.0, -1.0, -1.0)))
+    assert set(result.acceptance) == set(RULE_KEYS)  # the bundled model is calibrated for every test
+    assert result.fitness >= rule["min_fitness"] and result.inlier_rms_ratio <= rule["max_inlier_rms"]
+    assert 0.0 <= result.free_space_violation <= rule["max_free_space_violation"]
+    assert rule["min_translation_conditioning"] <= result.translation_conditioning <= 1.0

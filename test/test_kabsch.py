@@ -92,3 +92,22 @@ def test_robust_kabsch_ignores_a_scattered_minority():
     torch.testing.assert_close(robust[:, 3], t, atol=0.01, rtol=0)
     zero = robust_kabsch(a, b, torch.zeros(300, dtype=torch.float64), [0.1])
     assert torch.isfinite(zero).all()
+
+
+def test_robust_kabsch_solves_a_batch_like_each_fit_alone():
+    """Two fits stacked on a leading dimension (one with all weights zero past its first pass) give the
+    poses each gives alone."""
+    from scipy.spatial.transform import Rotation
+
+    from regtr_core.kabsch import robust_kabsch
+
+    rng = np.random.default_rng(6)
+    a = torch.from_numpy(rng.uniform(-1, 1, (2, 200, 3)))
+    rot = torch.from_numpy(Rotation.from_rotvec([[0.1, 0.2, -0.3], [-0.4, 0.0, 0.2]]).as_matrix())
+    b = a @ rot.transpose(-1, -2) + torch.tensor([[[0.3, 0.0, -0.1]], [[0.0, 0.5, 0.2]]], dtype=torch.float64)
+    b[1, :50] += 2.0
+    w = torch.ones(2, 200, dtype=torch.float64)
+    scales = np.geomspace(0.4, 0.07, 8).tolist()
+    batched = robust_kabsch(a, b, w, scales)
+    for k in range(2):
+        torch.testing.assert_close(batched[k], robust_kabsch(a[k], b[k], w[k], scales), atol=1e-9, rtol=0)

@@ -7,7 +7,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 from regtr_core import metrics as m
-from regtr_core.refine import inlier_fraction, point_to_plane_icp, polish_best, refine_flag, target_normals
+from regtr_core.refine import (NORMAL_NEIGHBOURS, inlier_fraction, pca_normals, point_to_plane_icp, polish_best,
+                               refine_flag, target_normals)
 from regtr_core.registrar import Registrar
 
 from test_baselines import make_pose, room  # shared pose helper and synthetic room (same test folder)
@@ -21,8 +22,10 @@ def moved_room(pose: np.ndarray) -> np.ndarray:
 def test_normals_of_a_plane_are_its_axis():
     pts = room()
     floor = pts[pts[:, 2] == 0.0]
-    normals = target_normals(cKDTree(floor), floor)
+    normals = target_normals(floor)
     assert np.allclose(np.abs(normals[:, 2]), 1.0, atol=1e-6)
+    np.testing.assert_allclose(np.abs(normals), np.abs(pca_normals(cKDTree(floor), floor, floor, NORMAL_NEIGHBOURS)),
+                               atol=1e-6)  # the same axis as our own PCA
 
 
 def test_icp_recovers_a_small_offset():

@@ -34,6 +34,10 @@ registrar:
     min_fitness: -1.0
     # reject results whose ICP inliers' RMS distance exceeds this fraction of the gate; -1 = the model's calibrated value (docs/ACCEPTANCE.md) [-1 .. 1]
     max_inlier_rms: -1.0
+    # reject results that put a larger fraction of either cloud into the other sensor's observed free space (clouds in their sensor frames); -1 = the model's calibrated value, 1 = off (docs/ACCEPTANCE.md) [-1 .. 1]
+    max_free_space_violation: -1.0
+    # reject results whose matched surfaces leave a direction the clouds can slide along (smallest / largest eigenvalue of the inliers' normal scatter below this); -1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md) [-1 .. 1]
+    min_translation_conditioning: -1.0
     # reject results with a lower network confidence (docs/COVARIANCE.md; 0 = off) [0 .. 1]
     min_confidence: 0.0
     # reject results with fewer confident keypoints (0 = off) [0 .. 2.14748e+09]

@@ -1,0 +1,90 @@
+"""Free-space consistency of a registered pair: evidence against a wrong pose that geometry alone misses.
+
+Each cloud is taken to be in its sensor's frame, with the sensor at the origin (the frame a depth camera or
+LiDAR driver publishes, and the frame of 3DMatch fragments). A sensor sees along rays from its origin, so the
+space between it and the first surface in each direction was observed empty. Under a correct pose the other
+cloud's points stay out of that free space, up to noise; a wrong pose that lays one floor or wall onto
+another pushes the rest of the cloud into it, even when the planes it matched fit tightly.
+
+Directions are binned on a cube map: six faces of ``bins x bins`` cells (``BINS_PER_FACE`` = 40: about 2.3
+degrees at a face's centre). It has no pole, so one binning serves forward-looking cameras and 360-degree
+LiDARs. A cell's depth is the range of the nearest point in it. A point of the other cloud violates the free
+space when it falls into an occupied cell more than ``margin`` in front of that depth; cells the sensor saw
+nothing in (holes, outside its field of view) say nothing. Calibration: docs/ACCEPTANCE.md.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["BINS_PER_FACE", "RangeImage", "direction_cells", "free_space_violation"]
+
+BINS_PER_FACE = 40
+
+
+def direction_cells(points: np.ndarray, bins: int = BINS_PER_FACE) -> tuple[np.ndarray, np.ndarray]:
+    """Cube-map cell index (N,) int64 and range (N,) float64 of the (N, 3) points seen from the origin of
+    their frame. The face is the axis and sign of the largest coordinate, the cell the other two
+    coordinates divided by it, each split into ``bins`` equal intervals of [-1, 1]."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    rows = np.arange(len(pts))
+    major = np.argmax(np.abs(pts), axis=1)
+    along = pts[rows, major]
+    face = 2 * major + (along > 0)
+    across = np.stack([pts[rows, (major + 1) % 3], pts[rows, (major + 2) % 3]], axis=1)
+    uv = across / np.maximum(np.abs(along), 1e-12)[:, None]
+    cell = np.clip(((uv + 1.0) * 0.5 * bins).astype(np.int64), 0, bins - 1)
+    return (face * bins + cell[:, 0]) * bins + cell[:, 1], np.linalg.norm(pts, axis=1)
+
+
+@dataclass(frozen=True)
+class RangeImage:
+    """The nearest range per occupied cube-map cell of one cloud, seen from its frame's origin.
+
+    cells (K,) int64 sorted cell indices (:func:`direction_cells`); depth (K,) float64 the smallest range
+    among the cloud's points in each; bins: cells per face side.
+    """
+
+    cells: np.ndarray
+    depth: np.ndarray
+    bins: int = BINS_PER_FACE
+
+    @classmethod
+    def of(cls, points: np.ndarray, bins: int = BINS_PER_FACE) -> "RangeImage":
+        """Range image of the (N, 3) points (their own frame, sensor at the origin)."""
+        cells, ranges = direction_cells(points, bins)
+        order = np.lexsort((ranges, cells))
+        cells, ranges = cells[order], ranges[order]
+        first = np.r_[True, cells[1:] != cells[:-1]] if len(cells) else np.zeros(0, dtype=bool)
+        return cls(cells[first], ranges[first], bins)
+
+    def violation(self, points: np.ndarray, margin: float) -> float:
+        """Fraction of the (N, 3) points (this image's frame) that fall into an occupied cell more than
+        ``margin`` in front of its depth, among those that fall into an occupied cell (0.0 when none does)."""
+        cells, ranges = direction_cells(points, self.bins)
+        if not len(self.cells) or not len(cells):
+            return 0.0
+        at = np.minimum(np.searchsorted(self.cells, cells), len(self.cells) - 1)
+        seen = self.cells[at] == cells
+        if not seen.any():
+            return 0.0
+        return float(np.count_nonzero(seen & (ranges < self.depth[at] - margin)) / np.count_nonzero(seen))
+
+
+def free_space_violation(src: np.ndarray, tgt: np.ndarray, pose: np.ndarray, margin: float,
+                         bins: int = BINS_PER_FACE) -> float:
+    """The larger of the two clouds' free-space violations under ``pose`` (in [0, 1]; 0 = consistent).
+
+    src (N, 3) source frame, tgt (M, 3) target frame, each with its sensor at the origin; pose (4, 4) maps
+    source into target (``x_t = R x_s + t``); margin: depth tolerance, same units. The source is checked
+    against the target's range image and the target, moved by the inverse pose, against the source's.
+    """
+    pose = np.asarray(pose, dtype=np.float64)
+    src = np.asarray(src, dtype=np.float64)
+    tgt = np.asarray(tgt, dtype=np.float64)
+    rot, trans = pose[:3, :3], pose[:3, 3]
+    src_in_tgt = src @ rot.T + trans
+    tgt_in_src = (tgt - trans) @ rot
+    return max(RangeImage.of(tgt, bins).violation(src_in_tgt, margin),
+               RangeImage.of(src, bins).violation(tgt_in_src, margin))
