@@ -1,35 +1,47 @@
 """Calibrate the pair-mode acceptance rule on real pairs (docs/ACCEPTANCE.md).
 
-    python benchmarks/calibrate_pair_acceptance.py [--test] [--rgbd-checkpoint P] [--out docs/figures] [--cache runs/accept]
+    python benchmarks/calibrate_pair_acceptance.py [--test] [--write] [--rgbd-checkpoint P] [--out docs/figures]
+                                                   [--cache runs/accept]
 
 The rule (:func:`regtr_core.acceptance.geometric_rejection`): accept when ``fitness >= min_fitness`` (the
-fraction of the source the ICP polish lands within its last gate of the target) and ``inlier_rms_ratio <=
-max_inlier_rms`` (how tightly those inliers sit, RMS over the gate). Every pair goes through
-``regtr_ros.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, so the evidence
-is the node's own (:func:`regtr_core.acceptance.pair_evidence`).
+fraction of the source the ICP polish lands within its last gate of the target), ``inlier_rms_ratio <=
+max_inlier_rms`` (how tightly those inliers sit, RMS over the gate), ``free_space_violation <=
+max_free_space_violation`` (the share of either cloud the pose puts into the other sensor's observed free
+space, :mod:`regtr_core.free_space`) and ``translation_conditioning >= min_translation_conditioning`` (whether
+the matched surfaces fix the translation in every direction, :func:`regtr_core.refine.translation_conditioning`). Every pair goes through ``regtr_ros.pipeline.Pipeline.register_pair``
+with the node's defaults and nothing rejected, so the evidence is the node's own
+(:func:`regtr_core.acceptance.pair_evidence`).
+
+Choice (:func:`choose_rule`, per model, on its calibration pairs only): every combination of FITNESS_GRID,
+RMS_GRID, FREE_SPACE_GRID (1.0 = off) and CONDITIONING_GRID (0.0 = off) is scored by its recall R (correct
+pairs that are accepted) and precision P (accepted pairs that are correct); the rule with the highest recall
+among those with ``P >= --precision`` (0.95) wins (ties: higher precision, then the grid's first, strictest,
+values). Precision first: a refused pair costs a user one update, a wrong one is a silent bad transform.
 
 * **RGB-D** (the ``rgbd`` profile, or ``--rgbd-checkpoint``): the scored ``gt.log`` pairs of the 3DMatch and
   3DLoMatch protocols of ``3dmatch_real`` (a pair in both lists once); correct = the 3DMatch criterion
-  (RMSE proxy over ``gt.info`` below 0.2 m). ``min_fitness`` stays at its floor (0.3, the old odometry
-  fitness threshold); ``max_inlier_rms`` is chosen on the **validation** scene only (the held-back train
-  scene): the largest grid value whose validation precision is at least ``--precision`` (0.95). With
-  ``--test`` the two **test** scenes are then reported with it: precision (accepted pairs that are
-  correct) and recall (correct pairs that are accepted).
+  (RMSE proxy over ``gt.info`` below 0.2 m). Chosen on the five **train** scenes: the held-back validation
+  scene and the four the model was trained on. The model registers its training scenes more often than a new
+  one, so a rule's recall and false-accept rate (wrong pairs that are accepted) are pooled over the five
+  scenes, and its precision is computed at the validation scene's rate of correct poses (a scene the model
+  has not seen): ``P = R p / (R p + FAR (1 - p))``. With ``--test`` the two **test** scenes are then reported
+  with the chosen rule.
 * **LiDAR** (the ``lidar`` profile): the pairs ``(k, k + 2)`` of the five real ``lidar_keyframes``
   sequences (reference = the chained verified ICP poses; correct = RRE < 5 deg and RTE < 2 m) choose the
-  lidar model's ``max_inlier_rms`` the same way; ``bags/synthetic_pairs`` is the check (no wrong pair
-  accepted, its pair 4 included).
+  lidar model's rule the same way; ``bags/synthetic_pairs`` is the check (its wrong pair 4 refused).
 
 ``--write`` stores each profile's thresholds in its bundled checkpoint (metadata ``acceptance``), which is
 where the node's default (``-1`` = the model's value) takes them from.
 
-Per-pair evidence is cached as CSV under ``--cache`` (delete it after changing a model). Prints the tables
-of docs/ACCEPTANCE.md and writes ``pair_acceptance.png`` (inlier RMS histograms) to ``--out``.
+Per-pair evidence is cached as CSV under ``--cache`` (delete it after changing a model or the pipeline).
+Prints the tables of docs/ACCEPTANCE.md and writes ``pair_acceptance.png`` (free-space violation histograms)
+to ``--out``.
 """
 from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import sys
 from pathlib import Path
 from typing import Any, Callable, Iterable, Optional, Sequence
@@ -41,14 +53,18 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from regtr_core import metrics  # noqa: E402
-from regtr_core.acceptance import MIN_FITNESS, pair_evidence  # noqa: E402
+from regtr_core.acceptance import RULE_KEYS, pair_evidence  # noqa: E402
 from regtr_core.cli.benchmark import RealLayout  # noqa: E402
+from regtr_core.datasets.threedmatch_real import TRAIN_SCENES, VAL_SCENES  # noqa: E402
 from regtr_core.profiles import PROFILES  # noqa: E402
 from regtr_ros.pipeline import Cloud, Pipeline, PipelineConfig  # noqa: E402
 
 BENCHMARKS = ("3DMatch", "3DLoMatch")
 LIDAR_RRE_DEG, LIDAR_RTE_M = 5.0, 2.0
-GRID = np.round(np.arange(0.20, 0.801, 0.01), 2)
+FITNESS_GRID = (0.3, 0.25, 0.2)
+RMS_GRID = (0.5, 0.52, 0.55, 0.6, 1.0)
+FREE_SPACE_GRID = (*np.round(np.arange(0.02, 0.201, 0.01), 2), 1.0)
+CONDITIONING_GRID = (0.15, 0.12, 0.1, 0.08, 0.06, 0.05, 0.04, 0.03, 0.02, 0.0)
 
 
 def rgbd_pairs(root: Path, scenes: Sequence[str]) -> Iterable[tuple[dict, np.ndarray, np.ndarray, Callable]]:
@@ -121,7 +137,8 @@ def evidence_rows(pipeline: Pipeline, pairs: Iterable[tuple[dict, np.ndarray, np
     for row, src, tgt, correct in tqdm(list(pairs), desc=desc, dynamic_ncols=True):
         record = pipeline.register_pair(Cloud(src, 0, "src"), Cloud(tgt, 0, "tgt"))
         if record.pose is None:
-            rows.append({**row, "correct": False, "fitness": 0.0, "inlier_rms_ratio": 1.0})
+            rows.append({**row, "correct": False, "fitness": 0.0, "inlier_rms_ratio": 1.0, "free_space_violation": 1.0,
+                         "translation_conditioning": 0.0})
             continue
         rows.append({**row, "correct": correct(record.pose), **pair_evidence(record.result, record.detail)})
     return rows
@@ -138,52 +155,84 @@ def cached(path: Path, make: Callable[[], list[dict[str, Any]]]) -> list[dict[st
             writer.writerows(rows)
     with path.open() as f:
         return [{**r, "correct": r["correct"] == "True", "fitness": float(r["fitness"] or 0.0),
-                 "inlier_rms_ratio": float(r.get("inlier_rms_ratio") or 1.0)} for r in csv.DictReader(f)]
+                 "inlier_rms_ratio": float(r.get("inlier_rms_ratio") or 1.0),
+                 "free_space_violation": float(r.get("free_space_violation") or 1.0),
+                 "translation_conditioning": float(r.get("translation_conditioning") or 0.0)}
+                for r in csv.DictReader(f)]
 
 
-def rates(rows: Sequence[dict], min_fitness: float, max_rms: float) -> dict[str, float]:
-    """Counts, precision and recall of the rule over ``rows``."""
+Rule = dict  # RULE_KEYS -> threshold
+
+
+def accepted_mask(rows: Sequence[dict], rule: Rule) -> np.ndarray:
+    """(len(rows),) bool: the rows ``rule`` accepts."""
+    col = (lambda key: np.array([r[key] for r in rows], dtype=np.float64))
+    return ((col("fitness") >= rule["min_fitness"]) & (col("inlier_rms_ratio") <= rule["max_inlier_rms"])
+            & (col("free_space_violation") <= rule["max_free_space_violation"])
+            & (col("translation_conditioning") >= rule["min_translation_conditioning"]))
+
+
+def rates(rows: Sequence[dict], rule: Rule, base_rate: Optional[float] = None) -> dict[str, float]:
+    """Counts, precision and recall of ``rule`` over ``rows``; with ``base_rate`` the precision is that of a set
+    whose fraction of correct poses is ``base_rate`` (from this set's recall and false-accept rate)."""
     correct = np.array([r["correct"] for r in rows], dtype=bool)
-    accepted = np.array([r["fitness"] >= min_fitness and r["inlier_rms_ratio"] <= max_rms for r in rows], dtype=bool)
-    tp = int((correct & accepted).sum())
+    accepted = accepted_mask(rows, rule)
+    tp, fp = int((correct & accepted).sum()), int((accepted & ~correct).sum())
+    recall = tp / correct.sum() if correct.any() else float("nan")
+    if base_rate is None:
+        precision = tp / accepted.sum() if accepted.any() else float("nan")
+    else:
+        false_accept = fp / (~correct).sum() if (~correct).any() else 0.0
+        hits, misses = recall * base_rate, false_accept * (1.0 - base_rate)
+        precision = hits / (hits + misses) if hits + misses > 0 else float("nan")
     return {"pairs": len(rows), "correct": int(correct.sum()), "accepted": int(accepted.sum()), "tp": tp,
-            "wrong_accepted": int((accepted & ~correct).sum()),
-            "precision": tp / accepted.sum() if accepted.any() else float("nan"),
-            "recall": tp / correct.sum() if correct.any() else float("nan")}
+            "wrong_accepted": fp, "precision": precision, "recall": recall}
 
 
-def choose_max_rms(rows: Sequence[dict], min_fitness: float, precision: float) -> float:
-    """Largest grid ``max_inlier_rms`` up to which every grid value keeps the precision over ``rows`` at
-    least ``precision`` (values accepting nothing do not count)."""
-    chosen = float(GRID[0])
-    for t in GRID:
-        p = rates(rows, min_fitness, t)["precision"]
-        if np.isfinite(p) and p < precision:
-            break
-        chosen = float(t)
-    return chosen
+def choose_rule(rows: Sequence[dict], precision: float, base_rate: Optional[float] = None) -> Rule:
+    """The rule of the module docstring's choice over ``rows`` (precision at ``base_rate``, see :func:`rates`)."""
+    best: tuple = ()
+    for order, values in enumerate(itertools.product(FITNESS_GRID, RMS_GRID, FREE_SPACE_GRID, CONDITIONING_GRID)):
+        rule = dict(zip(RULE_KEYS, map(float, values)))
+        r = rates(rows, rule, base_rate)
+        if not (np.isfinite(r["precision"]) and r["precision"] >= precision):
+            continue
+        key = (r["recall"], r["precision"], -order)
+        if not best or key > best[0]:
+            best = (key, rule)
+    if not best:
+        raise SystemExit("no rule on the grid reaches the precision on the calibration pairs")
+    return best[1]
+
+
+def describe(rule: Rule) -> str:
+    return ", ".join(f"{key} {rule[key]:.2f}" for key in RULE_KEYS)
 
 
 def _pct(value: float) -> str:
     return "–" if not np.isfinite(value) else f"{100 * value:.1f}"
 
 
-def table(groups: dict[str, Sequence[dict]], min_fitness: float, max_rms: float) -> str:
-    lines = [f"| pairs (min_fitness {min_fitness:.2f}, max_inlier_rms {max_rms:.2f}) | scored | correct poses | "
-             "accepted | accepted wrong | precision % | recall % |", "|---|---|---|---|---|---|---|"]
+def table(groups: dict[str, Sequence[dict]], rule: Rule) -> str:
+    lines = [f"| pairs ({describe(rule)}) | scored | correct poses | accepted | accepted wrong | precision % | "
+             "recall % |", "|---|---|---|---|---|---|---|"]
     for label, rows in groups.items():
-        r = rates(rows, min_fitness, max_rms)
+        r = rates(rows, rule)
         lines.append(f"| {label} | {r['pairs']} | {r['correct']} | {r['accepted']} | {r['wrong_accepted']} | "
                      f"{_pct(r['precision'])} | {_pct(r['recall'])} |")
     return "\n".join(lines)
 
 
-def sweep(val: Sequence[dict], test: Sequence[dict], lidar: Sequence[dict], min_fitness: float) -> str:
-    lines = ["| max_inlier_rms | val precision % | val recall % | test precision % | test recall % | "
-             "LiDAR wrong accepted |", "|---|---|---|---|---|---|"]
-    for t in np.round(np.arange(0.36, 0.561, 0.02), 2):
-        v, s, li = (rates(rows, min_fitness, t) for rows in (val, test, lidar))
-        lines.append(f"| {t:.2f} | {_pct(v['precision'])} | {_pct(v['recall'])} | {_pct(s['precision'])} | "
+def sweep(calibration: Sequence[dict], base_rate: float, test: Sequence[dict], lidar: Sequence[dict],
+          rule: Rule) -> str:
+    """The rgbd rule with other ``max_free_space_violation`` values: calibration estimate (five train scenes,
+    precision at ``base_rate``), test scenes, wrong LiDAR keyframe pairs accepted."""
+    lines = ["| max_free_space_violation | train scenes: precision % | train scenes: recall % | test precision % | "
+             "test recall % | LiDAR keyframes: wrong accepted |", "|---|---|---|---|---|---|"]
+    for t in (0.03, 0.04, 0.05, 0.06, 0.07, 0.08, 0.10, 0.12, 0.15, 1.0):
+        varied = {**rule, "max_free_space_violation": t}
+        c, s, li = rates(calibration, varied, base_rate), rates(test, varied), rates(lidar, varied)
+        lines.append(f"| {t:.2f} | {_pct(c['precision'])} | {_pct(c['recall'])} | {_pct(s['precision'])} | "
                      f"{_pct(s['recall'])} | {li['wrong_accepted']} / {li['pairs'] - li['correct']} |")
     return "\n".join(lines)
 
@@ -199,7 +248,7 @@ def evidence_ranges(rows: Sequence[dict], keys: Sequence[str]) -> str:
     return "\n".join(lines)
 
 
-def plot(path: Path, groups: dict[str, Sequence[dict]], min_fitness: float, chosen: dict[str, float]) -> None:
+def plot(path: Path, groups: dict[str, Sequence[dict]], chosen: dict[str, Rule]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -207,15 +256,17 @@ def plot(path: Path, groups: dict[str, Sequence[dict]], min_fitness: float, chos
 
     groups = {k: v for k, v in groups.items() if v}
     fig, axes = plt.subplots(1, len(groups), figsize=(4.2 * len(groups), 3.4))
-    bins = np.linspace(0, 1, 51)
+    bins = np.linspace(0, 0.6, 61)
     for ax, (label, rows) in zip(np.atleast_1d(axes), groups.items()):
-        rms = np.array([r["inlier_rms_ratio"] if r["fitness"] >= min_fitness else np.nan for r in rows])
+        rule = chosen["lidar" if label.startswith("LiDAR") else "rgbd"]
+        free = np.array([r["free_space_violation"] if r["fitness"] >= rule["min_fitness"] else np.nan for r in rows])
         ok = np.array([r["correct"] for r in rows], dtype=bool)
-        ax.hist(rms[~ok], bins=bins, alpha=0.6, color="tab:red", label=f"wrong ({(~ok).sum()})")
-        ax.hist(rms[ok], bins=bins, alpha=0.6, color="tab:green", label=f"correct ({ok.sum()})")
-        ax.axvline(chosen["lidar" if label.startswith("LiDAR") else "rgbd"], color="k", ls="--", lw=1)
-        ax.set_title(f"{label} (fitness >= {min_fitness:.2f})", fontsize=9)
-        ax.set_xlabel("inlier RMS / ICP gate")
+        ax.hist(free[~ok], bins=bins, alpha=0.6, color="tab:red", label=f"wrong ({(~ok).sum()})")
+        ax.hist(free[ok], bins=bins, alpha=0.6, color="tab:green", label=f"correct ({ok.sum()})")
+        if rule["max_free_space_violation"] < 1.0:
+            ax.axvline(rule["max_free_space_violation"], color="k", ls="--", lw=1)
+        ax.set_title(f"{label} (fitness >= {rule['min_fitness']:.2f})", fontsize=9)
+        ax.set_xlabel("free-space violation")
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -226,7 +277,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--shared", default=str(REPO.parent / "shared"))
     parser.add_argument("--rgbd-checkpoint", default=None, help="our-format checkpoint instead of the rgbd profile")
-    parser.add_argument("--precision", type=float, default=0.95, help="validation precision to reach")
+    parser.add_argument("--precision", type=float, default=0.95, help="precision the chosen rule must keep")
     parser.add_argument("--test", action="store_true", help="also report the test scenes (never used to choose)")
     parser.add_argument("--write", action="store_true",
                         help="store the chosen thresholds in the bundled checkpoints' metadata (acceptance)")
@@ -241,7 +292,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     torch.set_num_threads(args.threads)
     shared, cache = Path(args.shared), Path(args.cache)
     root = shared / "data" / "3dmatch_real"
-    config = PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, min_fitness=0.0, max_inlier_rms=1.0)
+    config = PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, min_fitness=0.0, max_inlier_rms=1.0,
+                            max_free_space_violation=1.0, min_translation_conditioning=0.0)
     loaders = {
         "rgbd": lambda: (Registrar.from_checkpoint(args.rgbd_checkpoint) if args.rgbd_checkpoint
                          else Registrar.default(profile="rgbd")),
@@ -255,40 +307,49 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return pipelines[profile]
 
     val = cached(cache / "rgbd_val.csv", lambda: evidence_rows(pipeline("rgbd"), rgbd_pairs(root, ["val"]), "val"))
+    trained_on = [s for s in TRAIN_SCENES if s not in VAL_SCENES]
+    train = cached(cache / "rgbd_train.csv",
+                   lambda: evidence_rows(pipeline("rgbd"), rgbd_pairs(root, trained_on), "train"))
     lidar = cached(cache / "lidar.csv", lambda: evidence_rows(pipeline("lidar"), lidar_pairs(shared), "lidar"))
     test = (cached(cache / "rgbd_test.csv", lambda: evidence_rows(pipeline("rgbd"), rgbd_pairs(root, ["test"]), "test"))
             if args.test else [])
     by = (lambda rows, key, value: [r for r in rows if r[key] == value])
     keyframes, bag = by(lidar, "benchmark", "keyframes"), by(lidar, "benchmark", "bag")
-    min_fitness = MIN_FITNESS
-    chosen = {"rgbd": choose_max_rms(val, min_fitness, args.precision),
-              "lidar": choose_max_rms(keyframes, min_fitness, args.precision)}
-    for profile, source in (("rgbd", "RGB-D validation scene"), ("lidar", "LiDAR keyframe pairs")):
-        print(f"{profile}: max_inlier_rms = {chosen[profile]:.2f} (largest grid value keeping the precision on the "
-              f"{source} >= {args.precision}; min_fitness {min_fitness:.2f})")
-    rgbd = {"RGB-D validation (hotel1), all": val}
+    unseen_rate = float(np.mean([r["correct"] for r in val]))
+    chosen = {"rgbd": choose_rule(val + train, args.precision, unseen_rate),
+              "lidar": choose_rule(keyframes, args.precision)}
+    print(f"rgbd: {describe(chosen['rgbd'])} (chosen on the five train scenes, precision >= {args.precision} at "
+          f"the validation scene's rate of correct poses {unseen_rate:.3f})")
+    print(f"lidar: {describe(chosen['lidar'])} (chosen on the LiDAR keyframe pairs, precision >= {args.precision})")
+    estimate = rates(val + train, chosen["rgbd"], unseen_rate)
+    print(f"rgbd rule on the five train scenes: recall {_pct(estimate['recall'])} %, precision at that rate "
+          f"{_pct(estimate['precision'])} %")
+    rgbd = {"RGB-D validation (hotel1), all": val, "RGB-D four training scenes, all": train}
     if test:
         rgbd |= {"RGB-D test scenes, all": test, "RGB-D test, 3DMatch": by(test, "benchmark", "3DMatch"),
                  "RGB-D test, 3DLoMatch": by(test, "benchmark", "3DLoMatch")}
     print()
-    print(table(rgbd, min_fitness, chosen["rgbd"]))
+    print(table(rgbd, chosen["rgbd"]))
     print()
-    print(table({"LiDAR keyframes (k, k+2)": keyframes, "LiDAR bags/synthetic_pairs": bag}, min_fitness,
-                chosen["lidar"]))
+    print(table({"LiDAR keyframes (k, k+2)": keyframes, "LiDAR bags/synthetic_pairs": bag}, chosen["lidar"]))
     print()
-    print(sweep(val, test, lidar, min_fitness))
+    print(sweep(val + train, unseen_rate, test, keyframes, chosen["rgbd"]))
     print()
     print("Validation scene, evidence of correct and wrong poses:\n")
-    print(evidence_ranges(val, ("inlier_rms_ratio", "fitness", "score", "agreement", "certainty")))
+    print(evidence_ranges(val, ("free_space_violation", "translation_conditioning", "inlier_rms_ratio", "fitness",
+                                "score", "agreement", "certainty")))
+    print("\nLiDAR keyframe pairs, evidence of correct and wrong poses:\n")
+    print(evidence_ranges(keyframes, ("free_space_violation", "translation_conditioning", "inlier_rms_ratio",
+                                      "fitness")))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plot(out / "pair_acceptance.png", {"RGB-D validation": val, "RGB-D test": test, "LiDAR keyframes": keyframes},
-         min_fitness, chosen)
+         chosen)
     print(f"\nwrote {out / 'pair_acceptance.png'}")
     if args.write:
-        for profile, value in chosen.items():
-            path = write_acceptance(PROFILES[profile], {"min_fitness": min_fitness, "max_inlier_rms": value})
-            print(f"wrote acceptance {{min_fitness: {min_fitness}, max_inlier_rms: {value}}} into {path}")
+        for profile, rule in chosen.items():
+            path = write_acceptance(PROFILES[profile], rule)
+            print(f"wrote acceptance {{{describe(rule)}}} into {path}")
     return 0
 
 
