@@ -164,19 +164,31 @@ def cached(path: Path, make: Callable[[], list[dict[str, Any]]]) -> list[dict[st
 Rule = dict  # RULE_KEYS -> threshold
 
 
-def accepted_mask(rows: Sequence[dict], rule: Rule) -> np.ndarray:
-    """(len(rows),) bool: the rows ``rule`` accepts."""
-    col = (lambda key: np.array([r[key] for r in rows], dtype=np.float64))
-    return ((col("fitness") >= rule["min_fitness"]) & (col("inlier_rms_ratio") <= rule["max_inlier_rms"])
-            & (col("free_space_violation") <= rule["max_free_space_violation"])
-            & (col("translation_conditioning") >= rule["min_translation_conditioning"]))
+EVIDENCE = ("fitness", "inlier_rms_ratio", "free_space_violation", "translation_conditioning")  # RULE_KEYS order
 
 
-def rates(rows: Sequence[dict], rule: Rule, base_rate: Optional[float] = None) -> dict[str, float]:
-    """Counts, precision and recall of ``rule`` over ``rows``; with ``base_rate`` the precision is that of a set
-    whose fraction of correct poses is ``base_rate`` (from this set's recall and false-accept rate)."""
-    correct = np.array([r["correct"] for r in rows], dtype=bool)
-    accepted = accepted_mask(rows, rule)
+def columns(rows: Sequence[dict]) -> dict[str, np.ndarray]:
+    """The rule's evidence and ``correct`` of ``rows`` as arrays (computed once per set)."""
+    cols = {key: np.array([r[key] for r in rows], dtype=np.float64) for key in EVIDENCE}
+    cols["correct"] = np.array([r["correct"] for r in rows], dtype=bool)
+    return cols
+
+
+def accepted_mask(cols: dict[str, np.ndarray], rule: Rule) -> np.ndarray:
+    """(N,) bool: the rows ``rule`` accepts (:func:`regtr_core.acceptance.geometric_rejection`, vectorised)."""
+    return ((cols["fitness"] >= rule["min_fitness"]) & (cols["inlier_rms_ratio"] <= rule["max_inlier_rms"])
+            & (cols["free_space_violation"] <= rule["max_free_space_violation"])
+            & (cols["translation_conditioning"] >= rule["min_translation_conditioning"]))
+
+
+def rates(rows: Sequence[dict] | dict[str, np.ndarray], rule: Rule,
+          base_rate: Optional[float] = None) -> dict[str, float]:
+    """Counts, precision and recall of ``rule`` over ``rows`` (or their :func:`columns`); with ``base_rate``
+    the precision is that of a set whose fraction of correct poses is ``base_rate`` (from this set's recall
+    and false-accept rate)."""
+    cols = rows if isinstance(rows, dict) else columns(rows)
+    correct = cols["correct"]
+    accepted = accepted_mask(cols, rule)
     tp, fp = int((correct & accepted).sum()), int((accepted & ~correct).sum())
     recall = tp / correct.sum() if correct.any() else float("nan")
     if base_rate is None:
@@ -185,16 +197,17 @@ def rates(rows: Sequence[dict], rule: Rule, base_rate: Optional[float] = None) -
         false_accept = fp / (~correct).sum() if (~correct).any() else 0.0
         hits, misses = recall * base_rate, false_accept * (1.0 - base_rate)
         precision = hits / (hits + misses) if hits + misses > 0 else float("nan")
-    return {"pairs": len(rows), "correct": int(correct.sum()), "accepted": int(accepted.sum()), "tp": tp,
+    return {"pairs": len(correct), "correct": int(correct.sum()), "accepted": int(accepted.sum()), "tp": tp,
             "wrong_accepted": fp, "precision": precision, "recall": recall}
 
 
 def choose_rule(rows: Sequence[dict], precision: float, base_rate: Optional[float] = None) -> Rule:
     """The rule of the module docstring's choice over ``rows`` (precision at ``base_rate``, see :func:`rates`)."""
+    cols = columns(rows)
     best: tuple = ()
     for order, values in enumerate(itertools.product(FITNESS_GRID, RMS_GRID, FREE_SPACE_GRID, CONDITIONING_GRID)):
         rule = dict(zip(RULE_KEYS, map(float, values)))
-        r = rates(rows, rule, base_rate)
+        r = rates(cols, rule, base_rate)
         if not (np.isfinite(r["precision"]) and r["precision"] >= precision):
             continue
         key = (r["recall"], r["precision"], -order)

@@ -24,7 +24,7 @@ prediction) on one target index and keeps the result that explains most of the s
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
@@ -53,8 +53,8 @@ class RefineResult:
     source points with a target point within ``min_distance`` under the initial / refined pose;
     inlier_rms_ratio: root mean square distance of those inliers of the returned pose to their
     nearest target point, divided by ``min_distance`` (in [0, 1]; 1.0 without inliers);
-    translation_conditioning: :func:`translation_conditioning` of the returned pose (set by
-    :func:`polish_best` for the result it returns; 0.0 otherwise)."""
+    translation_conditioning: :func:`translation_conditioning` of the returned pose (0.0 when too small
+    clouds skipped the refinement)."""
 
     pose: np.ndarray
     accepted: bool
@@ -99,11 +99,7 @@ def inlier_stats(tree: cKDTree, src: np.ndarray, pose: np.ndarray, distance: flo
     """(inlier fraction, inlier RMS ratio) of (N, 3) source points under ``pose``: the fraction landing
     within ``distance`` of a target point, and the root mean square of those distances over ``distance``
     (1.0 when none lands)."""
-    moved = src @ pose[:3, :3].T + pose[:3, 3]
-    dist, _ = tree.query(moved, k=1, distance_upper_bound=distance)
-    inliers = dist[np.isfinite(dist)]
-    rms = float(np.sqrt(np.mean(inliers ** 2)) / distance) if inliers.size else 1.0
-    return float(inliers.size / max(len(dist), 1)), rms
+    return _pose_evidence(tree, None, src, pose, distance)[:2]
 
 
 def translation_conditioning(tree: cKDTree, normals: np.ndarray, src: np.ndarray, pose: np.ndarray,
@@ -113,13 +109,24 @@ def translation_conditioning(tree: cKDTree, normals: np.ndarray, src: np.ndarray
     target point (``normals``: the (M, 3) target normals, ``tree`` its index). Near 0 when every matched
     surface is parallel to one direction (a corridor, a floor alone): the clouds can slide along it and
     the pose is not determined there. 0.0 with fewer than 3 inliers."""
+    return _pose_evidence(tree, normals, src, pose, distance)[2]
+
+
+def _pose_evidence(tree: cKDTree, normals: Optional[np.ndarray], src: np.ndarray, pose: np.ndarray,
+                   distance: float) -> tuple[float, float, float]:
+    """(inlier fraction, inlier RMS ratio, translation conditioning) of ``pose`` from one nearest-neighbour
+    query (:func:`inlier_stats`, :func:`translation_conditioning`; conditioning 0.0 without ``normals``)."""
     moved = src @ pose[:3, :3].T + pose[:3, 3]
     dist, idx = tree.query(moved, k=1, distance_upper_bound=distance)
-    n = normals[idx[np.isfinite(dist)]]
-    if len(n) < 3:
-        return 0.0
+    found = np.isfinite(dist)
+    inliers = dist[found]
+    fraction = float(inliers.size / max(len(dist), 1))
+    rms = float(np.sqrt(np.mean(inliers ** 2)) / distance) if inliers.size else 1.0
+    if normals is None or inliers.size < 3:
+        return fraction, rms, 0.0
+    n = normals[idx[found]]
     eig = np.linalg.eigvalsh(n.T @ n)
-    return float(eig[0] / eig[2]) if eig[2] > 0 else 0.0
+    return fraction, rms, float(eig[0] / eig[2]) if eig[2] > 0 else 0.0
 
 
 def point_to_plane_icp(src: np.ndarray, tgt: np.ndarray, init: np.ndarray, max_distance: float,
@@ -139,7 +146,7 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     """:func:`point_to_plane_icp` from every (4, 4) seed (source -> target) on one target index.
 
     Returns the index of the seed whose result explains most of the source (``RefineResult.fitness``;
-    the earlier seed wins ties) and that result (with its ``translation_conditioning``). A seed within ``SAME_SEED_DEG`` and a tenth of
+    the earlier seed wins ties) and that result. A seed within ``SAME_SEED_DEG`` and a tenth of
     ``min_distance`` of an earlier one shares its run.
     """
     if not (max_distance > 0 and min_distance > 0):
@@ -159,8 +166,7 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
         results.append(results[twin] if twin is not None else
                        _icp(src64, tgt64, tree, normals, init, max_distance, min_distance, iterations))
     best = max(range(len(results)), key=lambda i: (results[i].fitness, -i))
-    conditioning = translation_conditioning(tree, normals, src64, results[best].pose, min_distance)
-    return best, replace(results[best], translation_conditioning=conditioning)
+    return best, results[best]
 
 
 def _same_pose(a: np.ndarray, b: np.ndarray, translation: float) -> bool:
@@ -193,8 +199,9 @@ def _icp(src64: np.ndarray, tgt64: np.ndarray, tree: cKDTree, normals: np.ndarra
         update[:3, :3] = Rotation.from_rotvec(step[:3]).as_matrix()
         update[:3, 3] = step[3:]
         pose = update @ pose
-    before, rms_before = inlier_stats(tree, src64, init, min_distance)
-    after, rms_after = inlier_stats(tree, src64, pose, min_distance) if np.isfinite(pose).all() else (0.0, 1.0)
-    accepted = bool(after > before)
-    return RefineResult(pose=pose if accepted else init.copy(), accepted=accepted, fitness_before=before,
-                        fitness_after=after, inlier_rms_ratio=rms_after if accepted else rms_before)
+    before = _pose_evidence(tree, normals, src64, init, min_distance)
+    after = _pose_evidence(tree, normals, src64, pose, min_distance) if np.isfinite(pose).all() else (0.0, 1.0, 0.0)
+    accepted = bool(after[0] > before[0])
+    kept = after if accepted else before
+    return RefineResult(pose=pose if accepted else init.copy(), accepted=accepted, fitness_before=before[0],
+                        fitness_after=after[0], inlier_rms_ratio=kept[1], translation_conditioning=kept[2])

@@ -33,7 +33,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from regtr_core.acceptance import geometric_rejection, rule_thresholds
+from regtr_core.acceptance import RULE_KEYS, geometric_rejection, rule_thresholds
 from regtr_core.arrays import column_max, column_min, finite_row_mask
 from regtr_core.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.errors import RegistrationInputError
@@ -338,8 +338,7 @@ class Pipeline:
         record.latency_ms = self._latency(record.timings_ms["total"], source, target)
         record.pose_source = str(getattr(result, "pose_source", "network"))
         fitness = float(getattr(result, "fitness", float("nan")))
-        thresholds = rule_thresholds(getattr(result, "acceptance", {}), cfg.min_fitness, cfg.max_inlier_rms,
-                                     cfg.max_free_space_violation, cfg.min_translation_conditioning)
+        thresholds = rule_thresholds(getattr(result, "acceptance", {}), *(getattr(cfg, key) for key in RULE_KEYS))
         evidence = (float(getattr(result, key, float("nan")))
                     for key in ("inlier_rms_ratio", "free_space_violation", "translation_conditioning"))
         geometric = geometric_rejection(fitness, *evidence, *thresholds)
