@@ -79,10 +79,17 @@ def free_space_violation(src: np.ndarray, tgt: np.ndarray, pose: np.ndarray, mar
     src (N, 3) source frame, tgt (M, 3) target frame, each with its sensor at the origin; pose (4, 4) maps
     source into target (``x_t = R x_s + t``); margin: depth tolerance, same units. The source is checked
     against the target's range image and the target, moved by the inverse pose, against the source's.
+    ValueError for another shape or non-finite values.
     """
     pose = np.asarray(pose, dtype=np.float64)
     src = np.asarray(src, dtype=np.float64)
     tgt = np.asarray(tgt, dtype=np.float64)
+    for name, arr, shape in (("src", src, "(N, 3)"), ("tgt", tgt, "(M, 3)"), ("pose", pose, "(4, 4)")):
+        ok_shape = arr.shape == (4, 4) if name == "pose" else (arr.ndim == 2 and arr.shape[1] == 3)
+        if not ok_shape:
+            raise ValueError(f"free_space_violation: {name} must have shape {shape}, got {arr.shape}")
+        if not np.isfinite(arr).all():
+            raise ValueError(f"free_space_violation: {name} has NaN or infinite values")
     rot, trans = pose[:3, :3], pose[:3, 3]
     src_in_tgt = src @ rot.T + trans
     tgt_in_src = (tgt - trans) @ rot

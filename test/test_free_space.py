@@ -68,3 +68,13 @@ def test_degenerate_clouds_give_no_violation(cloud):
     tgt = np.random.default_rng(2).normal(size=(50, 3))
     assert free_space_violation(cloud, tgt, np.eye(4), 0.1) == 0.0
     assert 0.0 <= free_space_violation(tgt, cloud, np.eye(4), 0.1) <= 1.0
+
+
+@pytest.mark.parametrize("src,pose,needle", [
+    (np.full((5, 3), np.nan), np.eye(4), "src has NaN"),
+    (np.zeros((5, 2)), np.eye(4), r"src must have shape \(N, 3\)"),
+    (np.ones((5, 3)), np.full((4, 4), np.inf), "pose has NaN"),
+    (np.ones((5, 3)), np.eye(3), r"pose must have shape \(4, 4\)")])
+def test_bad_input_is_a_clear_error(src, pose, needle):
+    with pytest.raises(ValueError, match=needle):
+        free_space_violation(src, np.ones((5, 3)), pose, 0.1)

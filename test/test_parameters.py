@@ -39,7 +39,9 @@ def test_launch_file_compiles(tmp_path):
 
 @pytest.mark.parametrize("name,value", [("mode", "bogus"), ("device", "tpu"), ("min_confidence", 1.5),
                                         ("sync_queue_size", 0), ("max_points", -1), ("publish_tf", "yes"),
-                                        ("sync_slop", "0.1"), ("nope", 1), ("odometry_fallback", "guess")])
+                                        ("sync_slop", "0.1"), ("nope", 1), ("odometry_fallback", "guess"),
+                                        ("max_free_space_violation", 1.5),
+                                        ("min_translation_conditioning", -2.0)])
 def test_validate_refuses(name, value):
     with pytest.raises(ParameterValueError, match=name):
         validate(name, value)
