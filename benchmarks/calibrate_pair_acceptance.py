@@ -53,7 +53,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from regtr_core import metrics  # noqa: E402
-from regtr_core.acceptance import RULE_KEYS, pair_evidence  # noqa: E402
+from regtr_core.acceptance import RULE_KEYS, RULE_OFF, pair_evidence  # noqa: E402
 from regtr_core.cli.benchmark import RealLayout  # noqa: E402
 from regtr_core.datasets.threedmatch_real import TRAIN_SCENES, VAL_SCENES  # noqa: E402
 from regtr_core.profiles import PROFILES  # noqa: E402
@@ -305,8 +305,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     torch.set_num_threads(args.threads)
     shared, cache = Path(args.shared), Path(args.cache)
     root = shared / "data" / "3dmatch_real"
-    config = PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, min_fitness=0.0, max_inlier_rms=1.0,
-                            max_free_space_violation=1.0, min_translation_conditioning=0.0)
+    config = PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, **RULE_OFF)
     loaders = {
         "rgbd": lambda: (Registrar.from_checkpoint(args.rgbd_checkpoint) if args.rgbd_checkpoint
                          else Registrar.default(profile="rgbd")),

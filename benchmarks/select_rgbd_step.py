@@ -22,6 +22,7 @@ sys.path.insert(0, str(REPO.parent))
 sys.path.insert(0, str(REPO))
 
 from calibrate_pair_acceptance import BENCHMARKS, cached, evidence_rows, rgbd_pairs  # noqa: E402
+from regtr_core.acceptance import RULE_OFF  # noqa: E402
 from regtr_ros.pipeline import Pipeline, PipelineConfig  # noqa: E402
 
 
@@ -42,8 +43,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print("|---|" + "---|" * (len(BENCHMARKS) + 1))
     for ckpt in args.checkpoints:
         def make(path: str = ckpt) -> list[dict]:
-            config = PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, min_fitness=0.0, max_inlier_rms=1.0,
-                                    max_free_space_violation=1.0, min_translation_conditioning=0.0)
+            config = PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, **RULE_OFF)
             return evidence_rows(Pipeline(Registrar.from_checkpoint(path), config), rgbd_pairs(root, ["val"]), "val")
 
         rows = cached(Path(args.cache) / Path(ckpt).stem / "rgbd_val.csv", make)

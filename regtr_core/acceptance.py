@@ -19,7 +19,7 @@ from regtr_core.confidence import CONFIDENT_OVERLAP, Confidence
 from regtr_core.metrics import rotation_angle_deg
 
 __all__ = ["pair_evidence", "geometric_rejection", "rule_thresholds", "MIN_FITNESS", "MAX_INLIER_RMS",
-           "MAX_FREE_SPACE_VIOLATION", "MIN_TRANSLATION_CONDITIONING", "RULE_KEYS"]
+           "MAX_FREE_SPACE_VIOLATION", "MIN_TRANSLATION_CONDITIONING", "RULE_KEYS", "RULE_OFF"]
 
 #: library defaults of the geometric rule, for checkpoints whose metadata has no ``acceptance`` block; the
 #: bundled models carry their own, calibrated by benchmarks/calibrate_pair_acceptance.py (docs/ACCEPTANCE.md)
@@ -34,6 +34,8 @@ MIN_TRANSLATION_CONDITIONING = 0.0
 RULE_KEYS = ("min_fitness", "max_inlier_rms", "max_free_space_violation", "min_translation_conditioning")
 _DEFAULTS = dict(zip(RULE_KEYS, (MIN_FITNESS, MAX_INLIER_RMS, MAX_FREE_SPACE_VIOLATION,
                                  MIN_TRANSLATION_CONDITIONING)))
+#: thresholds that accept every measured pose (scoring every pose, showing untrained weights' poses)
+RULE_OFF = dict(zip(RULE_KEYS, (0.0, 1.0, 1.0, 0.0)))
 
 
 def pair_evidence(result: Any, confidence: Confidence) -> dict[str, float]:

@@ -5,6 +5,7 @@ import time
 import numpy as np
 import pytest
 
+from regtr_core.acceptance import RULE_OFF
 from regtr_core.errors import RegistrationInputError
 from regtr_ros.pipeline import (ACCEPTED, INITIAL, INVALID, REJECTED, Cloud, Pipeline, PipelineConfig,
                                 cloud_from_msg, subsample)
@@ -143,7 +144,7 @@ def test_odometry_prior_makes_acceptance_geometric(registrar, clouds):
     src, tgt = clouds
     for prior in ("constant_velocity", "none"):
         pipe = Pipeline(registrar, PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, refine="on",
-                                                  min_fitness=0.0, max_inlier_rms=1.0, odometry_prior=prior, **S2S))
+                                                  odometry_prior=prior, **RULE_OFF, **S2S))
         records = [pipe.odometry_step(Cloud(xyz, (k + 1) * SEC, "lidar")) for k, xyz in enumerate((src, tgt, src))]
         assert [r.status for r in records] == [INITIAL, ACCEPTED, ACCEPTED]
         second, third = records[1:]
@@ -166,7 +167,7 @@ def test_odometry_prior_needs_a_registrar_that_takes_a_guess(registrar, clouds):
 
     src, tgt = clouds
     pipe = Pipeline(PlainRegistrar(), PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, refine="on",
-                                                   min_fitness=0.0, max_inlier_rms=1.0, **S2S))
+                                                   **RULE_OFF, **S2S))
     records = [pipe.odometry_step(Cloud(xyz, (k + 1) * SEC, "lidar")) for k, xyz in enumerate((src, tgt, src))]
     assert [r.status for r in records] == [INITIAL, ACCEPTED, ACCEPTED]
     assert records[2].confidence == records[2].detail.score

@@ -24,6 +24,7 @@ from typing import Optional, Sequence
 
 
 from msg_tools.bags import bag_info, read_messages
+from regtr_core.acceptance import RULE_OFF
 from regtr_core.metrics import relative_rotation_error, relative_translation_error
 from regtr_core.profiles import AUTO, PROFILES, add_profile_argument
 from regtr_ros.cli.replay import run_live
@@ -133,8 +134,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     out_root = args.out or Path(tempfile.mkdtemp(prefix="regtr_demo_"))
     values = dict(DEFAULTS, checkpoint=checkpoint, config=config, profile=args.profile, device=args.device)
     if "UNTRAINED" in sentence:  # untrained weights never pass the acceptance rule: show the poses anyway
-        values.update(min_confidence=0.0, min_inlier_keypoints=0, min_fitness=0.0, max_inlier_rms=1.0)
-        sentence += "; acceptance rule disabled (min_fitness 0, max_inlier_rms 1, min_confidence 0)"
+        values.update(RULE_OFF, min_confidence=0.0, min_inlier_keypoints=0)
+        sentence += "; acceptance rule disabled (" + ", ".join(f"{k} {v:g}" for k, v in RULE_OFF.items()) + ")"
     report, answered = [sentence], True
     for bag in bags:
         out = out_root / f"{bag.name}_outputs"
