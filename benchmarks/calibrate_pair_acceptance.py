@@ -132,7 +132,9 @@ def write_acceptance(path: Path, values: dict[str, float]) -> Path:
 
 def evidence_rows(pipeline: Pipeline, pairs: Iterable[tuple[dict, np.ndarray, np.ndarray, Callable]],
                   desc: str) -> list[dict[str, Any]]:
-    """Register every pair through ``pipeline``; row = identity + correct + evidence."""
+    """Register every pair through ``pipeline``; row = identity + correct + evidence. The pipeline is reset
+    first, so a set's rows (its seeded subsampling) do not depend on what the pipeline registered before."""
+    pipeline.reset()
     rows = []
     for row, src, tgt, correct in tqdm(list(pairs), desc=desc, dynamic_ncols=True):
         record = pipeline.register_pair(Cloud(src, 0, "src"), Cloud(tgt, 0, "tgt"))
