@@ -1,7 +1,7 @@
 """Calibrate the pair-mode acceptance rule on real pairs (docs/ACCEPTANCE.md).
 
     python benchmarks/calibrate_pair_acceptance.py [--test] [--write] [--rgbd-checkpoint P] [--out docs/figures]
-                                                   [--cache runs/accept]
+                                                   [--cache runs/accept] [--unseen-rate P]
 
 The rule (:func:`regtr_core.acceptance.geometric_rejection`): accept when ``fitness >= min_fitness`` (the
 fraction of the source the ICP polish lands within its last gate of the target), ``inlier_rms_ratio <=
@@ -24,7 +24,8 @@ values). Precision first: a refused pair costs a user one update, a wrong one is
   scene and the four the model was trained on. The model registers its training scenes more often than a new
   one, so a rule's recall and false-accept rate (wrong pairs that are accepted) are pooled over the five
   scenes, and its precision is computed at the validation scene's rate of correct poses (a scene the model
-  has not seen): ``P = R p / (R p + FAR (1 - p))``. With ``--test`` the two **test** scenes are then reported
+  has not seen): ``P = R p / (R p + FAR (1 - p))``; ``--unseen-rate`` gives ``p`` for a model that was
+  trained on the validation scene too. With ``--test`` the two **test** scenes are then reported
   with the chosen rule.
 * **LiDAR** (the ``lidar`` profile): the pairs ``(k, k + 2)`` of the five real ``lidar_keyframes``
   sequences (reference = the chained verified ICP poses; correct = RRE < 5 deg and RTE < 2 m) choose the
@@ -296,10 +297,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--test", action="store_true", help="also report the test scenes (never used to choose)")
     parser.add_argument("--write", action="store_true",
                         help="store the chosen thresholds in the bundled checkpoints' metadata (acceptance)")
+    parser.add_argument("--unseen-rate", type=float, default=None,
+                        help="rate of correct poses on a scene the model never saw, for the precision estimate "
+                             "(default: the validation scene's; give it for a model trained on that scene too)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--cache", default=str(REPO / "runs" / "accept"))
     parser.add_argument("--out", default=str(REPO / "docs" / "figures"))
     args = parser.parse_args(argv)
+    if args.unseen_rate is not None and not 0.0 < args.unseen_rate < 1.0:
+        parser.error(f"--unseen-rate must lie strictly between 0 and 1, got {args.unseen_rate}")
     import torch
 
     from regtr_core import Registrar
@@ -329,11 +335,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             if args.test else [])
     by = (lambda rows, key, value: [r for r in rows if r[key] == value])
     keyframes, bag = by(lidar, "benchmark", "keyframes"), by(lidar, "benchmark", "bag")
-    unseen_rate = float(np.mean([r["correct"] for r in val]))
+    unseen_rate = (float(np.mean([r["correct"] for r in val])) if args.unseen_rate is None
+                   else float(args.unseen_rate))
     chosen = {"rgbd": choose_rule(val + train, args.precision, unseen_rate),
               "lidar": choose_rule(keyframes, args.precision)}
     print(f"rgbd: {describe(chosen['rgbd'])} (chosen on the five train scenes, precision >= {args.precision} at "
-          f"the validation scene's rate of correct poses {unseen_rate:.3f})")
+          f"an unseen scene's rate of correct poses {unseen_rate:.3f})")
     print(f"lidar: {describe(chosen['lidar'])} (chosen on the LiDAR keyframe pairs, precision >= {args.precision})")
     estimate = rates(val + train, chosen["rgbd"], unseen_rate)
     print(f"rgbd rule on the five train scenes: recall {_pct(estimate['recall'])} %, precision at that rate "
