@@ -8,12 +8,15 @@ fraction of the source the ICP polish lands within its last gate of the target),
 max_inlier_rms`` (how tightly those inliers sit, RMS over the gate), ``free_space_violation <=
 max_free_space_violation`` (the share of either cloud the pose puts into the other sensor's observed free
 space, :mod:`regtr_core.free_space`) and ``translation_conditioning >= min_translation_conditioning`` (whether
-the matched surfaces fix the translation in every direction, :func:`regtr_core.refine.translation_conditioning`). Every pair goes through ``regtr_ros.pipeline.Pipeline.register_pair``
+the matched surfaces fix the translation in every direction, :func:`regtr_core.refine.translation_conditioning`);
+for a pose the ICP polish converged to from both of its seeds (``seeds_agree``) the fitness and conditioning
+tests use ``agreed_min_fitness`` / ``agreed_min_translation_conditioning`` where they are smaller. Every pair goes through ``regtr_ros.pipeline.Pipeline.register_pair``
 with the node's defaults and nothing rejected, so the evidence is the node's own
 (:func:`regtr_core.acceptance.pair_evidence`).
 
 Choice (:func:`choose_rule`, per model, on its calibration pairs only): every combination of FITNESS_GRID,
-RMS_GRID, FREE_SPACE_GRID (1.0 = off) and CONDITIONING_GRID (0.0 = off) is scored by its recall R (correct
+RMS_GRID, FREE_SPACE_GRID (1.0 = off), CONDITIONING_GRID (0.0 = off) and the AGREED_* grids (values at most the
+base thresholds) is scored by its recall R (correct
 pairs that are accepted) and precision P (accepted pairs that are correct); the rule with the highest recall
 among those with ``P >= --precision`` (0.95) wins (ties: higher precision, then the grid's first, strictest,
 values). Precision first: a refused pair costs a user one update, a wrong one is a silent bad transform.
@@ -66,6 +69,9 @@ FITNESS_GRID = (0.3, 0.25, 0.2)
 RMS_GRID = (0.5, 0.52, 0.55, 0.6, 1.0)
 FREE_SPACE_GRID = (*np.round(np.arange(0.02, 0.201, 0.01), 2), 1.0)
 CONDITIONING_GRID = (0.15, 0.12, 0.1, 0.08, 0.06, 0.05, 0.04, 0.03, 0.02, 0.0)
+#: relaxed thresholds for poses the polish's seeds converged to (only values at most the base ones are tried)
+AGREED_FITNESS_GRID = (0.3, 0.25, 0.2, 0.15, 0.1)
+AGREED_CONDITIONING_GRID = CONDITIONING_GRID
 
 
 def rgbd_pairs(root: Path, scenes: Sequence[str]) -> Iterable[tuple[dict, np.ndarray, np.ndarray, Callable]]:
@@ -141,7 +147,7 @@ def evidence_rows(pipeline: Pipeline, pairs: Iterable[tuple[dict, np.ndarray, np
         record = pipeline.register_pair(Cloud(src, 0, "src"), Cloud(tgt, 0, "tgt"))
         if record.pose is None:
             rows.append({**row, "correct": False, "fitness": 0.0, "inlier_rms_ratio": 1.0, "free_space_violation": 1.0,
-                         "translation_conditioning": 0.0})
+                         "translation_conditioning": 0.0, "seeds_agree": 0.0})
             continue
         rows.append({**row, "correct": correct(record.pose), **pair_evidence(record.result, record.detail)})
     return rows
@@ -160,14 +166,15 @@ def cached(path: Path, make: Callable[[], list[dict[str, Any]]]) -> list[dict[st
         return [{**r, "correct": r["correct"] == "True", "fitness": float(r["fitness"] or 0.0),
                  "inlier_rms_ratio": float(r.get("inlier_rms_ratio") or 1.0),
                  "free_space_violation": float(r.get("free_space_violation") or 1.0),
-                 "translation_conditioning": float(r.get("translation_conditioning") or 0.0)}
+                 "translation_conditioning": float(r.get("translation_conditioning") or 0.0),
+                 "seeds_agree": float(r.get("seeds_agree") or 0.0)}
                 for r in csv.DictReader(f)]
 
 
 Rule = dict  # RULE_KEYS -> threshold
 
 
-EVIDENCE = ("fitness", "inlier_rms_ratio", "free_space_violation", "translation_conditioning")  # RULE_KEYS order
+EVIDENCE = ("fitness", "inlier_rms_ratio", "free_space_violation", "translation_conditioning", "seeds_agree")
 
 
 def columns(rows: Sequence[dict]) -> dict[str, np.ndarray]:
@@ -179,9 +186,14 @@ def columns(rows: Sequence[dict]) -> dict[str, np.ndarray]:
 
 def accepted_mask(cols: dict[str, np.ndarray], rule: Rule) -> np.ndarray:
     """(N,) bool: the rows ``rule`` accepts (:func:`regtr_core.acceptance.geometric_rejection`, vectorised)."""
-    return ((cols["fitness"] >= rule["min_fitness"]) & (cols["inlier_rms_ratio"] <= rule["max_inlier_rms"])
+    agree = cols["seeds_agree"] > 0.5
+    min_fitness = np.where(agree, min(rule["min_fitness"], rule["agreed_min_fitness"]), rule["min_fitness"])
+    min_conditioning = np.where(agree, min(rule["min_translation_conditioning"],
+                                           rule["agreed_min_translation_conditioning"]),
+                                rule["min_translation_conditioning"])
+    return ((cols["fitness"] >= min_fitness) & (cols["inlier_rms_ratio"] <= rule["max_inlier_rms"])
             & (cols["free_space_violation"] <= rule["max_free_space_violation"])
-            & (cols["translation_conditioning"] >= rule["min_translation_conditioning"]))
+            & (cols["translation_conditioning"] >= min_conditioning))
 
 
 def rates(rows: Sequence[dict] | dict[str, np.ndarray], rule: Rule,
@@ -208,8 +220,12 @@ def choose_rule(rows: Sequence[dict], precision: float, base_rate: Optional[floa
     """The rule of the module docstring's choice over ``rows`` (precision at ``base_rate``, see :func:`rates`)."""
     cols = columns(rows)
     best: tuple = ()
-    for order, values in enumerate(itertools.product(FITNESS_GRID, RMS_GRID, FREE_SPACE_GRID, CONDITIONING_GRID)):
+    grids = (FITNESS_GRID, RMS_GRID, FREE_SPACE_GRID, CONDITIONING_GRID, AGREED_FITNESS_GRID, AGREED_CONDITIONING_GRID)
+    for order, values in enumerate(itertools.product(*grids)):
         rule = dict(zip(RULE_KEYS, map(float, values)))
+        if (rule["agreed_min_fitness"] > rule["min_fitness"]
+                or rule["agreed_min_translation_conditioning"] > rule["min_translation_conditioning"]):
+            continue
         r = rates(cols, rule, base_rate)
         if not (np.isfinite(r["precision"]) and r["precision"] >= precision):
             continue

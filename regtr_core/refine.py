@@ -24,7 +24,7 @@ prediction) on one target index and keeps the result that explains most of the s
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Optional, Sequence
 
 import numpy as np
@@ -35,6 +35,8 @@ NORMAL_NEIGHBOURS = 8
 _DAMPING = 1e-6
 #: seeds closer than this rotation (degrees) and a tenth of the last gate are polished once (polish_best)
 SAME_SEED_DEG = 0.5
+#: polished poses closer than this rotation (degrees) and the last gate have converged to one pose (polish_best)
+AGREE_DEG = 2.0
 #: User-facing switch of the refinement (CLI ``--refine``, node / pipeline parameter ``refine``).
 REFINE_MODES = ("auto", "on", "off")
 
@@ -54,7 +56,8 @@ class RefineResult:
     inlier_rms_ratio: root mean square distance of those inliers of the returned pose to their
     nearest target point, divided by ``min_distance`` (in [0, 1]; 1.0 without inliers);
     translation_conditioning: :func:`translation_conditioning` of the returned pose (0.0 when too small
-    clouds skipped the refinement)."""
+    clouds skipped the refinement); seeds_agree: :func:`polish_best` ran from two or more seeds and another
+    seed's run ended within ``AGREE_DEG`` and the last gate of this pose (False for a single seed)."""
 
     pose: np.ndarray
     accepted: bool
@@ -62,6 +65,7 @@ class RefineResult:
     fitness_after: float
     inlier_rms_ratio: float = 1.0
     translation_conditioning: float = 0.0
+    seeds_agree: bool = False
 
     @property
     def fitness(self) -> float:
@@ -146,8 +150,11 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     """:func:`point_to_plane_icp` from every (4, 4) seed (source -> target) on one target index.
 
     Returns the index of the seed whose result explains most of the source (``RefineResult.fitness``;
-    the earlier seed wins ties) and that result. A seed within ``SAME_SEED_DEG`` and a tenth of
-    ``min_distance`` of an earlier one shares its run.
+    the earlier seed wins ties) and that result, with ``seeds_agree`` set when another seed's result lies
+    within ``AGREE_DEG`` and ``min_distance`` of it: independent starts that converge to one pose are evidence
+    that the pose is pinned down, where a pose free to slide along a corridor stays wherever each start put
+    it. A seed within ``SAME_SEED_DEG`` and a tenth of ``min_distance`` of an earlier one shares its run (and
+    agrees with it).
     """
     if not (max_distance > 0 and min_distance > 0):
         raise ValueError(f"ICP distances must be positive, got {max_distance}, {min_distance}")
@@ -166,14 +173,16 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
         results.append(results[twin] if twin is not None else
                        _icp(src64, tgt64, tree, normals, init, max_distance, min_distance, iterations))
     best = max(range(len(results)), key=lambda i: (results[i].fitness, -i))
-    return best, results[best]
+    agree = any(_same_pose(results[i].pose, results[best].pose, min_distance, AGREE_DEG)
+                for i in range(len(results)) if i != best)
+    return best, replace(results[best], seeds_agree=agree)
 
 
-def _same_pose(a: np.ndarray, b: np.ndarray, translation: float) -> bool:
-    """(4, 4) poses within ``SAME_SEED_DEG`` of rotation and ``translation`` of each other (one ICP run serves both)."""
+def _same_pose(a: np.ndarray, b: np.ndarray, translation: float, degrees: float = SAME_SEED_DEG) -> bool:
+    """(4, 4) poses within ``degrees`` of rotation and ``translation`` of each other."""
     delta = np.linalg.solve(a, b)
     cos = np.clip((np.trace(delta[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
-    return bool(np.degrees(np.arccos(cos)) < SAME_SEED_DEG and np.linalg.norm(delta[:3, 3]) < translation)
+    return bool(np.degrees(np.arccos(cos)) < degrees and np.linalg.norm(delta[:3, 3]) < translation)
 
 
 def _icp(src64: np.ndarray, tgt64: np.ndarray, tree: cKDTree, normals: np.ndarray, init: np.ndarray,

@@ -63,6 +63,8 @@ class RegistrationResult:
     translation_conditioning: how well the matched surfaces fix the translation, in [0, 1]
     (:func:`regtr_core.refine.translation_conditioning`; near 0: the clouds can slide along a direction);
     NaN when no refinement ran.
+    seeds_agree: the ICP polish ran from two or more seeds and another seed's run converged to ``pose``
+    (:func:`regtr_core.refine.polish_best`); False when no refinement ran.
     acceptance: the model's calibrated thresholds of the pair acceptance rule (checkpoint metadata
     ``acceptance``, e.g. ``{"min_fitness": 0.3, "max_inlier_rms": 0.47}``; empty = the library defaults,
     :mod:`regtr_core.acceptance`).
@@ -86,6 +88,7 @@ class RegistrationResult:
     inlier_rms_ratio: float = float("nan")
     free_space_violation: float = float("nan")
     translation_conditioning: float = float("nan")
+    seeds_agree: bool = False
     profile: str = CUSTOM
     acceptance: dict[str, float] = field(default_factory=dict)
 
@@ -270,6 +273,7 @@ class Registrar:
                                              "geometry or a broken checkpoint); no pose is returned")
             refined_pose, refined, source = net_pose, False, "network"
             fitness = rms = free_space = conditioning = float("nan")
+            seeds_agree = False
             if icp is not None:
                 with self._timed(timings, "refine"):
                     seeds = self._robust_poses(state, src_coor, src_logit, tgt_coor, tgt_logit, icp) or [net_pose]
@@ -282,7 +286,7 @@ class Registrar:
                 refined_pose, refined = fit.pose, not np.array_equal(fit.pose, net_pose)
                 source, fitness, rms = ("network" if best < n_network else "initial_guess"), fit.fitness, \
                     fit.inlier_rms_ratio
-                conditioning = fit.translation_conditioning
+                conditioning, seeds_agree = fit.translation_conditioning, fit.seeds_agree
         coarse_pose, pose = (self._to_input_units(p, scale) for p in (net_pose, refined_pose))
         timings["total"] = (time.perf_counter() - t_start) * 1e3
 
@@ -297,7 +301,7 @@ class Registrar:
             tgt_overlap=torch.sigmoid(tgt_logit[-1, :, 0, 0]).cpu().numpy().astype(np.float32),
             timings_ms=timings, scale=float(scale), coarse_pose=coarse_pose, refined=refined,
             pose_source=source, fitness=fitness, inlier_rms_ratio=rms, free_space_violation=free_space,
-            translation_conditioning=conditioning, profile=self.profile,
+            translation_conditioning=conditioning, seeds_agree=seeds_agree, profile=self.profile,
             acceptance=dict(self.metadata.get("acceptance") or {}))
 
     @staticmethod

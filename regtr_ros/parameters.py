@@ -64,6 +64,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("min_translation_conditioning", -1.0, "reject results whose matched surfaces leave a direction the "
               "clouds can slide along (smallest / largest eigenvalue of the inliers' normal scatter below this); "
               "-1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md)", -1.0, 1.0),
+    ParamSpec("agreed_min_fitness", -1.0, "min_fitness for results the ICP polish converged to from more than one "
+              "seed (the smaller of the two applies); -1 = the model's calibrated value (docs/ACCEPTANCE.md)",
+              -1.0, 1.0),
+    ParamSpec("agreed_min_translation_conditioning", -1.0, "min_translation_conditioning for results the ICP "
+              "polish converged to from more than one seed (the smaller of the two applies); -1 = the model's "
+              "calibrated value (docs/ACCEPTANCE.md)", -1.0, 1.0),
     ParamSpec("min_confidence", 0.0, "reject results with a lower network confidence (docs/COVARIANCE.md; "
               "0 = off)", 0.0, 1.0),
     ParamSpec("min_inlier_keypoints", 0, "reject results with fewer confident keypoints (0 = off)", 0, INT_MAX),
@@ -154,7 +160,8 @@ def pose_matrix(pose: list[float]) -> Any:
 def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
     """The :class:`PipelineConfig` of a full parameter mapping."""
     keys = ("max_points", "subsample", "voxel_size", "refine", "min_points", "min_fitness", "max_inlier_rms",
-            "max_free_space_violation", "min_translation_conditioning", "min_confidence", "min_inlier_keypoints",
+            "max_free_space_violation", "min_translation_conditioning", "agreed_min_fitness",
+            "agreed_min_translation_conditioning", "min_confidence", "min_inlier_keypoints",
             "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior",
             "odometry_method", "tracking_voxel_size", "min_tracking_fitness", "tracking_fitness_ratio", "relocalize_after")
     return PipelineConfig(**{k: values[k] for k in keys})

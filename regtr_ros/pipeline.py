@@ -17,7 +17,8 @@ acceptance rule refuses ``status == "rejected"`` (both with a ``reason``). The a
 (docs/ACCEPTANCE.md): when the registrar's ICP polish ran, the geometric rule of
 :func:`regtr_core.acceptance.geometric_rejection` (``fitness >= min_fitness``, ``inlier_rms_ratio <=
 max_inlier_rms``, ``free_space_violation <= max_free_space_violation`` and ``translation_conditioning >=
-min_translation_conditioning``); then, without a motion prior,
+min_translation_conditioning``, the first and last relaxed to ``agreed_min_fitness`` /
+``agreed_min_translation_conditioning`` when the polish's seeds converged to the pose); then, without a motion prior,
 the network's own confidence ``confidence >= min_confidence  and  inlier_keypoints >= min_inlier_keypoints`` (regtr_core.confidence,
 docs/COVARIANCE.md; off by default: both 0).
 
@@ -72,9 +73,9 @@ class PipelineConfig:
     with at most ``max_points`` occupied cells); voxel_size: passed to ``Registrar.register`` (0 = the
     registrar's own choice); refine: "auto" (as the checkpoint says), "on" or "off" — the
     registrar's ICP refinement of its Kabsch pose; min_points: fewer finite points than this -> invalid;
-    min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning, min_confidence,
-    min_inlier_keypoints: acceptance rule (module docstring; negative for the first four = the model's
-    calibrated value, ``RegistrationResult.acceptance``);
+    min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning, agreed_min_fitness,
+    agreed_min_translation_conditioning, min_confidence, min_inlier_keypoints: acceptance rule (module
+    docstring; negative for the first six = the model's calibrated value, ``RegistrationResult.acceptance``);
     keyframe_* and odometry_fallback:
     see regtr_core.odometry; odometry_prior: "constant_velocity" gives the registrar the
     constant-velocity prediction of each scan's motion as ``initial_guess`` (refined next to the
@@ -99,6 +100,8 @@ class PipelineConfig:
     max_inlier_rms: float = -1.0
     max_free_space_violation: float = -1.0
     min_translation_conditioning: float = -1.0
+    agreed_min_fitness: float = -1.0
+    agreed_min_translation_conditioning: float = -1.0
     keyframe_min_translation: float = 0.0
     keyframe_min_rotation_deg: float = 0.0
     odometry_fallback: str = "constant_velocity"
@@ -125,6 +128,10 @@ class PipelineConfig:
              "max_free_space_violation must be in [-1, 1] (negative: the model's value)"),
             (-1.0 <= self.min_translation_conditioning <= 1.0,
              "min_translation_conditioning must be in [-1, 1] (negative: the model's value)"),
+            (-1.0 <= self.agreed_min_fitness <= 1.0,
+             "agreed_min_fitness must be in [-1, 1] (negative: the model's value)"),
+            (-1.0 <= self.agreed_min_translation_conditioning <= 1.0,
+             "agreed_min_translation_conditioning must be in [-1, 1] (negative: the model's value)"),
             (self.keyframe_min_translation >= 0.0, "keyframe_min_translation must be >= 0"),
             (self.keyframe_min_rotation_deg >= 0.0, "keyframe_min_rotation_deg must be >= 0"),
             (self.odometry_fallback in FALLBACKS, f"odometry_fallback must be one of {FALLBACKS}"),
@@ -341,7 +348,7 @@ class Pipeline:
         thresholds = rule_thresholds(getattr(result, "acceptance", {}), *(getattr(cfg, key) for key in RULE_KEYS))
         evidence = (float(getattr(result, key, float("nan")))
                     for key in ("inlier_rms_ratio", "free_space_violation", "translation_conditioning"))
-        geometric = geometric_rejection(fitness, *evidence, *thresholds)
+        geometric = geometric_rejection(fitness, *evidence, bool(getattr(result, "seeds_agree", False)), *thresholds)
         # odometry with a motion prior: the pose is the better-fitting of the refined network pose and the
         # refined prediction, so its evidence is geometric only (the ICP inlier fraction)
         geometric_only = initial_guess is not None and np.isfinite(fitness)

@@ -15,30 +15,47 @@ from regtr_ros.pipeline import ACCEPTED, REJECTED, Cloud, Pipeline, PipelineConf
 
 def test_geometric_rule_reasons():
     nan = float("nan")
-    rule = (0.3, 0.5, 0.1, 0.05)  # min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning
-    assert geometric_rejection(nan, nan, nan, nan, *rule) == ""  # no polish: not measured
-    assert geometric_rejection(0.8, 0.4, 0.05, 0.2, *rule) == ""
-    assert "min_fitness" in geometric_rejection(0.2, 0.1, 0.0, 0.2, *rule)
-    assert "max_inlier_rms" in geometric_rejection(0.8, 0.6, 0.0, 0.2, *rule)
-    assert "max_free_space_violation" in geometric_rejection(0.8, 0.4, 0.3, 0.2, *rule)
-    assert "min_translation_conditioning" in geometric_rejection(0.8, 0.4, 0.05, 0.01, *rule)
-    defaults = (0.3, 0.5, MAX_FREE_SPACE_VIOLATION, MIN_TRANSLATION_CONDITIONING)
-    assert geometric_rejection(0.8, 0.4, 0.3, 0.0, *defaults) == ""  # library defaults: both new tests off
+    # min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning, and the agreed_* two
+    rule = (0.3, 0.5, 0.1, 0.05, 0.3, 0.05)
+    assert geometric_rejection(nan, nan, nan, nan, False, *rule) == ""  # no polish: not measured
+    assert geometric_rejection(0.8, 0.4, 0.05, 0.2, False, *rule) == ""
+    assert "min_fitness" in geometric_rejection(0.2, 0.1, 0.0, 0.2, False, *rule)
+    assert "max_inlier_rms" in geometric_rejection(0.8, 0.6, 0.0, 0.2, False, *rule)
+    assert "max_free_space_violation" in geometric_rejection(0.8, 0.4, 0.3, 0.2, False, *rule)
+    assert "min_translation_conditioning" in geometric_rejection(0.8, 0.4, 0.05, 0.01, False, *rule)
+    defaults = (0.3, 0.5, MAX_FREE_SPACE_VIOLATION, MIN_TRANSLATION_CONDITIONING, 0.3, MIN_TRANSLATION_CONDITIONING)
+    assert geometric_rejection(0.8, 0.4, 0.3, 0.0, False, *defaults) == ""  # library defaults: both new tests off
+
+
+def test_agreeing_seeds_relax_fitness_and_conditioning_only():
+    rule = (0.3, 0.5, 0.1, 0.1, 0.2, 0.04)
+    low_fitness, sliding = (0.25, 0.4, 0.05, 0.2), (0.8, 0.4, 0.05, 0.06)
+    for evidence, name in ((low_fitness, "min_fitness"), (sliding, "min_translation_conditioning")):
+        assert name in geometric_rejection(*evidence, False, *rule)
+        assert geometric_rejection(*evidence, True, *rule) == ""
+    assert "(seeds agree)" in geometric_rejection(0.15, 0.4, 0.05, 0.2, True, *rule)
+    assert "max_free_space_violation" in geometric_rejection(0.8, 0.4, 0.3, 0.2, True, *rule)  # not relaxed
+    assert "max_inlier_rms" in geometric_rejection(0.8, 0.6, 0.0, 0.2, True, *rule)
+    stricter = (0.3, 0.5, 0.1, 0.1, 0.5, 0.5)  # an agreed_* value above its base one never tightens the rule
+    assert geometric_rejection(0.35, 0.4, 0.05, 0.12, True, *stricter) == ""
 
 
 def test_thresholds_come_from_the_model_unless_given():
     model = {"min_fitness": 0.4, "max_inlier_rms": 0.45, "max_free_space_violation": 0.07,
-             "min_translation_conditioning": 0.04}
-    assert rule_thresholds(model, -1.0, -1.0, -1.0, -1.0) == (0.4, 0.45, 0.07, 0.04)
-    assert rule_thresholds(model, 0.2, -1.0, 1.0, 0.0) == (0.2, 0.45, 1.0, 0.0)
-    assert rule_thresholds({}, -1.0, 0.6, -1.0, -1.0) == (MIN_FITNESS, 0.6, MAX_FREE_SPACE_VIOLATION,
-                                                          MIN_TRANSLATION_CONDITIONING)
-    assert rule_thresholds({}, -1.0, -1.0, -1.0, -1.0) == tuple(
-        {"min_fitness": MIN_FITNESS, "max_inlier_rms": MAX_INLIER_RMS, "max_free_space_violation":
-         MAX_FREE_SPACE_VIOLATION, "min_translation_conditioning": MIN_TRANSLATION_CONDITIONING}[k] for k in RULE_KEYS)
-    with pytest.raises(TypeError, match="needs 4 values"):
+             "min_translation_conditioning": 0.04, "agreed_min_fitness": 0.2, "agreed_min_translation_conditioning": 0.02}
+    off = (-1.0,) * len(RULE_KEYS)
+    assert rule_thresholds(model, *off) == (0.4, 0.45, 0.07, 0.04, 0.2, 0.02)
+    assert rule_thresholds(model, 0.2, -1.0, 1.0, 0.0, 0.1, -1.0) == (0.2, 0.45, 1.0, 0.0, 0.1, 0.02)
+    base_only = {k: model[k] for k in RULE_KEYS[:4]}  # a model calibrated before the agreed_* keys: no relaxation
+    assert rule_thresholds(base_only, *off) == (0.4, 0.45, 0.07, 0.04, 0.4, 0.04)
+    assert rule_thresholds(base_only, 0.25, -1.0, -1.0, 0.08, -1.0, -1.0)[4:] == (0.25, 0.08)
+    assert rule_thresholds({}, -1.0, 0.6, -1.0, -1.0, -1.0, -1.0) == (
+        MIN_FITNESS, 0.6, MAX_FREE_SPACE_VIOLATION, MIN_TRANSLATION_CONDITIONING, MIN_FITNESS,
+        MIN_TRANSLATION_CONDITIONING)
+    with pytest.raises(TypeError, match=f"needs {len(RULE_KEYS)} values"):
         rule_thresholds(model, -1.0)
-    for name in ("max_inlier_rms", "max_free_space_violation", "min_translation_conditioning"):
+    for name in ("max_inlier_rms", "max_free_space_violation", "min_translation_conditioning", "agreed_min_fitness",
+                 "agreed_min_translation_conditioning"):
         with pytest.raises(ValueError, match=name):
             PipelineConfig(**{name: 1.5})
 
@@ -95,7 +112,7 @@ def test_bundled_rule_refuses_the_wrong_lidar_pair(synthetic_pairs):
     assert records[5].status == ACCEPTED, records[5].reason
     assert metrics.relative_translation_error(synthetic_pairs[5]["pose"], records[5].pose) < 2.0  # outdoor criterion
     result = records[5].result
-    rule = dict(zip(RULE_KEYS, rule_thresholds(result.acceptance, -1.0, -1.0, -1.0, -1.0)))
+    rule = dict(zip(RULE_KEYS, rule_thresholds(result.acceptance, *(-1.0,) * len(RULE_KEYS))))
     assert set(result.acceptance) == set(RULE_KEYS)  # the bundled model is calibrated for every test
     assert result.fitness >= rule["min_fitness"] and result.inlier_rms_ratio <= rule["max_inlier_rms"]
     assert 0.0 <= result.free_space_violation <= rule["max_free_space_violation"]

@@ -194,12 +194,18 @@ def test_collate_builds_pyramid_and_overlap_in_workers(modelnet_npz):
     assert batch.poses.shape == (2, 4, 4) and len(batch.extras["raw"]) == 2
 
 
-def test_cached_pairs_roundtrip_with_scaling(modelnet_npz, tmp_path):
+@pytest.fixture
+def modelnet_cache(modelnet_npz, tmp_path):
+    """A two-pair ``cached_pairs`` file of the ModelNet fixture at an automatic scale (64 coarse points)."""
     from regtr_core.datasets.cache import build_cache
 
-    path = build_cache({"name": "modelnet", "root": str(modelnet_npz), "split": "test"}, tmp_path / "c.npz", 2,
+    return build_cache({"name": "modelnet", "root": str(modelnet_npz), "split": "test"}, tmp_path / "c.npz", 2,
                        scaling={"coarse_voxel": 0.2, "target_coarse_points": 64}, voxel=0.05,
                        overlap_radius=0.08, progress=False)
+
+
+def test_cached_pairs_roundtrip_with_scaling(modelnet_cache, tmp_path):
+    path = modelnet_cache
     plain = build_dataset("cached_pairs", path=path)
     aug = build_dataset("cached_pairs", path=path, augment={"noise": 0.0, "yaw_range_deg": 90.0})
     assert len(plain) == 2
@@ -208,6 +214,27 @@ def test_cached_pairs_roundtrip_with_scaling(modelnet_npz, tmp_path):
         assert np.median(d) < 0.08
     with pytest.raises(ValueError, match="does not exist"):
         build_dataset("cached_pairs", path=tmp_path / "missing.npz")
+
+
+def _spread(sample: dict) -> float:
+    """Sum over both clouds of the RMS distance to the centroid (invariant to the rigid augmentation)."""
+    return sum(float(np.sqrt(((x - x.mean(0)) ** 2).sum(1).mean())) for x in (sample["src_xyz"], sample["tgt_xyz"]))
+
+
+def test_cached_pairs_scale_range_rescales_both_clouds_and_pose(modelnet_cache):
+    plain = build_dataset("cached_pairs", path=modelnet_cache)
+    scaled = build_dataset("cached_pairs", path=modelnet_cache, augment={"noise": 0.0, "scale_range": 1.5})
+    factors = []
+    for epoch in range(4):
+        scaled.set_epoch(epoch)
+        for i in range(len(plain)):
+            s = scaled[i]
+            factor = _spread(s) / _spread(plain[i])
+            assert 1 / 1.5 - 1e-4 <= factor <= 1.5 + 1e-4
+            d, _ = cKDTree(s["tgt_xyz"]).query(apply_pose(s["pose"], s["src_xyz"].astype(np.float64))[s["src_overlap"]])
+            assert np.median(d) < 0.08 * factor
+            factors.append(factor)
+    assert np.ptp(factors) > 0.05
 
 
 # ------------------------------------------------------------------ bags

@@ -70,8 +70,11 @@ def test_polish_best_keeps_the_seed_that_fits_best():
     far = make_pose((0, 0, 0), (50.0, 0, 0))
     best, fit = polish_best(src, tgt, [far, np.eye(4)], max_distance=0.5, min_distance=0.05, iterations=20)
     assert best == 1 and np.allclose(fit.pose, gt, atol=1e-4) and fit.fitness == fit.fitness_after
-    tie, _ = polish_best(src, tgt, [np.eye(4), np.eye(4)], 0.5, 0.05)
-    assert tie == 0  # the earlier seed wins ties
+    assert not fit.seeds_agree  # the far seed's run ended elsewhere
+    tie, shared = polish_best(src, tgt, [np.eye(4), np.eye(4)], 0.5, 0.05)
+    assert tie == 0 and shared.seeds_agree  # the earlier seed wins ties; one start polished once agrees with itself
+    _, single = polish_best(src, tgt, [np.eye(4)], 0.5, 0.05)
+    assert not single.seeds_agree
     with pytest.raises(ValueError, match="seed"):
         polish_best(src, tgt, [], 0.5, 0.05)
 
@@ -153,3 +156,12 @@ def test_polish_best_runs_near_identical_seeds_once(monkeypatch):
     other = make_pose((3.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     best, fit = polish_best(src, tgt, [np.eye(4), nudged, other], 0.5, 0.05)
     assert len(calls) == 2 and fit.fitness > 0.9
+
+
+def test_polish_best_reports_seeds_that_converge_to_one_pose():
+    tgt = room().astype(np.float32)
+    gt = make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03))
+    src = moved_room(gt)
+    starts = [np.eye(4), make_pose((-1.0, 0.5, 0.0), (0.0, 0.06, -0.04))]  # two starts, one basin
+    _, fit = polish_best(src, tgt, starts, 0.5, 0.05, iterations=20)
+    assert fit.seeds_agree and np.allclose(fit.pose, gt, atol=1e-3)

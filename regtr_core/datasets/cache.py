@@ -25,7 +25,7 @@ import torch
 import yaml
 
 from regtr_core.datasets import build_dataset, register_dataset
-from regtr_core.datasets.transforms import Sample, apply_pose, paper_augment, with_overlap
+from regtr_core.datasets.transforms import Sample, apply_pose, paper_augment, rescale, with_overlap
 from regtr_core.preprocess import grid_subsample
 
 __all__ = ["CachedPairs", "build_cache", "normalise_pair", "main"]
@@ -132,7 +132,9 @@ class CachedPairs(torch.utils.data.Dataset):
     ``augment``: None (validation/test: pairs as stored) or keyword arguments of
     :func:`regtr_core.datasets.transforms.paper_augment` (``rot_sigma``, ``trans_sigma``, ``noise``,
     ``max_points``, ``yaw_only``), plus optional ``yaw_range_deg``: an extra rotation of the source about
-    the up axis, uniform in ±yaw_range_deg (consecutive scans of a ground robot differ mostly in yaw).
+    the up axis, uniform in ±yaw_range_deg (consecutive scans of a ground robot differ mostly in yaw), and
+    ``scale_range``: both clouds scaled by a factor log-uniform in [1 / scale_range, scale_range] (the
+    automatic input scale of inference sets the coarse-point count only approximately).
     ``max_pairs`` keeps only the first pairs.
     """
 
@@ -180,6 +182,9 @@ class CachedPairs(torch.utils.data.Dataset):
             spin = np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=np.float64)
             sample["src_xyz"] = apply_pose(spin, sample["src_xyz"])
             sample["pose"] = sample["pose"] @ spin.T
+        scale_range = float(opts.pop("scale_range", 1.0))
+        if scale_range > 1.0:
+            sample = rescale(sample, float(np.exp(rng.uniform(-np.log(scale_range), np.log(scale_range)))))
         return paper_augment(sample, rng, **opts)
 
 

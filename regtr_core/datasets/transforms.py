@@ -107,6 +107,16 @@ def shuffle_truncate(sample: Sample, rng: np.random.Generator, max_points: int |
     return out
 
 
+def rescale(sample: Sample, factor: float) -> Sample:
+    """Both clouds and the pose's translation multiplied by ``factor`` (> 0); overlap masks kept (a uniform
+    scale keeps which points overlap)."""
+    out = {**sample, "pose": sample["pose"].copy()}
+    for key in ("src_xyz", "tgt_xyz"):
+        out[key] = (sample[key] * np.float32(factor)).astype(sample[key].dtype, copy=False)
+    out["pose"][:3, 3] *= factor
+    return out
+
+
 def swap(sample: Sample) -> Sample:
     """Exchange source and target (pose inverted, overlap masks swapped)."""
     return {
