@@ -18,7 +18,7 @@ import numpy as np
 from regtr_core.confidence import CONFIDENT_OVERLAP, Confidence
 from regtr_core.metrics import rotation_angle_deg
 
-__all__ = ["pair_evidence", "geometric_rejection", "rule_thresholds", "MIN_FITNESS", "MAX_INLIER_RMS",
+__all__ = ["pair_evidence", "geometric_rejection", "relaxed_thresholds", "rule_thresholds", "MIN_FITNESS", "MAX_INLIER_RMS",
            "MAX_FREE_SPACE_VIOLATION", "MIN_TRANSLATION_CONDITIONING", "RULE_KEYS", "RULE_OFF"]
 
 #: library defaults of the geometric rule, for checkpoints whose metadata has no ``acceptance`` block; the
@@ -88,6 +88,15 @@ def rule_thresholds(model_values: Mapping[str, float], *given: float) -> tuple[f
     return tuple(values[key] for key in RULE_KEYS)
 
 
+def relaxed_thresholds(seeds_agree: Any, min_fitness: float, min_translation_conditioning: float,
+                       agreed_min_fitness: float, agreed_min_translation_conditioning: float) -> tuple[Any, Any]:
+    """(fitness threshold, conditioning threshold) in force: the base ones, or where ``seeds_agree`` (a bool, or
+    an (N,) bool array for N poses) the smaller of each base threshold and its ``agreed_*`` one."""
+    return (np.where(seeds_agree, min(min_fitness, agreed_min_fitness), min_fitness),
+            np.where(seeds_agree, min(min_translation_conditioning, agreed_min_translation_conditioning),
+                     min_translation_conditioning))
+
+
 def geometric_rejection(fitness: float, inlier_rms_ratio: float, free_space: float, conditioning: float,
                         seeds_agree: bool, min_fitness: float, max_inlier_rms: float, max_free_space_violation: float,
                         min_translation_conditioning: float, agreed_min_fitness: float,
@@ -108,9 +117,8 @@ def geometric_rejection(fitness: float, inlier_rms_ratio: float, free_space: flo
     if not np.isfinite(fitness):
         return ""
     agreed = " (seeds agree)" if seeds_agree else ""
-    if seeds_agree:
-        min_fitness = min(min_fitness, agreed_min_fitness)
-        min_translation_conditioning = min(min_translation_conditioning, agreed_min_translation_conditioning)
+    min_fitness, min_translation_conditioning = map(float, relaxed_thresholds(
+        seeds_agree, min_fitness, min_translation_conditioning, agreed_min_fitness, agreed_min_translation_conditioning))
     if fitness < min_fitness:
         return f"ICP inlier fraction {fitness:.3f} < min_fitness {min_fitness:.3f}{agreed}"
     if np.isfinite(inlier_rms_ratio) and inlier_rms_ratio > max_inlier_rms:

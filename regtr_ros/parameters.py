@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional
 
+from regtr_core.acceptance import RULE_KEYS
 from regtr_core.profiles import AUTO, PROFILE_CHOICES, PROFILES
 from regtr_core.refine import REFINE_MODES
 from regtr_ros.pipeline import PipelineConfig
@@ -159,9 +160,8 @@ def pose_matrix(pose: list[float]) -> Any:
 
 def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
     """The :class:`PipelineConfig` of a full parameter mapping."""
-    keys = ("max_points", "subsample", "voxel_size", "refine", "min_points", "min_fitness", "max_inlier_rms",
-            "max_free_space_violation", "min_translation_conditioning", "agreed_min_fitness",
-            "agreed_min_translation_conditioning", "min_confidence", "min_inlier_keypoints",
+    keys = ("max_points", "subsample", "voxel_size", "refine", "min_points", *RULE_KEYS, "min_confidence",
+            "min_inlier_keypoints",
             "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior",
             "odometry_method", "tracking_voxel_size", "min_tracking_fitness", "tracking_fitness_ratio", "relocalize_after")
     return PipelineConfig(**{k: values[k] for k in keys})

@@ -41,7 +41,8 @@ def test_launch_file_compiles(tmp_path):
                                         ("sync_queue_size", 0), ("max_points", -1), ("publish_tf", "yes"),
                                         ("sync_slop", "0.1"), ("nope", 1), ("odometry_fallback", "guess"),
                                         ("max_free_space_violation", 1.5),
-                                        ("min_translation_conditioning", -2.0)])
+                                        ("min_translation_conditioning", -2.0), ("agreed_min_fitness", 1.5),
+                                        ("agreed_min_translation_conditioning", -2.0)])
 def test_validate_refuses(name, value):
     with pytest.raises(ParameterValueError, match=name):
         validate(name, value)
