@@ -10,14 +10,13 @@ max_free_space_violation`` (the share of either cloud the pose puts into the oth
 space, :mod:`regtr_core.free_space`) and ``translation_conditioning >= min_translation_conditioning`` (whether
 the matched surfaces fix the translation in every direction, :func:`regtr_core.refine.translation_conditioning`);
 for a pose the ICP polish converged to from both of its seeds (``seeds_agree``) the fitness and conditioning
-tests use ``agreed_min_fitness`` / ``agreed_min_translation_conditioning`` where they are smaller. Every pair goes through ``regtr_ros.pipeline.Pipeline.register_pair``
-with the node's defaults and nothing rejected, so the evidence is the node's own
+tests use ``agreed_min_fitness`` / ``agreed_min_translation_conditioning`` where they are smaller. Every pair
+goes through ``regtr_ros.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, so the evidence is the node's own
 (:func:`regtr_core.acceptance.pair_evidence`).
 
 Choice (:func:`choose_rule`, per model, on its calibration pairs only): every combination of FITNESS_GRID,
-RMS_GRID, FREE_SPACE_GRID (1.0 = off), CONDITIONING_GRID (0.0 = off) and the AGREED_* grids (values at most the
-base thresholds) is scored by its recall R (correct
-pairs that are accepted) and precision P (accepted pairs that are correct); the rule with the highest recall
+RMS_GRID, FREE_SPACE_GRID (1.0 = off), CONDITIONING_GRID (0.0 = off) and the AGREED_* grids (values at most
+the base thresholds) is scored by its recall R (correct pairs that are accepted) and precision P (accepted pairs that are correct); the rule with the highest recall
 among those with ``P >= --precision`` (0.95) wins (ties: higher precision, then the grid's first, strictest,
 values). Precision first: a refused pair costs a user one update, a wrong one is a silent bad transform.
 
@@ -57,7 +56,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from regtr_core import metrics  # noqa: E402
-from regtr_core.acceptance import RULE_KEYS, RULE_OFF, pair_evidence  # noqa: E402
+from regtr_core.acceptance import RULE_KEYS, RULE_OFF, pair_evidence, relaxed_thresholds  # noqa: E402
 from regtr_core.cli.benchmark import RealLayout  # noqa: E402
 from regtr_core.datasets.threedmatch_real import TRAIN_SCENES, VAL_SCENES  # noqa: E402
 from regtr_core.profiles import PROFILES  # noqa: E402
@@ -186,11 +185,9 @@ def columns(rows: Sequence[dict]) -> dict[str, np.ndarray]:
 
 def accepted_mask(cols: dict[str, np.ndarray], rule: Rule) -> np.ndarray:
     """(N,) bool: the rows ``rule`` accepts (:func:`regtr_core.acceptance.geometric_rejection`, vectorised)."""
-    agree = cols["seeds_agree"] > 0.5
-    min_fitness = np.where(agree, min(rule["min_fitness"], rule["agreed_min_fitness"]), rule["min_fitness"])
-    min_conditioning = np.where(agree, min(rule["min_translation_conditioning"],
-                                           rule["agreed_min_translation_conditioning"]),
-                                rule["min_translation_conditioning"])
+    min_fitness, min_conditioning = relaxed_thresholds(
+        cols["seeds_agree"] > 0.5, rule["min_fitness"], rule["min_translation_conditioning"],
+        rule["agreed_min_fitness"], rule["agreed_min_translation_conditioning"])
     return ((cols["fitness"] >= min_fitness) & (cols["inlier_rms_ratio"] <= rule["max_inlier_rms"])
             & (cols["free_space_violation"] <= rule["max_free_space_violation"])
             & (cols["translation_conditioning"] >= min_conditioning))
@@ -266,6 +263,21 @@ def sweep(calibration: Sequence[dict], base_rate: float, test: Sequence[dict], l
         c, s, li = rates(calibration, varied, base_rate), rates(test, varied), rates(lidar, varied)
         lines.append(f"| {t:.2f} | {_pct(c['precision'])} | {_pct(c['recall'])} | {_pct(s['precision'])} | "
                      f"{_pct(s['recall'])} | {li['wrong_accepted']} / {li['pairs'] - li['correct']} |")
+    return "\n".join(lines)
+
+
+def agreement_table(groups: dict[str, Sequence[dict]], rule: Rule) -> str:
+    """Per set: how often the polish's seeds agree on correct and on wrong poses, and how many of the wrong poses
+    they agree on the (never relaxed) free-space test of ``rule`` refuses."""
+    lines = ["| pairs | seeds agree: correct poses % | seeds agree: wrong poses % | wrong poses agreed on, refused by "
+             "free space |", "|---|---|---|---|"]
+    for label, rows in groups.items():
+        cols = columns(rows)
+        agree, correct = cols["seeds_agree"] > 0.5, cols["correct"]
+        refused = cols["free_space_violation"] > rule["max_free_space_violation"]
+        lines.append(f"| {label} | {_pct(agree[correct].mean() if correct.any() else np.nan)} | "
+                     f"{_pct(agree[~correct].mean() if (~correct).any() else np.nan)} | "
+                     f"{int((refused & agree & ~correct).sum())} / {int((agree & ~correct).sum())} |")
     return "\n".join(lines)
 
 
@@ -371,6 +383,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(table({"LiDAR keyframes (k, k+2)": keyframes, "LiDAR bags/synthetic_pairs": bag}, chosen["lidar"]))
     print()
     print(sweep(val + train, unseen_rate, test, keyframes, chosen["rgbd"]))
+    print()
+    print(agreement_table(rgbd, chosen["rgbd"]))
     print()
     print("Validation scene, evidence of correct and wrong poses:\n")
     print(evidence_ranges(val, ("free_space_violation", "translation_conditioning", "inlier_rms_ratio", "fitness",

@@ -235,6 +235,9 @@ def test_cached_pairs_scale_range_rescales_both_clouds_and_pose(modelnet_cache):
             assert np.median(d) < 0.08 * factor
             factors.append(factor)
     assert np.ptp(factors) > 0.05
+    for bad in (0.5, -2.0, float("nan"), "1.2"):
+        with pytest.raises(ValueError, match="scale_range"):
+            build_dataset("cached_pairs", path=modelnet_cache, augment={"scale_range": bad})
 
 
 # ------------------------------------------------------------------ bags

@@ -149,6 +149,9 @@ class CachedPairs(torch.utils.data.Dataset):
         n = self._data["poses"].shape[0]
         self.n = n if max_pairs is None else min(n, int(max_pairs))
         self.augment = dict(augment) if augment is not None else None
+        scale_range = (self.augment or {}).get("scale_range", 1.0)
+        if not (isinstance(scale_range, (int, float)) and np.isfinite(scale_range) and scale_range >= 1.0):
+            raise ValueError(f"augment.scale_range must be a number >= 1 (1 = no scaling), got {scale_range!r}")
         self.seed, self.epoch = int(seed), 0
 
     def set_epoch(self, epoch: int) -> None:
