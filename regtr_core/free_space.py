@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BINS_PER_FACE", "RangeImage", "direction_cells", "free_space_violation"]
+__all__ = ["BINS_PER_FACE", "FreeSpaceTest", "RangeImage", "direction_cells", "free_space_violation"]
 
 BINS_PER_FACE = 40
 
@@ -72,26 +72,43 @@ class RangeImage:
         return float(np.count_nonzero(seen & (ranges < self.depth[at] - margin)) / np.count_nonzero(seen))
 
 
+class FreeSpaceTest:
+    """The free-space violation of any pose between two fixed clouds (range images built once).
+
+    src (N, 3) source frame, tgt (M, 3) target frame, each with its sensor at the origin; margin: depth
+    tolerance, same units. Calling it with a (4, 4) pose (source -> target, ``x_t = R x_s + t``) returns the
+    larger of the two clouds' violations (in [0, 1]; 0 = consistent): the source checked against the target's
+    range image, and the target, moved by the inverse pose, against the source's. ValueError for another
+    shape or non-finite values.
+    """
+
+    def __init__(self, src: np.ndarray, tgt: np.ndarray, margin: float, bins: int = BINS_PER_FACE) -> None:
+        self.src = _checked("src", src, "(N, 3)")
+        self.tgt = _checked("tgt", tgt, "(M, 3)")
+        self.margin = margin
+        self.src_image = RangeImage.of(self.src, bins)
+        self.tgt_image = RangeImage.of(self.tgt, bins)
+
+    def __call__(self, pose: np.ndarray) -> float:
+        pose = _checked("pose", pose, "(4, 4)")
+        rot, trans = pose[:3, :3], pose[:3, 3]
+        return max(self.tgt_image.violation(self.src @ rot.T + trans, self.margin),
+                   self.src_image.violation((self.tgt - trans) @ rot, self.margin))
+
+
 def free_space_violation(src: np.ndarray, tgt: np.ndarray, pose: np.ndarray, margin: float,
                          bins: int = BINS_PER_FACE) -> float:
-    """The larger of the two clouds' free-space violations under ``pose`` (in [0, 1]; 0 = consistent).
+    """:class:`FreeSpaceTest` of one pose: the larger of the two clouds' free-space violations under ``pose``
+    (4, 4) source -> target (src (N, 3) source frame, tgt (M, 3) target frame, sensors at their origins)."""
+    return FreeSpaceTest(src, tgt, margin, bins)(pose)
 
-    src (N, 3) source frame, tgt (M, 3) target frame, each with its sensor at the origin; pose (4, 4) maps
-    source into target (``x_t = R x_s + t``); margin: depth tolerance, same units. The source is checked
-    against the target's range image and the target, moved by the inverse pose, against the source's.
-    ValueError for another shape or non-finite values.
-    """
-    pose = np.asarray(pose, dtype=np.float64)
-    src = np.asarray(src, dtype=np.float64)
-    tgt = np.asarray(tgt, dtype=np.float64)
-    for name, arr, shape in (("src", src, "(N, 3)"), ("tgt", tgt, "(M, 3)"), ("pose", pose, "(4, 4)")):
-        ok_shape = arr.shape == (4, 4) if name == "pose" else (arr.ndim == 2 and arr.shape[1] == 3)
-        if not ok_shape:
-            raise ValueError(f"free_space_violation: {name} must have shape {shape}, got {arr.shape}")
-        if not np.isfinite(arr).all():
-            raise ValueError(f"free_space_violation: {name} has NaN or infinite values")
-    rot, trans = pose[:3, :3], pose[:3, 3]
-    src_in_tgt = src @ rot.T + trans
-    tgt_in_src = (tgt - trans) @ rot
-    return max(RangeImage.of(tgt, bins).violation(src_in_tgt, margin),
-               RangeImage.of(src, bins).violation(tgt_in_src, margin))
+
+def _checked(name: str, arr: np.ndarray, shape: str) -> np.ndarray:
+    """``arr`` as float64, ValueError unless it is a finite (4, 4) pose or (N, 3) cloud as ``shape`` says."""
+    arr = np.asarray(arr, dtype=np.float64)
+    ok_shape = arr.shape == (4, 4) if name == "pose" else (arr.ndim == 2 and arr.shape[1] == 3)
+    if not ok_shape:
+        raise ValueError(f"free_space_violation: {name} must have shape {shape}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"free_space_violation: {name} has NaN or infinite values")
+    return arr

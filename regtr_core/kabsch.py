@@ -1,5 +1,6 @@
-"""Weighted Kabsch / Procrustes over both correspondence directions (spec §9), and its robust
-(iteratively reweighted) variant that seeds the registrar's ICP polish."""
+"""Weighted Kabsch / Procrustes over both correspondence directions (spec §9), and the robust fits that seed the
+registrar's ICP polish: iteratively reweighted (:func:`robust_kabsch`), over a RANSAC consensus set or not
+(:func:`consensus_weights`)."""
 from __future__ import annotations
 
 from typing import Optional, Sequence
@@ -73,3 +74,39 @@ def robust_kabsch(a: torch.Tensor, b: torch.Tensor, weights: torch.Tensor, scale
             break
         pose = torch.where(alive[..., None, None], weighted_kabsch(a, b, robust), pose)
     return pose
+
+
+def consensus_weights(a: torch.Tensor, b: torch.Tensor, weights: torch.Tensor, threshold: float,
+                      hypotheses: int = 1000, seed: int = 0) -> torch.Tensor:
+    """RANSAC over weighted correspondences: ``weights`` kept on the largest consistent group, zero elsewhere.
+
+    a, b (N, 3) corresponding points ("from" frame, "to" frame), weights (N,) >= 0 (overlap probabilities).
+    ``hypotheses`` minimal sets of 3 correspondences are drawn with probability proportional to ``weights``
+    (inverse-CDF draws from a ``torch.Generator`` seeded with ``seed``, so a pair always draws the same sets; a
+    set that draws one correspondence twice gives a useless hypothesis, which scores low); the Kabsch pose of
+    each is scored by the weight of the correspondences it moves within ``threshold`` (same units as a, b).
+    Returns (N,) the weights of the best pose's inliers (all zero when fewer than 3 correspondences have
+    weight). Fitting them (:func:`robust_kabsch`) follows the largest consistent group even when it holds less
+    than half of the weight: at low overlap, the right correspondences can be outnumbered.
+    """
+    if int((weights > 0).sum()) < 3:
+        return torch.zeros_like(weights)
+    generator = torch.Generator(device=weights.device).manual_seed(seed)
+    cumulative = torch.cumsum(weights, 0)
+    draws = torch.rand((hypotheses, 3), generator=generator, dtype=weights.dtype, device=weights.device)
+    picks = torch.searchsorted(cumulative, draws * cumulative[-1]).clamp(max=len(weights) - 1)  # (H, 3)
+    inliers = squared_residuals(weighted_kabsch(a[picks], b[picks]), a, b) < threshold ** 2  # (H, N)
+    return weights * inliers[int((inliers.to(weights.dtype) @ weights).argmax())]
+
+
+def squared_residuals(poses: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(H, N) ``||R_h a_n + t_h - b_n||^2`` (up to rounding) of (H, 3, 4) poses over (N, 3) correspondences,
+    expanded as ``|t|^2 + |a|^2 + |b|^2 + 2 (R^T t) . a - 2 t . b - 2 b^T R a`` so that one (H, 17) x (17, N)
+    product replaces the (H, N, 3) moved points."""
+    rot, trans = poses[:, :, :3], poses[:, :, 3]
+    ones_h, ones_n = trans.new_ones(len(poses), 1), a.new_ones(len(a), 1)
+    per_pose = torch.cat([2.0 * (rot.transpose(-1, -2) @ trans[..., None])[..., 0], -2.0 * trans,
+                          -2.0 * rot.reshape(-1, 9), (trans ** 2).sum(-1, keepdim=True), ones_h], -1)
+    per_point = torch.cat([a, b, (b[:, :, None] * a[:, None, :]).reshape(-1, 9), ones_n,
+                           (a ** 2).sum(-1, keepdim=True) + (b ** 2).sum(-1, keepdim=True)], -1)
+    return per_pose @ per_point.T.contiguous()

@@ -19,13 +19,14 @@ Algorithm (all lengths in the network's units, so one setting serves every input
   they pin the translation down (:func:`translation_conditioning`), evidence of the pair-mode acceptance
   rule (:mod:`regtr_core.acceptance`).
 
-:func:`polish_best` runs this from several seeds (the network's pose and, in odometry, a motion
-prediction) on one target index and keeps the result that explains most of the source.
+:func:`polish_best` runs this from several seeds (robust fits of the network's correspondences and, in
+odometry, a motion prediction) on one target index and keeps the result that explains most of the source,
+less an optional penalty (the registrar's: the free-space violation of the pose, :mod:`regtr_core.free_space`).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -56,8 +57,9 @@ class RefineResult:
     inlier_rms_ratio: root mean square distance of those inliers of the returned pose to their
     nearest target point, divided by ``min_distance`` (in [0, 1]; 1.0 without inliers);
     translation_conditioning: :func:`translation_conditioning` of the returned pose (0.0 when too small
-    clouds skipped the refinement); seeds_agree: :func:`polish_best` ran from two or more seeds and another
-    seed's run ended within ``AGREE_DEG`` and the last gate of this pose (False for a single seed)."""
+    clouds skipped the refinement); seeds_agree: :func:`polish_best` ran from two or more seeds and the other
+    witness seeds' runs all ended within ``AGREE_DEG`` and the last gate of this pose (False for a single
+    seed)."""
 
     pose: np.ndarray
     accepted: bool
@@ -71,6 +73,41 @@ class RefineResult:
     def fitness(self) -> float:
         """Inlier fraction of the returned pose."""
         return self.fitness_after if self.accepted else self.fitness_before
+
+
+class TargetIndex:
+    """Nearest-neighbour index of an (M, 3) target cloud, queried like ``cKDTree.query(points, k=1,
+    distance_upper_bound=d)``: (N,) distances (inf beyond ``d``) and (N,) indices (M beyond ``d``). It is
+    Open3D's k-NN search (nanoflann), which answers the ICP's queries of a few thousand points about twice as
+    fast as ``cKDTree``; the nearest point within ``d`` is the nearest point, when it lies within ``d``."""
+
+    def __init__(self, tgt: np.ndarray) -> None:
+        import open3d as o3d
+
+        self._tensor = o3d.core.Tensor
+        self._search = o3d.core.nns.NearestNeighborSearch(self._tensor(np.ascontiguousarray(tgt, dtype=np.float64)))
+        self._search.knn_index()
+        self._size = len(tgt)
+
+    def query(self, points: np.ndarray, k: int = 1,
+              distance_upper_bound: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """(distances, indices) of the nearest target point of each of the (N, 3) ``points``."""
+        if k != 1:
+            raise ValueError("TargetIndex answers nearest-neighbour queries only (k=1)")
+        points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+        if np.isfinite(points).all() and len(points):
+            found, dist2 = self._search.knn_search(self._tensor(points), 1)
+            dist, idx = np.sqrt(dist2.numpy()[:, 0]), found.numpy()[:, 0].astype(np.int64)
+        else:  # a non-finite point has no neighbour (as with cKDTree)
+            dist, idx = np.full(len(points), np.inf), np.full(len(points), self._size, dtype=np.int64)
+            finite = np.isfinite(points).all(axis=1)
+            if finite.any():
+                found, dist2 = self._search.knn_search(self._tensor(np.ascontiguousarray(points[finite])), 1)
+                dist[finite], idx[finite] = np.sqrt(dist2.numpy()[:, 0]), found.numpy()[:, 0]
+        beyond = ~(dist < distance_upper_bound)
+        if beyond.any():
+            dist[beyond], idx[beyond] = np.inf, self._size
+        return dist, idx
 
 
 def target_normals(tgt: np.ndarray) -> np.ndarray:
@@ -116,7 +153,7 @@ def translation_conditioning(tree: cKDTree, normals: np.ndarray, src: np.ndarray
     return _pose_evidence(tree, normals, src, pose, distance)[2]
 
 
-def _pose_evidence(tree: cKDTree, normals: Optional[np.ndarray], src: np.ndarray, pose: np.ndarray,
+def _pose_evidence(tree: Union[cKDTree, TargetIndex], normals: Optional[np.ndarray], src: np.ndarray, pose: np.ndarray,
                    distance: float) -> tuple[float, float, float]:
     """(inlier fraction, inlier RMS ratio, translation conditioning) of ``pose`` from one nearest-neighbour
     query (:func:`inlier_stats`, :func:`translation_conditioning`; conditioning 0.0 without ``normals``)."""
@@ -146,15 +183,20 @@ def point_to_plane_icp(src: np.ndarray, tgt: np.ndarray, init: np.ndarray, max_d
 
 
 def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], max_distance: float,
-                min_distance: float, iterations: int = 15) -> tuple[int, RefineResult]:
+                min_distance: float, iterations: int = 15,
+                penalty: Optional[Callable[[np.ndarray], float]] = None,
+                witnesses: Optional[Sequence[int]] = None) -> tuple[int, RefineResult]:
     """:func:`point_to_plane_icp` from every (4, 4) seed (source -> target) on one target index.
 
-    Returns the index of the seed whose result explains most of the source (``RefineResult.fitness``;
-    the earlier seed wins ties) and that result, with ``seeds_agree`` set when another seed's result lies
-    within ``AGREE_DEG`` and ``min_distance`` of it: independent starts that converge to one pose are evidence
-    that the pose is pinned down, where a pose free to slide along a corridor stays wherever each start put
-    it. A seed within ``SAME_SEED_DEG`` and a tenth of ``min_distance`` of an earlier one shares its run (and
-    agrees with it).
+    Returns the index of the seed whose result scores best and that result. The score is the fraction of the
+    source it explains (``RefineResult.fitness``) minus ``penalty(pose)`` when given (the registrar's: its
+    free-space violation, weighted); the earlier seed wins ties. The result comes with ``seeds_agree`` set when
+    the runs of the ``witnesses`` (seed indices; default: all seeds) other than the returned one, at least one,
+    all end within ``AGREE_DEG`` and ``min_distance`` of it: independent starts that converge to one pose are
+    evidence that the pose is pinned down, where a pose free to slide along a corridor stays wherever each start
+    put it. A seed within ``SAME_SEED_DEG`` and a tenth of ``min_distance`` of an earlier one, and a run that
+    comes within ``AGREE_DEG`` and ``min_distance`` of an earlier one after any ICP step, share that run's
+    result (and agree with it).
     """
     if not (max_distance > 0 and min_distance > 0):
         raise ValueError(f"ICP distances must be positive, got {max_distance}, {min_distance}")
@@ -165,16 +207,16 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     inits = [np.asarray(seed, dtype=np.float64) for seed in seeds]
     if len(src64) < 6 or len(tgt64) < NORMAL_NEIGHBOURS:
         return 0, RefineResult(pose=inits[0].copy(), accepted=False, fitness_before=0.0, fitness_after=0.0)
-    tree = cKDTree(tgt64)
+    tree = TargetIndex(tgt64)
     normals = target_normals(tgt64)
-    results: list[RefineResult] = []
-    for i, init in enumerate(inits):
-        twin = next((j for j in range(i) if _same_pose(inits[j], init, 0.1 * min_distance)), None)
-        results.append(results[twin] if twin is not None else
-                       _icp(src64, tgt64, tree, normals, init, max_distance, min_distance, iterations))
-    best = max(range(len(results)), key=lambda i: (results[i].fitness, -i))
-    agree = any(_same_pose(results[i].pose, results[best].pose, min_distance, AGREE_DEG)
-                for i in range(len(results)) if i != best)
+    results = _icp_runs(src64, tgt64, tree, normals, inits, max_distance, min_distance, iterations)
+    runs = {id(r): r for r in results}  # a shared run is scored once
+    penalties = {key: 0.0 if penalty is None else penalty(r.pose) for key, r in runs.items()}
+    score = [r.fitness - penalties[id(r)] for r in results]
+    best = max(range(len(results)), key=lambda i: (score[i], -i))
+    others = [i for i in (range(len(results)) if witnesses is None else witnesses) if i != best]
+    agree = bool(others) and all(_same_pose(results[i].pose, results[best].pose, min_distance, AGREE_DEG)
+                                 for i in others)
     return best, replace(results[best], seeds_agree=agree)
 
 
@@ -185,29 +227,67 @@ def _same_pose(a: np.ndarray, b: np.ndarray, translation: float, degrees: float 
     return bool(np.degrees(np.arccos(cos)) < degrees and np.linalg.norm(delta[:3, 3]) < translation)
 
 
-def _icp(src64: np.ndarray, tgt64: np.ndarray, tree: cKDTree, normals: np.ndarray, init: np.ndarray,
-         max_distance: float, min_distance: float, iterations: int) -> RefineResult:
-    """One robust point-to-plane ICP run (module docstring) on a prebuilt target index."""
+def _icp_runs(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: np.ndarray, inits: Sequence[np.ndarray],
+              max_distance: float, min_distance: float, iterations: int) -> list[RefineResult]:
+    """One robust point-to-plane ICP run (module docstring) per (4, 4) seed, in lockstep on a prebuilt target
+    index. A seed within ``SAME_SEED_DEG`` and a tenth of ``min_distance`` of an earlier one is not run, and a
+    run that comes within ``AGREE_DEG`` and ``min_distance`` of an earlier one after any step (it has converged
+    to that run's pose) stops: both take the earlier run's result."""
     gates = np.geomspace(max_distance, min_distance, max(1, iterations))
-    pose = init.copy()
-    for gate in gates:
-        moved = src64 @ pose[:3, :3].T + pose[:3, 3]
-        dist, idx = tree.query(moved, k=1, distance_upper_bound=gate)
-        found = np.isfinite(dist)
-        if found.sum() < 6:
-            break
-        p, q, n = moved[found], tgt64[idx[found]], normals[idx[found]]
-        residual = np.einsum("ij,ij->i", n, p - q)
-        kernel = gate / 3.0
-        weight = kernel ** 2 / (kernel + residual ** 2) ** 2
-        jac = np.concatenate([np.cross(p, n), n], axis=1)  # d r / d (omega, t)
-        hessian = (jac * weight[:, None]).T @ jac
-        gradient = (jac * weight[:, None]).T @ residual
-        step = np.linalg.solve(hessian + _DAMPING * np.trace(hessian) * np.eye(6), -gradient)
-        update = np.eye(4)
-        update[:3, :3] = Rotation.from_rotvec(step[:3]).as_matrix()
-        update[:3, 3] = step[3:]
-        pose = update @ pose
+    poses = [init.copy() for init in inits]
+    owner = list(range(len(inits)))  # the run whose result each seed takes
+    stalled = [False] * len(inits)  # too few matches to take another step
+    for gate in [None, *gates]:
+        for j in range(len(poses)):
+            if owner[j] != j:
+                continue
+            if gate is not None and not stalled[j]:
+                step = _icp_step(src64, tgt64, tree, normals, poses[j], gate)
+                stalled[j] = step is None
+                poses[j] = poses[j] if step is None else step @ poses[j]
+            owner[j] = next((i for i in range(j) if owner[i] == i and (
+                _same_pose(poses[i], poses[j], 0.1 * min_distance) if gate is None
+                else _same_pose(poses[i], poses[j], min_distance, AGREE_DEG))), j)
+    runs = {j: _evidence_of(tree, normals, src64, inits[j], poses[j], min_distance)
+            for j in range(len(poses)) if owner[j] == j}
+    for j in range(len(poses)):  # a run that stopped for one that stopped later takes the latter's result
+        while owner[owner[j]] != owner[j]:
+            owner[j] = owner[owner[j]]
+    return [runs[owner[j]] for j in range(len(poses))]
+
+
+def _icp_step(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: np.ndarray, pose: np.ndarray,
+              gate: float) -> Optional[np.ndarray]:
+    """(4, 4) update of one damped Gauss-Newton step of robust point-to-plane ICP at ``gate`` (module
+    docstring), to be applied on the left of ``pose``; None with fewer than 6 matches."""
+    moved = src64 @ pose[:3, :3].T + pose[:3, 3]
+    dist, idx = tree.query(moved, k=1, distance_upper_bound=gate)
+    found = np.flatnonzero(np.isfinite(dist))
+    if len(found) < 6:
+        return None
+    p, nearest = moved[found], idx[found]
+    n = normals[nearest]
+    residual = np.einsum("ij,ij->i", n, p - tgt64[nearest])
+    kernel = gate / 3.0
+    weight = kernel ** 2 / (kernel + residual ** 2) ** 2
+    jac = np.empty((len(found), 6))  # d r / d (omega, t) = (p x n, n)
+    jac[:, 0] = p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1]
+    jac[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]
+    jac[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
+    jac[:, 3:] = n
+    weighted = jac.T * weight
+    hessian = weighted @ jac
+    step = np.linalg.solve(hessian + _DAMPING * np.trace(hessian) * np.eye(6), -(weighted @ residual))
+    update = np.eye(4)
+    update[:3, :3] = Rotation.from_rotvec(step[:3]).as_matrix()
+    update[:3, 3] = step[3:]
+    return update
+
+
+def _evidence_of(tree: TargetIndex, normals: np.ndarray, src64: np.ndarray, init: np.ndarray, pose: np.ndarray,
+                 min_distance: float) -> RefineResult:
+    """The :class:`RefineResult` of a run from ``init`` that ended at ``pose``: ``pose`` when it explains more
+    of the source than ``init``, else ``init``."""
     before = _pose_evidence(tree, normals, src64, init, min_distance)
     after = _pose_evidence(tree, normals, src64, pose, min_distance) if np.isfinite(pose).all() else (0.0, 1.0, 0.0)
     accepted = bool(after[0] > before[0])

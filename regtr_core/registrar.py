@@ -21,8 +21,8 @@ from regtr_core.arrays import finite_row_mask
 from regtr_core.checkpoint import ConfigLike, load_checkpoint
 from regtr_core.config import RegTRConfig
 from regtr_core.errors import RegistrationInputError
-from regtr_core.free_space import free_space_violation
-from regtr_core.kabsch import robust_kabsch, stack_directions
+from regtr_core.free_space import FreeSpaceTest
+from regtr_core.kabsch import consensus_weights, robust_kabsch, stack_directions
 from regtr_core.model import RegTR
 from regtr_core.preprocess import build_pyramid, grid_subsample
 from regtr_core.profiles import AUTO, CUSTOM, PROFILES, bundled_weights, check_profile, choose_profile
@@ -34,6 +34,12 @@ MIN_KEYPOINTS = 3
 ROBUST_KABSCH_STEPS = 8
 #: depth tolerance of the free-space check of a polished pose, in last polish gates (regtr_core.free_space)
 FREE_SPACE_MARGIN = 2.0
+#: the polish keeps the seed with the highest fitness minus this times its free-space violation (docs/TRAINING.md)
+FREE_SPACE_WEIGHT = 4.0
+#: names of the polish's seeds fitted to one correspondence direction each (Registrar._seed_poses)
+DIRECTIONS = ("source", "target")
+#: inlier distance of the consensus seed of the polish, in first polish gates (regtr_core.kabsch.consensus_kabsch)
+CONSENSUS_THRESHOLD = 0.5
 
 
 @dataclass
@@ -63,8 +69,8 @@ class RegistrationResult:
     translation_conditioning: how well the matched surfaces fix the translation, in [0, 1]
     (:func:`regtr_core.refine.translation_conditioning`; near 0: the clouds can slide along a direction);
     NaN when no refinement ran.
-    seeds_agree: the ICP polish ran from two or more seeds and another seed's run converged to ``pose``
-    (:func:`regtr_core.refine.polish_best`); False when no refinement ran.
+    seeds_agree: the ICP runs from both per-direction seeds of the polish converged to ``pose``
+    (:func:`regtr_core.refine.polish_best`, :meth:`Registrar._seed_poses`); False when no refinement ran.
     acceptance: the model's calibrated thresholds of the pair acceptance rule (checkpoint metadata
     ``acceptance``, e.g. ``{"min_fitness": 0.3, "max_inlier_rms": 0.47}``; empty = the library defaults,
     :mod:`regtr_core.acceptance`).
@@ -157,9 +163,11 @@ class Registrar:
     Refinement: when the metadata holds ``refinement = {"method": "point_to_plane", "max_distance":
     a, "min_distance": b, "iterations": n}`` (network units) the Kabsch pose is polished by robust
     point-to-plane ICP on the network's level-0 clouds (:mod:`regtr_core.refine`), run from robust
-    (reweighted) Kabsch poses of the network's correspondences, each direction alone
-    (:meth:`_robust_poses`; the network's own pose when neither is finite); the run that explains more
-    of the source is kept.
+    Kabsch poses of the network's correspondences: reweighted fits of each direction alone and a consensus
+    (RANSAC) fit of both (:meth:`_seed_poses`; the network's own pose when none is finite). The run kept is
+    the one with the highest fitness less ``FREE_SPACE_WEIGHT`` times its free-space violation
+    (:mod:`regtr_core.free_space`): a pose that explains a little more of the source but pushes a cloud into
+    space the other sensor saw empty loses to one that does not.
     ``register(..., refine=False)`` skips it, ``refine=True`` forces it (defaults ``8·dl`` / ``1.5·dl`` / 15 with
     ``dl = first_subsampling_dl`` when the metadata has none).  Official presets: off by default.
 
@@ -276,13 +284,16 @@ class Registrar:
             seeds_agree = False
             if icp is not None:
                 with self._timed(timings, "refine"):
-                    seeds = self._robust_poses(state, src_coor, src_logit, tgt_coor, tgt_logit, icp) or [net_pose]
+                    fits = self._seed_poses(state, src_coor, src_logit, tgt_coor, tgt_logit, icp) or {"network": net_pose}
+                    seeds = list(fits.values())
                     n_network = len(seeds)
                     seeds += [] if guess is None else [self._to_network_units(guess, scale)]
+                    free_space_test = FreeSpaceTest(src_net, tgt_net, FREE_SPACE_MARGIN * icp["min_distance"])
                     best, fit = polish_best(src_net, tgt_net, seeds, icp["max_distance"], icp["min_distance"],
-                                            int(icp["iterations"]))
-                    free_space = free_space_violation(src_net, tgt_net, fit.pose,
-                                                      FREE_SPACE_MARGIN * icp["min_distance"])
+                                            int(icp["iterations"]),
+                                            penalty=lambda pose: FREE_SPACE_WEIGHT * free_space_test(pose),
+                                            witnesses=[i for i, name in enumerate(fits) if name in DIRECTIONS])
+                    free_space = free_space_test(fit.pose)
                 refined_pose, refined = fit.pose, not np.array_equal(fit.pose, net_pose)
                 source, fitness, rms = ("network" if best < n_network else "initial_guess"), fit.fitness, \
                     fit.inlier_rms_ratio
@@ -305,23 +316,29 @@ class Registrar:
             acceptance=dict(self.metadata.get("acceptance") or {}))
 
     @staticmethod
-    def _robust_poses(state: Any, src_coor: torch.Tensor, src_logit: torch.Tensor, tgt_coor: torch.Tensor,
-                      tgt_logit: torch.Tensor, icp: Mapping[str, Any]) -> list[np.ndarray]:
-        """(4, 4) network-unit poses of :func:`regtr_core.kabsch.robust_kabsch` over the last layer's
-        correspondences of each direction alone (source -> target, target -> source; solved as one batch,
-        scales from the polish's first to its last gate); non-finite fits are left out."""
+    def _seed_poses(state: Any, src_coor: torch.Tensor, src_logit: torch.Tensor, tgt_coor: torch.Tensor,
+                    tgt_logit: torch.Tensor, icp: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        """(4, 4) network-unit seeds of the ICP polish, from the last layer's correspondences, by name: the
+        :func:`regtr_core.kabsch.robust_kabsch` fits of each direction alone (``DIRECTIONS``: source -> target,
+        target -> source) and of the RANSAC consensus set of both ("consensus",
+        :func:`regtr_core.kabsch.consensus_weights`, ``CONSENSUS_THRESHOLD`` first gates), solved as one batch
+        over scales from the polish's first to its last gate; non-finite fits are left out. The polish reports
+        agreement when the two directions' runs end at the returned pose: the consensus fit shares both
+        directions' correspondences, so its run is no independent witness."""
         a, b, w = stack_directions(state.src_xyz[:, 0], src_coor[-1, :, 0], torch.sigmoid(src_logit[-1, :, 0, 0]),
                                    state.tgt_xyz[:, 0], tgt_coor[-1, :, 0], torch.sigmoid(tgt_logit[-1, :, 0, 0]))
+        a, b, w = a.double(), b.double(), w.double()
         from_src = torch.arange(len(w), device=w.device) < state.src_xyz.shape[0]
-        per_direction = torch.stack([w * from_src, w * ~from_src]).double()
+        weightings = torch.stack([w * from_src, w * ~from_src,
+                                  consensus_weights(a, b, w, CONSENSUS_THRESHOLD * icp["max_distance"])])
         scales = np.geomspace(icp["max_distance"], icp["min_distance"], ROBUST_KABSCH_STEPS).tolist()
-        fits = robust_kabsch(a.double().expand(2, -1, -1), b.double().expand(2, -1, -1), per_direction, scales)
-        poses = []
-        for fit in fits.cpu().numpy():
+        fits = robust_kabsch(a.expand(3, -1, -1), b.expand(3, -1, -1), weightings, scales)
+        poses = {}
+        for name, fit in zip((*DIRECTIONS, "consensus"), fits.cpu().numpy()):
             pose = np.eye(4)
             pose[:3, :] = fit
             if np.isfinite(pose).all():
-                poses.append(pose)
+                poses[name] = pose
         return poses
 
     @staticmethod

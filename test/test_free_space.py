@@ -78,3 +78,18 @@ def test_degenerate_clouds_give_no_violation(cloud):
 def test_bad_input_is_a_clear_error(src, pose, needle):
     with pytest.raises(ValueError, match=needle):
         free_space_violation(src, np.ones((5, 3)), pose, 0.1)
+
+
+def test_free_space_test_scores_many_poses_like_the_function():
+    """The class keeps both range images for a pair and gives each pose the function's value."""
+    from regtr_core.free_space import FreeSpaceTest
+
+    rng = np.random.default_rng(3)
+    src, tgt = room_view(np.eye(4), rng), room_view(np.eye(4), rng)
+    test = FreeSpaceTest(src, tgt, margin=0.1)
+    for shift in (0.0, 0.4, 1.0):
+        pose = np.eye(4)
+        pose[0, 3] = shift
+        assert test(pose) == free_space_violation(src, tgt, pose, margin=0.1)
+    with pytest.raises(ValueError, match="pose has NaN"):
+        test(np.full((4, 4), np.nan))

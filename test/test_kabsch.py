@@ -111,3 +111,43 @@ def test_robust_kabsch_solves_a_batch_like_each_fit_alone():
     batched = robust_kabsch(a, b, w, scales)
     for k in range(2):
         torch.testing.assert_close(batched[k], robust_kabsch(a[k], b[k], w[k], scales), atol=1e-9, rtol=0)
+
+
+def test_consensus_weights_follow_an_outnumbered_consistent_group():
+    """Low overlap: 30 % of the correspondences agree on one transform, 70 % collapse onto one blob of the
+    target (as a network's guesses outside the overlap do). The reweighted fit of all of them is pulled off; RANSAC keeps (only) the consistent group, whose fit is
+    the transform. The same seed draws the same sets; fewer than 3 weighted correspondences give no weight."""
+    from scipy.spatial.transform import Rotation
+
+    from regtr_core.kabsch import consensus_weights, robust_kabsch
+
+    rng = np.random.default_rng(7)
+    a = torch.from_numpy(rng.uniform(-1, 1, (400, 3)))
+    rot = torch.from_numpy(Rotation.from_rotvec([-0.6, 0.2, 0.4]).as_matrix())
+    t = torch.tensor([1.0, 0.3, -0.5], dtype=torch.float64)
+    b = a @ rot.T + t + torch.from_numpy(rng.normal(0, 0.005, (400, 3)))
+    b[120:] = torch.from_numpy(rng.uniform(-0.3, 0.3, (280, 3)) + [2.0, -1.0, 0.5])
+    w = torch.from_numpy(rng.uniform(0.2, 1.0, 400))
+    scales = np.geomspace(0.4, 0.07, 8).tolist()
+    assert torch.linalg.norm(robust_kabsch(a, b, w, scales)[:, 3] - t) > 0.1
+    kept = consensus_weights(a, b, w, threshold=0.05)
+    assert (kept[:120] == w[:120]).float().mean() > 0.95 and (kept[120:] > 0).sum() < 5
+    fit = robust_kabsch(a, b, kept, scales)
+    torch.testing.assert_close(fit[:, :3], rot, atol=0.01, rtol=0)
+    torch.testing.assert_close(fit[:, 3], t, atol=0.01, rtol=0)
+    torch.testing.assert_close(consensus_weights(a, b, w, threshold=0.05), kept, atol=0, rtol=0)
+    few = torch.zeros(400, dtype=torch.float64)
+    few[:2] = 1.0
+    assert (consensus_weights(a, b, few, threshold=0.05) == 0).all()
+
+
+def test_squared_residuals_match_the_moved_points():
+    from regtr_core.kabsch import squared_residuals
+
+    rng = np.random.default_rng(8)
+    a = torch.from_numpy(rng.uniform(-2, 2, (50, 3)))
+    b = torch.from_numpy(rng.uniform(-2, 2, (50, 3)))
+    poses = weighted_kabsch(a[torch.from_numpy(rng.integers(0, 50, (20, 3)))],
+                            b[torch.from_numpy(rng.integers(0, 50, (20, 3)))])
+    direct = ((a @ poses[:, :, :3].transpose(-1, -2) + poses[:, None, :, 3] - b) ** 2).sum(-1)
+    torch.testing.assert_close(squared_residuals(poses, a, b), direct, atol=1e-9, rtol=0)

@@ -149,13 +149,14 @@ def test_polish_best_runs_near_identical_seeds_once(monkeypatch):
 
     tgt = room().astype(np.float32)
     src = moved_room(make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03)))
-    calls = []
-    real = refine._icp
-    monkeypatch.setattr(refine, "_icp", lambda *a: calls.append(1) or real(*a))
+    steps = []
+    real = refine._icp_step
+    monkeypatch.setattr(refine, "_icp_step", lambda *a: steps.append(1) or real(*a))
     nudged = make_pose((0.1, 0.0, 0.0), (0.001, 0.0, 0.0))  # 0.1 deg, 1 mm: the same start
-    other = make_pose((3.0, 0.0, 0.0), (0.0, 0.0, 0.0))
-    best, fit = polish_best(src, tgt, [np.eye(4), nudged, other], 0.5, 0.05)
-    assert len(calls) == 2 and fit.fitness > 0.9
+    other = make_pose((3.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # another start in the same basin
+    best, fit = polish_best(src, tgt, [np.eye(4), nudged, other], 0.5, 0.05, iterations=15)
+    # the nudged seed never runs; the other one stops once it has caught up with the first run
+    assert 15 < len(steps) < 30 and fit.fitness > 0.9 and fit.seeds_agree
 
 
 def test_polish_best_reports_seeds_that_converge_to_one_pose():
@@ -165,3 +166,36 @@ def test_polish_best_reports_seeds_that_converge_to_one_pose():
     starts = [np.eye(4), make_pose((-1.0, 0.5, 0.0), (0.0, 0.06, -0.04))]  # two starts, one basin
     _, fit = polish_best(src, tgt, starts, 0.5, 0.05, iterations=20)
     assert fit.seeds_agree and np.allclose(fit.pose, gt, atol=1e-3)
+
+
+def test_polish_best_subtracts_the_penalty_from_the_fitness():
+    """Without a penalty the run that explains most of the source wins; a penalty on that run's pose (the
+    registrar's free-space violation, weighted) hands the choice to the other run, and is asked once per run."""
+    tgt = room().astype(np.float32)
+    gt = make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03))
+    src = moved_room(gt)
+    far = make_pose((40.0, 0.0, 0.0), (0.5, 0.0, 0.0))  # another basin
+    best, fit = polish_best(src, tgt, [np.eye(4), far], 0.5, 0.05)
+    assert best == 0 and np.allclose(fit.pose, gt, atol=1e-3)
+    asked = []
+
+    def penalty(pose: np.ndarray) -> float:
+        asked.append(1)
+        return 10.0 if np.allclose(pose, gt, atol=1e-3) else 0.0
+
+    best, fit = polish_best(src, tgt, [np.eye(4), far, far], 0.5, 0.05, penalty=penalty)
+    assert best == 1 and not np.allclose(fit.pose, gt, atol=1e-3) and len(asked) == 2
+
+
+def test_polish_best_agreement_counts_only_the_witnesses():
+    """The registrar's consensus seed is no independent witness: with witnesses given, only their runs count, and
+    all of them must end at the returned pose."""
+    tgt = room().astype(np.float32)
+    gt = make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03))
+    src = moved_room(gt)
+    near = make_pose((-1.0, 0.5, 0.0), (0.0, 0.06, -0.04))  # the basin of the true pose
+    far = make_pose((40.0, 0.0, 0.0), (0.5, 0.0, 0.0))  # another basin
+    assert polish_best(src, tgt, [np.eye(4), far, near], 0.5, 0.05)[1].seeds_agree is False  # far disagrees
+    assert polish_best(src, tgt, [np.eye(4), far, near], 0.5, 0.05, witnesses=[0, 2])[1].seeds_agree
+    assert not polish_best(src, tgt, [np.eye(4), far, near], 0.5, 0.05, witnesses=[0, 1])[1].seeds_agree
+    assert not polish_best(src, tgt, [np.eye(4), near], 0.5, 0.05, witnesses=[0])[1].seeds_agree  # no other
