@@ -77,9 +77,10 @@ class RefineResult:
 
 class TargetIndex:
     """Nearest-neighbour index of an (M, 3) target cloud, queried like ``cKDTree.query(points, k=1,
-    distance_upper_bound=d)``: (N,) distances (inf beyond ``d``) and (N,) indices (M beyond ``d``). It is
-    Open3D's k-NN search (nanoflann), which answers the ICP's queries of a few thousand points about twice as
-    fast as ``cKDTree``; the nearest point within ``d`` is the nearest point, when it lies within ``d``."""
+    distance_upper_bound=d)``: (N,) distances (inf beyond ``d`` and for non-finite points) and (N,) indices
+    (M there). It is Open3D's k-NN search (nanoflann), which answers the ICP's queries of a few thousand points
+    about twice as fast as ``cKDTree``; the nearest point within ``d`` is the nearest point, when it lies
+    within ``d``."""
 
     def __init__(self, tgt: np.ndarray) -> None:
         import open3d as o3d
@@ -98,7 +99,7 @@ class TargetIndex:
         if np.isfinite(points).all() and len(points):
             found, dist2 = self._search.knn_search(self._tensor(points), 1)
             dist, idx = np.sqrt(dist2.numpy()[:, 0]), found.numpy()[:, 0].astype(np.int64)
-        else:  # a non-finite point has no neighbour (as with cKDTree)
+        else:  # a non-finite point (a diverged pose) has no neighbour, where cKDTree would raise
             dist, idx = np.full(len(points), np.inf), np.full(len(points), self._size, dtype=np.int64)
             finite = np.isfinite(points).all(axis=1)
             if finite.any():

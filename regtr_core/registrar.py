@@ -38,7 +38,7 @@ FREE_SPACE_MARGIN = 2.0
 FREE_SPACE_WEIGHT = 4.0
 #: names of the polish's seeds fitted to one correspondence direction each (Registrar._seed_poses)
 DIRECTIONS = ("source", "target")
-#: inlier distance of the consensus seed of the polish, in first polish gates (regtr_core.kabsch.consensus_kabsch)
+#: inlier distance of the consensus seed of the polish, in first polish gates (regtr_core.kabsch.consensus_weights)
 CONSENSUS_THRESHOLD = 0.5
 
 
@@ -284,7 +284,8 @@ class Registrar:
             seeds_agree = False
             if icp is not None:
                 with self._timed(timings, "refine"):
-                    fits = self._seed_poses(state, src_coor, src_logit, tgt_coor, tgt_logit, icp) or {"network": net_pose}
+                    fits = (self._seed_poses(state, src_coor, src_logit, tgt_coor, tgt_logit, icp)
+                            or {"network": net_pose})
                     seeds = list(fits.values())
                     n_network = len(seeds)
                     seeds += [] if guess is None else [self._to_network_units(guess, scale)]

@@ -18,7 +18,7 @@ acceptance rule refuses ``status == "rejected"`` (both with a ``reason``). The a
 :func:`regtr_core.acceptance.geometric_rejection` (``fitness >= min_fitness``, ``inlier_rms_ratio <=
 max_inlier_rms``, ``free_space_violation <= max_free_space_violation`` and ``translation_conditioning >=
 min_translation_conditioning``, the first and last relaxed to ``agreed_min_fitness`` /
-``agreed_min_translation_conditioning`` when the polish's seeds converged to the pose); then, without a motion prior,
+``agreed_min_translation_conditioning`` when the polish's per-direction seeds converged to the pose); then, without a motion prior,
 the network's own confidence ``confidence >= min_confidence  and  inlier_keypoints >= min_inlier_keypoints`` (regtr_core.confidence,
 docs/COVARIANCE.md; off by default: both 0).
 

@@ -115,8 +115,9 @@ def test_robust_kabsch_solves_a_batch_like_each_fit_alone():
 
 def test_consensus_weights_follow_an_outnumbered_consistent_group():
     """Low overlap: 30 % of the correspondences agree on one transform, 70 % collapse onto one blob of the
-    target (as a network's guesses outside the overlap do). The reweighted fit of all of them is pulled off; RANSAC keeps (only) the consistent group, whose fit is
-    the transform. The same seed draws the same sets; fewer than 3 weighted correspondences give no weight."""
+    target (as a network's guesses outside the overlap do). The reweighted fit of all of them is pulled off;
+    RANSAC keeps (only) the consistent group, whose fit is the transform. The same seed draws the same sets;
+    fewer than 3 weighted correspondences give no weight."""
     from scipy.spatial.transform import Rotation
 
     from regtr_core.kabsch import consensus_weights, robust_kabsch

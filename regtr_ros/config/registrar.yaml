@@ -38,9 +38,9 @@ registrar:
     max_free_space_violation: -1.0
     # reject results whose matched surfaces leave a direction the clouds can slide along (smallest / largest eigenvalue of the inliers' normal scatter below this); -1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md) [-1 .. 1]
     min_translation_conditioning: -1.0
-    # min_fitness for results the ICP polish converged to from more than one seed (the smaller of the two applies); -1 = the model's calibrated value (docs/ACCEPTANCE.md) [-1 .. 1]
+    # min_fitness for results the ICP polish converged to from both of its per-direction seeds (the smaller of the two applies); -1 = the model's calibrated value (docs/ACCEPTANCE.md) [-1 .. 1]
     agreed_min_fitness: -1.0
-    # min_translation_conditioning for results the ICP polish converged to from more than one seed (the smaller of the two applies); -1 = the model's calibrated value (docs/ACCEPTANCE.md) [-1 .. 1]
+    # min_translation_conditioning for results the ICP polish converged to from both of its per-direction seeds (the smaller of the two applies); -1 = the model's calibrated value (docs/ACCEPTANCE.md) [-1 .. 1]
     agreed_min_translation_conditioning: -1.0
     # reject results with a lower network confidence (docs/COVARIANCE.md; 0 = off) [0 .. 1]
     min_confidence: 0.0
