@@ -241,7 +241,8 @@ class Registrar:
 
     # ------------------------------------------------------------------ registration
     def register(self, src_xyz: Any, tgt_xyz: Any, voxel_size: Optional[float] = None,
-                 refine: Optional[bool] = None, initial_guess: Optional[Any] = None) -> RegistrationResult:
+                 refine: Optional[bool] = None, initial_guess: Optional[Any] = None,
+                 sensor_frames: bool = True) -> RegistrationResult:
         """Register ``src_xyz`` (N, 3) onto ``tgt_xyz`` (M, 3) (array-likes, metres).
 
         voxel_size: explicit level-0 voxel (input units) instead of the automatic scale;
@@ -249,6 +250,10 @@ class Registrar:
         initial_guess: optional (4, 4) source -> target pose from elsewhere (odometry: a
         constant-velocity prediction); when the refinement runs it is refined too, and the result
         that explains more of the source wins (``pose_source``). Ignored without refinement.
+        sensor_frames: each cloud is in its sensor's frame, sensor at the origin (what depth cameras and LiDAR
+        drivers publish, and 3DMatch fragments), so the polish may prefer poses that keep each cloud out of the
+        space the other sensor saw empty. False for clouds in another frame (a map, object-centred shapes such
+        as ModelNet's): the polish then chooses by fitness alone, and ``free_space_violation`` means nothing.
         Raises ``RegistrationInputError`` for unusable input (empty, too few points, NaN/inf,
         wrong shape or dtype, too sparse for the network's coarsest level).
         """
@@ -292,7 +297,8 @@ class Registrar:
                     free_space_test = FreeSpaceTest(src_net, tgt_net, FREE_SPACE_MARGIN * icp["min_distance"])
                     best, fit = polish_best(src_net, tgt_net, seeds, icp["max_distance"], icp["min_distance"],
                                             int(icp["iterations"]),
-                                            penalty=lambda pose: FREE_SPACE_WEIGHT * free_space_test(pose),
+                                            penalty=(lambda pose: FREE_SPACE_WEIGHT * free_space_test(pose))
+                                            if sensor_frames else None,
                                             witnesses=[i for i, name in enumerate(fits) if name in DIRECTIONS])
                     free_space = free_space_test(fit.pose)
                 refined_pose, refined = fit.pose, not np.array_equal(fit.pose, net_pose)
@@ -408,10 +414,11 @@ class ProfileRegistrar:
         return self.registrar(self.last_profile or "lidar").config
 
     def register(self, src_xyz: Any, tgt_xyz: Any, voxel_size: Optional[float] = None,
-                 refine: Optional[bool] = None, initial_guess: Optional[Any] = None) -> RegistrationResult:
+                 refine: Optional[bool] = None, initial_guess: Optional[Any] = None,
+                 sensor_frames: bool = True) -> RegistrationResult:
         """:meth:`Registrar.register` with the model of ``choose_profile(src_xyz, tgt_xyz)``; the result's
         ``profile`` names it. Raises ``RegistrationInputError`` for unusable input, like the Registrar."""
         src, tgt = validate_cloud(src_xyz, "src_xyz"), validate_cloud(tgt_xyz, "tgt_xyz")
         self.last_profile = choose_profile(src, tgt)
         return self.registrar(self.last_profile).register(src, tgt, voxel_size=voxel_size, refine=refine,
-                                                          initial_guess=initial_guess)
+                                                          initial_guess=initial_guess, sensor_frames=sensor_frames)

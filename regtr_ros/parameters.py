@@ -54,6 +54,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("voxel_size", 0.0, "input voxel size given to the registrar (0 = its own choice)", 0.0, 1e6),
     ParamSpec("refine", "auto", "ICP refinement of the network's pose: auto (as the checkpoint says; on for the "
               "bundled model), on or off", choices=REFINE_MODES),
+    ParamSpec("sensor_frames", True, "each cloud is in its sensor's frame, sensor at the origin, so the ICP polish "
+              "may use the free space each sensor saw (false for clouds in a map frame; then also set "
+              "max_free_space_violation to 1)"),
     ParamSpec("min_points", 16, "clouds with fewer finite points are rejected as invalid", 1, INT_MAX),
     ParamSpec("min_fitness", -1.0, "reject results whose ICP polish lands a smaller fraction of the source "
               "within its last gate of the target; -1 = the model's calibrated value (docs/ACCEPTANCE.md)", -1.0, 1.0),
@@ -61,7 +64,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "the gate; -1 = the model's calibrated value (docs/ACCEPTANCE.md)", -1.0, 1.0),
     ParamSpec("max_free_space_violation", -1.0, "reject results that put a larger fraction of either cloud into "
               "the other sensor's observed free space (clouds in their sensor frames); -1 = the model's "
-              "calibrated value, 1 = off (docs/ACCEPTANCE.md)", -1.0, 1.0),
+              "calibrated value, 1 = off (clouds not in their sensor frames; set sensor_frames false too; "
+              "docs/ACCEPTANCE.md)", -1.0, 1.0),
     ParamSpec("min_translation_conditioning", -1.0, "reject results whose matched surfaces leave a direction the "
               "clouds can slide along (smallest / largest eigenvalue of the inliers' normal scatter below this); "
               "-1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md)", -1.0, 1.0),
@@ -160,7 +164,8 @@ def pose_matrix(pose: list[float]) -> Any:
 
 def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
     """The :class:`PipelineConfig` of a full parameter mapping."""
-    keys = ("max_points", "subsample", "voxel_size", "refine", "min_points", *RULE_KEYS, "min_confidence",
+    keys = ("max_points", "subsample", "voxel_size", "refine", "sensor_frames", "min_points", *RULE_KEYS,
+            "min_confidence",
             "min_inlier_keypoints",
             "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior",
             "odometry_method", "tracking_voxel_size", "min_tracking_fitness", "tracking_fitness_ratio", "relocalize_after")

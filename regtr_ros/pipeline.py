@@ -72,7 +72,10 @@ class PipelineConfig:
     subsample: "random" (uniform, seeded) or "voxel" (one point per cell of the smallest cubic grid
     with at most ``max_points`` occupied cells); voxel_size: passed to ``Registrar.register`` (0 = the
     registrar's own choice); refine: "auto" (as the checkpoint says), "on" or "off" — the
-    registrar's ICP refinement of its Kabsch pose; min_points: fewer finite points than this -> invalid;
+    registrar's ICP refinement of its Kabsch pose; sensor_frames: each cloud is in its sensor's frame, sensor at
+    the origin (False for clouds in a map frame: ``Registrar.register(..., sensor_frames=False)``, the polish then
+    chooses its pose without the free-space test; set ``max_free_space_violation`` 1.0 as well);
+    min_points: fewer finite points than this -> invalid;
     min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning, agreed_min_fitness,
     agreed_min_translation_conditioning, min_confidence, min_inlier_keypoints: acceptance rule (module
     docstring; negative for the first six = the model's calibrated value, ``RegistrationResult.acceptance``);
@@ -93,6 +96,7 @@ class PipelineConfig:
     subsample: str = "random"
     voxel_size: float = 0.0
     refine: str = "auto"
+    sensor_frames: bool = True
     min_points: int = 16
     min_confidence: float = 0.0
     min_inlier_keypoints: int = 0
@@ -317,6 +321,8 @@ class Pipeline:
             cfg = self.config
             voxel = cfg.voxel_size if cfg.voxel_size > 0 else None
             extra = {} if initial_guess is None else {"initial_guess": initial_guess}
+            if not cfg.sensor_frames:
+                extra["sensor_frames"] = False
             result = self.registrar.register(src, tgt, voxel_size=voxel, refine=refine_flag(cfg.refine), **extra)
             t2 = time.perf_counter()
             pose = np.asarray(result.pose, dtype=np.float64)

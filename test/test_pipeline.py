@@ -216,3 +216,25 @@ def test_refine_parameter_reaches_the_registrar(registrar, clouds):
     assert "registrar/refine" not in auto.timings_ms and "registrar/refine" in forced.timings_ms
     with pytest.raises(ValueError, match="refine"):
         PipelineConfig(refine="maybe")
+
+
+def test_sensor_frames_false_keeps_free_space_out_of_the_polish(registrar, clouds, monkeypatch):
+    """``sensor_frames: false`` (clouds in a map frame) reaches the registrar: the free-space test then runs once
+    per pair (the reported evidence) instead of once per ICP run and once more. The rule's own switch-off
+    (``max_free_space_violation: 1.0``, as the calibration runs) leaves the polish as it is."""
+    import regtr_core.registrar as registrar_module
+
+    calls = []
+    real = registrar_module.FreeSpaceTest.__call__
+    monkeypatch.setattr(registrar_module.FreeSpaceTest, "__call__",
+                        lambda self, pose: calls.append(1) or real(self, pose))
+    src, tgt = clouds
+    base = dict(min_confidence=0.0, min_inlier_keypoints=0, refine="on")
+    Pipeline(registrar, PipelineConfig(**base)).register_pair(Cloud(src, 0, "s"), Cloud(tgt, 0, "t"))
+    in_frames, calls[:] = len(calls), []
+    Pipeline(registrar, PipelineConfig(**base, max_free_space_violation=1.0)).register_pair(
+        Cloud(src, 0, "s"), Cloud(tgt, 0, "t"))
+    rule_off, calls[:] = len(calls), []
+    Pipeline(registrar, PipelineConfig(**base, sensor_frames=False)).register_pair(
+        Cloud(src, 0, "s"), Cloud(tgt, 0, "t"))
+    assert in_frames >= 2 and rule_off == in_frames and len(calls) == 1

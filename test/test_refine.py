@@ -221,3 +221,24 @@ def test_target_index_answers_like_ckdtree():
     assert np.isinf(got[0]).sum() > 50  # points beyond the bound
     empty = TargetIndex(tgt).query(np.zeros((0, 3)), 1, 0.1)
     assert empty[0].shape == (0,) and empty[1].shape == (0,)
+
+
+def test_clouds_outside_their_sensor_frames_keep_free_space_out_of_the_choice(default_registrar, monkeypatch):
+    """``sensor_frames=False`` (maps, object-centred shapes): the polish chooses by fitness alone, so the free-space
+    test runs once, for the reported evidence, instead of once per ICP run and once more; the benchmark tools
+    pass it for ModelNet."""
+    import regtr_core.registrar as registrar_module
+    from regtr_core.cli.benchmark import build_method
+
+    calls = []
+    real = registrar_module.FreeSpaceTest.__call__
+    monkeypatch.setattr(registrar_module.FreeSpaceTest, "__call__",
+                        lambda self, pose: calls.append(1) or real(self, pose))
+    tgt = room().astype(np.float32)
+    src = moved_room(make_pose((0, 0, 4.0), (0.1, 0.05, 0.0)))
+    in_frames = default_registrar.register(src, tgt)
+    assert len(calls) >= 2 and np.isfinite(in_frames.free_space_violation)
+    calls.clear()
+    elsewhere = default_registrar.register(src, tgt, sensor_frames=False)
+    assert len(calls) == 1 and np.isfinite(elsewhere.pose).all()
+    assert build_method("regtr", sensor_frames=False).sensor_frames is False

@@ -13,8 +13,9 @@ from regtr_core.baselines.base import Timer, check_cloud
 class RegtrMethod:
     """``regtr_core.Registrar``: ``checkpoint`` None = the bundled weights of ``profile`` ("auto": picked
     per pair, :mod:`regtr_core.profiles`; ``config`` = preset name / yaml for official-layout
-    checkpoints), or a ready ``registrar``; ``voxel_size`` passed
-    to ``Registrar.register`` (None = its automatic choice). ``init`` is ignored (global method).
+    checkpoints), or a ready ``registrar``; ``voxel_size`` and ``sensor_frames`` passed
+    to ``Registrar.register`` (None = its automatic choice; False for clouds not in their sensor's frame, such as
+    ModelNet's object-centred shapes). ``init`` is ignored (global method).
     ``last_result`` keeps the last ``RegistrationResult`` (keypoints, correspondences, overlap)."""
 
     checkpoint: Optional[str] = None
@@ -22,6 +23,7 @@ class RegtrMethod:
     profile: str = "auto"
     device: str = "cpu"
     voxel_size: Optional[float] = None
+    sensor_frames: bool = True
     registrar: Any = None
     name: str = "regtr"
     last_result: Any = field(default=None, init=False, repr=False)
@@ -39,5 +41,6 @@ class RegtrMethod:
         src = check_cloud(src_xyz, "source").astype(np.float32)
         tgt = check_cloud(tgt_xyz, "target").astype(np.float32)
         with Timer() as timer:
-            self.last_result = self.registrar.register(src, tgt, voxel_size=self.voxel_size)
+            self.last_result = self.registrar.register(src, tgt, voxel_size=self.voxel_size,
+                                                       sensor_frames=self.sensor_frames)
         return np.asarray(self.last_result.pose, dtype=np.float64), timer.ms

@@ -116,12 +116,14 @@ def progress(iterable: Iterable[Any], total: int, desc: str, enabled: bool = Tru
 
 # --------------------------------------------------------------------------------------- method
 def build_method(name: str, checkpoint: Optional[str] = None, config: Optional[str] = None,
-                 device: str = "cpu", voxel_size: Optional[float] = None, profile: str = AUTO) -> PairMethod:
+                 device: str = "cpu", voxel_size: Optional[float] = None, profile: str = AUTO,
+                 sensor_frames: bool = True) -> PairMethod:
     """A pair method by name; "regtr" loads ``checkpoint`` (None = the bundled weights of ``profile``)
-    with ``config`` (preset name / yaml; needed for official-layout checkpoints)."""
+    with ``config`` (preset name / yaml; needed for official-layout checkpoints); ``sensor_frames``: whether the
+    clouds are in their sensors' frames (:meth:`regtr_core.Registrar.register`; False for ModelNet)."""
     if name == "regtr":
         return make_pair_method("regtr", checkpoint=checkpoint, config=config, profile=profile, device=device,
-                                voxel_size=voxel_size)
+                                voxel_size=voxel_size, sensor_frames=sensor_frames)
     return make_pair_method(name, voxel_size=voxel_size)
 
 
@@ -544,7 +546,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     set_threads(args.threads)
     try:
-        method = build_method(args.method, args.checkpoint, args.config, args.device, args.voxel_size, args.profile)
+        method = build_method(args.method, args.checkpoint, args.config, args.device, args.voxel_size, args.profile,
+                              sensor_frames=args.dataset == "3dmatch")  # ModelNet shapes are object-centred
         args.out.mkdir(parents=True, exist_ok=True)
         if args.dataset == "3dmatch":
             layout = locate_3dmatch(args.root, args.benchmark, args.info, args.gt_dir, args.layout)

@@ -144,7 +144,8 @@ def compare_benchmark(args: argparse.Namespace, methods: list[str], dataset: str
             rows.append({"method": name, "note": "odometry-only method, skipped on pair benchmarks"})
             continue
         method = benchmark.build_method(name, args.checkpoint, args.config, args.device or "cpu",
-                                         options.baseline_voxel(args), options.node_values(args)["profile"])
+                                         options.baseline_voxel(args), options.node_values(args)["profile"],
+                                         sensor_frames=dataset == "3dmatch")  # ModelNet shapes are object-centred
         out = args.out / name
         out.mkdir(parents=True, exist_ok=True)
         if dataset == "3dmatch":

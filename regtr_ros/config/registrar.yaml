@@ -28,13 +28,15 @@ registrar:
     voxel_size: 0.0
     # ICP refinement of the network's pose: auto (as the checkpoint says; on for the bundled model), on or off [auto, on, off]
     refine: "auto"
+    # each cloud is in its sensor's frame, sensor at the origin, so the ICP polish may use the free space each sensor saw (false for clouds in a map frame; then also set max_free_space_violation to 1)
+    sensor_frames: true
     # clouds with fewer finite points are rejected as invalid [1 .. 2.14748e+09]
     min_points: 16
     # reject results whose ICP polish lands a smaller fraction of the source within its last gate of the target; -1 = the model's calibrated value (docs/ACCEPTANCE.md) [-1 .. 1]
     min_fitness: -1.0
     # reject results whose ICP inliers' RMS distance exceeds this fraction of the gate; -1 = the model's calibrated value (docs/ACCEPTANCE.md) [-1 .. 1]
     max_inlier_rms: -1.0
-    # reject results that put a larger fraction of either cloud into the other sensor's observed free space (clouds in their sensor frames); -1 = the model's calibrated value, 1 = off (docs/ACCEPTANCE.md) [-1 .. 1]
+    # reject results that put a larger fraction of either cloud into the other sensor's observed free space (clouds in their sensor frames); -1 = the model's calibrated value, 1 = off (clouds not in their sensor frames; set sensor_frames false too; docs/ACCEPTANCE.md) [-1 .. 1]
     max_free_space_violation: -1.0
     # reject results whose matched surfaces leave a direction the clouds can slide along (smallest / largest eigenvalue of the inliers' normal scatter below this); -1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md) [-1 .. 1]
     min_translation_conditioning: -1.0
