@@ -168,6 +168,18 @@ def test_bundled_model(pair, capsys):
         assert "bundled weights" in run_error(capsys, pair)
 
 
+def test_not_sensor_frames_flag(tmp_path, pair, conformance_weights):
+    """--not-sensor-frames (clouds in a map or object frame) reaches the registrar and still gives a rigid pose."""
+    from regtr_core.cli.register import build_parser
+
+    assert build_parser().parse_args(pair).sensor_frames is True
+    assert build_parser().parse_args(pair + ["--not-sensor-frames"]).sensor_frames is False
+    args = pair + ["--checkpoint", str(conformance_weights("modelnet")), "--config", "modelnet", "--refine", "on",
+                   "--not-sensor-frames", "--json", str(tmp_path / "out.json")]
+    assert main(args) == 0
+    assert_rigid(np.array(json.loads((tmp_path / "out.json").read_text())["pose"]))
+
+
 def test_initial_guess_file(tmp_path, pair, conformance_weights, capsys):
     """--initial-guess: a 4x4 text file polished next to the network's pose; bad files exit 2."""
     args = pair + ["--checkpoint", str(conformance_weights("modelnet")), "--config", "modelnet", "--refine", "on"]

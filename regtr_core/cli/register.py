@@ -1,7 +1,8 @@
 """``regtr-register``: register two point-cloud files with REGTR and print the 4x4 pose.
 
     regtr-register SRC TGT [--checkpoint CK] [--config NAME|YAML] [--profile auto|lidar|rgbd]
-                   [--device cpu|cuda|auto] [--voxel-size V] [--refine auto|on|off] [--json OUT]
+                   [--device cpu|cuda|auto] [--voxel-size V] [--refine auto|on|off] [--not-sensor-frames]
+                   [--json OUT]
 
 SRC and TGT: .ply, .pcd, .npy, .npz or 3DMatch .pth fragments (``regtr_core.pointcloud_io``).
 Without ``--checkpoint`` the bundled model of ``--profile`` (``Registrar.default``; auto = picked from the
@@ -50,6 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--initial-guess", type=Path, default=None, metavar="POSE",
                         help="text file with a 4x4 source -> target pose (16 numbers, e.g. from a motion model); "
                              "the refinement polishes it next to the network's pose and keeps the better fit")
+    parser.add_argument("--not-sensor-frames", dest="sensor_frames", action="store_false",
+                        help="the clouds are not each in their sensor's frame (a map, object-centred shapes): the "
+                             "refinement then chooses its pose without the free-space test")
     parser.add_argument("--json", type=Path, default=None, metavar="OUT",
                         help="also write pose, timings and keypoint counts to this JSON file")
     return parser
@@ -97,7 +101,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
     timings["load_model"] = (time.perf_counter() - t0) * 1e3
     guess = None if args.initial_guess is None else read_pose(args.initial_guess)
     result = registrar.register(src, tgt, voxel_size=args.voxel_size, refine=refine_flag(args.refine),
-                                initial_guess=guess)
+                                initial_guess=guess, sensor_frames=args.sensor_frames)
     timings.update({k: float(v) for k, v in result.timings_ms.items()})
     return {
         "src": str(args.src), "tgt": str(args.tgt),
