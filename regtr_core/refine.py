@@ -95,19 +95,15 @@ class TargetIndex:
         """(distances, indices) of the nearest target point of each of the (N, 3) ``points``."""
         if k != 1:
             raise ValueError("TargetIndex answers nearest-neighbour queries only (k=1)")
-        points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
-        if np.isfinite(points).all() and len(points):
-            found, dist2 = self._search.knn_search(self._tensor(points), 1)
-            dist, idx = np.sqrt(dist2.numpy()[:, 0]), found.numpy()[:, 0].astype(np.int64)
-        else:  # a non-finite point (a diverged pose) has no neighbour, where cKDTree would raise
-            dist, idx = np.full(len(points), np.inf), np.full(len(points), self._size, dtype=np.int64)
-            finite = np.isfinite(points).all(axis=1)
-            if finite.any():
-                found, dist2 = self._search.knn_search(self._tensor(np.ascontiguousarray(points[finite])), 1)
-                dist[finite], idx[finite] = np.sqrt(dist2.numpy()[:, 0]), found.numpy()[:, 0]
+        points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        finite = np.isfinite(points).all(axis=1)  # a non-finite point (a diverged pose) has no neighbour
+        dist, idx = np.full(len(points), np.inf), np.full(len(points), self._size, dtype=np.int64)
+        if finite.any():
+            query = points if finite.all() else points[finite]
+            found, dist2 = self._search.knn_search(self._tensor(np.ascontiguousarray(query)), 1)
+            dist[finite], idx[finite] = np.sqrt(dist2.numpy()[:, 0]), found.numpy()[:, 0]
         beyond = ~(dist < distance_upper_bound)
-        if beyond.any():
-            dist[beyond], idx[beyond] = np.inf, self._size
+        dist[beyond], idx[beyond] = np.inf, self._size
         return dist, idx
 
 
@@ -238,7 +234,8 @@ def _icp_runs(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: 
     poses = [init.copy() for init in inits]
     owner = list(range(len(inits)))  # the run whose result each seed takes
     stalled = [False] * len(inits)  # too few matches to take another step
-    for gate in [None, *gates]:
+    for gate in [None, *gates]:  # None: the seeds themselves, before any step
+        tolerance = (0.1 * min_distance, SAME_SEED_DEG) if gate is None else (min_distance, AGREE_DEG)
         for j in range(len(poses)):
             if owner[j] != j:
                 continue
@@ -246,9 +243,7 @@ def _icp_runs(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: 
                 step = _icp_step(src64, tgt64, tree, normals, poses[j], gate)
                 stalled[j] = step is None
                 poses[j] = poses[j] if step is None else step @ poses[j]
-            owner[j] = next((i for i in range(j) if owner[i] == i and (
-                _same_pose(poses[i], poses[j], 0.1 * min_distance) if gate is None
-                else _same_pose(poses[i], poses[j], min_distance, AGREE_DEG))), j)
+            owner[j] = next((i for i in range(j) if owner[i] == i and _same_pose(poses[i], poses[j], *tolerance)), j)
     runs = {j: _evidence_of(tree, normals, src64, inits[j], poses[j], min_distance)
             for j in range(len(poses)) if owner[j] == j}
     for j in range(len(poses)):  # a run that stopped for one that stopped later takes the latter's result

@@ -165,9 +165,7 @@ def pose_matrix(pose: list[float]) -> Any:
 def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
     """The :class:`PipelineConfig` of a full parameter mapping."""
     keys = ("max_points", "subsample", "voxel_size", "refine", "sensor_frames", "min_points", *RULE_KEYS,
-            "min_confidence",
-            "min_inlier_keypoints",
-            "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior",
+            "min_confidence", "min_inlier_keypoints", "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior",
             "odometry_method", "tracking_voxel_size", "min_tracking_fitness", "tracking_fitness_ratio", "relocalize_after")
     return PipelineConfig(**{k: values[k] for k in keys})
 

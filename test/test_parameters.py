@@ -42,7 +42,7 @@ def test_launch_file_compiles(tmp_path):
                                         ("sync_slop", "0.1"), ("nope", 1), ("odometry_fallback", "guess"),
                                         ("max_free_space_violation", 1.5),
                                         ("min_translation_conditioning", -2.0), ("agreed_min_fitness", 1.5),
-                                        ("agreed_min_translation_conditioning", -2.0)])
+                                        ("agreed_min_translation_conditioning", -2.0), ("sensor_frames", "no")])
 def test_validate_refuses(name, value):
     with pytest.raises(ParameterValueError, match=name):
         validate(name, value)

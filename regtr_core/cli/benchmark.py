@@ -115,6 +115,12 @@ def progress(iterable: Iterable[Any], total: int, desc: str, enabled: bool = Tru
 
 
 # --------------------------------------------------------------------------------------- method
+def in_sensor_frames(dataset: str) -> bool:
+    """Whether the clouds of benchmark ``dataset`` are each in their sensor's frame: 3DMatch fragments are,
+    ModelNet's object-centred shapes are not (``Registrar.register(..., sensor_frames=...)``)."""
+    return dataset != "modelnet"
+
+
 def build_method(name: str, checkpoint: Optional[str] = None, config: Optional[str] = None,
                  device: str = "cpu", voxel_size: Optional[float] = None, profile: str = AUTO,
                  sensor_frames: bool = True) -> PairMethod:
@@ -547,7 +553,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     set_threads(args.threads)
     try:
         method = build_method(args.method, args.checkpoint, args.config, args.device, args.voxel_size, args.profile,
-                              sensor_frames=args.dataset == "3dmatch")  # ModelNet shapes are object-centred
+                              sensor_frames=in_sensor_frames(args.dataset))
         args.out.mkdir(parents=True, exist_ok=True)
         if args.dataset == "3dmatch":
             layout = locate_3dmatch(args.root, args.benchmark, args.info, args.gt_dir, args.layout)

@@ -145,7 +145,7 @@ def compare_benchmark(args: argparse.Namespace, methods: list[str], dataset: str
             continue
         method = benchmark.build_method(name, args.checkpoint, args.config, args.device or "cpu",
                                          options.baseline_voxel(args), options.node_values(args)["profile"],
-                                         sensor_frames=dataset == "3dmatch")  # ModelNet shapes are object-centred
+                                         sensor_frames=benchmark.in_sensor_frames(dataset))
         out = args.out / name
         out.mkdir(parents=True, exist_ok=True)
         if dataset == "3dmatch":
