@@ -30,7 +30,6 @@ from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 NORMAL_NEIGHBOURS = 8
 _DAMPING = 1e-6
@@ -38,6 +37,12 @@ _DAMPING = 1e-6
 SAME_SEED_DEG = 0.5
 #: polished poses closer than this rotation (degrees) and the last gate have converged to one pose (polish_best)
 AGREE_DEG = 2.0
+#: ICP gates up to this many last gates query the target by fixed-radius search (TargetIndex: faster there)
+BOUNDED_SEARCH_GATES = 2.0
+#: ICP steps at gates wider than this many last gates use every WIDE_GATE_STRIDE-th source point only: a wide gate
+#: moves the pose a long way, and half the points fix that move as well (chosen on validation and training scenes)
+WIDE_GATES = 3.0
+WIDE_GATE_STRIDE = 2
 #: User-facing switch of the refinement (CLI ``--refine``, node / pipeline parameter ``refine``).
 REFINE_MODES = ("auto", "on", "off")
 
@@ -80,14 +85,21 @@ class TargetIndex:
     distance_upper_bound=d)``: (N,) distances (inf beyond ``d`` and for non-finite points) and (N,) indices
     (M there). It is Open3D's k-NN search (nanoflann), which answers the ICP's queries of a few thousand points
     about twice as fast as ``cKDTree``; the nearest point within ``d`` is the nearest point, when it lies
-    within ``d``."""
+    within ``d``. With ``bounded_radius``, queries whose ``d`` is at most that radius go to Open3D's fixed-radius
+    (hybrid) search instead, which looks only at the grid cells around each point: three to four times faster
+    than the k-NN search for the ICP's last gates, and slower for wide ones."""
 
-    def __init__(self, tgt: np.ndarray) -> None:
+    def __init__(self, tgt: np.ndarray, bounded_radius: Optional[float] = None) -> None:
         import open3d as o3d
 
         self._tensor = o3d.core.Tensor
-        self._search = o3d.core.nns.NearestNeighborSearch(self._tensor(np.ascontiguousarray(tgt, dtype=np.float64)))
+        points = self._tensor(np.ascontiguousarray(tgt, dtype=np.float64))
+        self._search = o3d.core.nns.NearestNeighborSearch(points)
         self._search.knn_index()
+        self._bounded = None
+        if bounded_radius is not None and bounded_radius > 0 and len(tgt):
+            self._bounded = (float(bounded_radius), o3d.core.nns.NearestNeighborSearch(points))
+            self._bounded[1].hybrid_index(float(bounded_radius))
         self._size = len(tgt)
 
     def query(self, points: np.ndarray, k: int = 1,
@@ -99,9 +111,15 @@ class TargetIndex:
         finite = np.isfinite(points).all(axis=1)  # a non-finite point (a diverged pose) has no neighbour
         dist, idx = np.full(len(points), np.inf), np.full(len(points), self._size, dtype=np.int64)
         if finite.any():
-            query = points if finite.all() else points[finite]
-            found, dist2 = self._search.knn_search(self._tensor(np.ascontiguousarray(query)), 1)
-            dist[finite], idx[finite] = np.sqrt(dist2.numpy()[:, 0]), found.numpy()[:, 0]
+            query = self._tensor(np.ascontiguousarray(points if finite.all() else points[finite]))
+            if self._bounded is not None and distance_upper_bound <= self._bounded[0]:
+                found, dist2, _ = self._bounded[1].hybrid_search(query, float(distance_upper_bound), 1)
+                found, dist2 = found.numpy()[:, 0], dist2.numpy()[:, 0]
+                missing = found < 0
+                found[missing], dist2[missing] = self._size, np.inf
+            else:
+                found, dist2 = (t.numpy()[:, 0] for t in self._search.knn_search(query, 1))
+            dist[finite], idx[finite] = np.sqrt(dist2), found
         beyond = ~(dist < distance_upper_bound)
         dist[beyond], idx[beyond] = np.inf, self._size
         return dist, idx
@@ -204,7 +222,7 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     inits = [np.asarray(seed, dtype=np.float64) for seed in seeds]
     if len(src64) < 6 or len(tgt64) < NORMAL_NEIGHBOURS:
         return 0, RefineResult(pose=inits[0].copy(), accepted=False, fitness_before=0.0, fitness_after=0.0)
-    tree = TargetIndex(tgt64)
+    tree = TargetIndex(tgt64, bounded_radius=BOUNDED_SEARCH_GATES * min_distance)
     normals = target_normals(tgt64)
     results = _icp_runs(src64, tgt64, tree, normals, inits, max_distance, min_distance, iterations)
     runs = {id(r): r for r in results}  # a shared run is scored once
@@ -218,10 +236,11 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
 
 
 def _same_pose(a: np.ndarray, b: np.ndarray, translation: float, degrees: float = SAME_SEED_DEG) -> bool:
-    """(4, 4) poses within ``degrees`` of rotation and ``translation`` of each other."""
-    delta = np.linalg.solve(a, b)
-    cos = np.clip((np.trace(delta[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
-    return bool(np.degrees(np.arccos(cos)) < degrees and np.linalg.norm(delta[:3, 3]) < translation)
+    """(4, 4) rigid poses within ``degrees`` of rotation and ``translation`` of each other: the angle of
+    ``R_a^T R_b`` (its trace is the sum of ``R_a * R_b``) and the length of ``t_b - t_a`` (that of ``a^-1 b``'s
+    translation, ``R_a^T (t_b - t_a)``). False when either pose is not finite."""
+    cos = (np.sum(a[:3, :3] * b[:3, :3]) - 1.0) / 2.0
+    return bool(cos > np.cos(np.radians(degrees)) and np.linalg.norm(b[:3, 3] - a[:3, 3]) < translation)
 
 
 def _icp_runs(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: np.ndarray, inits: Sequence[np.ndarray],
@@ -240,7 +259,8 @@ def _icp_runs(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: 
             if owner[j] != j:
                 continue
             if gate is not None and not stalled[j]:
-                step = _icp_step(src64, tgt64, tree, normals, poses[j], gate)
+                wide = gate > WIDE_GATES * min_distance
+                step = _icp_step(src64[::WIDE_GATE_STRIDE] if wide else src64, tgt64, tree, normals, poses[j], gate)
                 stalled[j] = step is None
                 poses[j] = poses[j] if step is None else step @ poses[j]
             owner[j] = next((i for i in range(j) if owner[i] == i and _same_pose(poses[i], poses[j], *tolerance)), j)
@@ -275,9 +295,19 @@ def _icp_step(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: 
     hessian = weighted @ jac
     step = np.linalg.solve(hessian + _DAMPING * np.trace(hessian) * np.eye(6), -(weighted @ residual))
     update = np.eye(4)
-    update[:3, :3] = Rotation.from_rotvec(step[:3]).as_matrix()
+    update[:3, :3] = _rotation_of(step[:3])
     update[:3, 3] = step[3:]
     return update
+
+
+def _rotation_of(rotvec: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation matrix of a (3,) rotation vector (Rodrigues' formula; scipy's ``Rotation.from_rotvec``
+    gives the same, with more overhead per call)."""
+    angle = float(np.linalg.norm(rotvec))
+    cross = np.array([[0.0, -rotvec[2], rotvec[1]], [rotvec[2], 0.0, -rotvec[0]], [-rotvec[1], rotvec[0], 0.0]])
+    if angle < 1e-8:  # second-order series
+        return np.eye(3) + cross + 0.5 * cross @ cross
+    return np.eye(3) + np.sin(angle) / angle * cross + (1.0 - np.cos(angle)) / angle ** 2 * cross @ cross
 
 
 def _evidence_of(tree: TargetIndex, normals: np.ndarray, src64: np.ndarray, init: np.ndarray, pose: np.ndarray,

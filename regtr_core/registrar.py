@@ -23,6 +23,7 @@ from regtr_core.config import RegTRConfig
 from regtr_core.errors import RegistrationInputError
 from regtr_core.free_space import FreeSpaceTest
 from regtr_core.kabsch import consensus_weights, robust_kabsch, stack_directions
+from regtr_core.matching import mutual_nearest
 from regtr_core.model import RegTR
 from regtr_core.preprocess import build_pyramid, grid_subsample
 from regtr_core.profiles import AUTO, CUSTOM, PROFILES, bundled_weights, check_profile, choose_profile
@@ -325,26 +326,36 @@ class Registrar:
     @staticmethod
     def _seed_poses(state: Any, src_coor: torch.Tensor, src_logit: torch.Tensor, tgt_coor: torch.Tensor,
                     tgt_logit: torch.Tensor, icp: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        """(4, 4) network-unit seeds of the ICP polish, from the last layer's correspondences, by name: the
-        :func:`regtr_core.kabsch.robust_kabsch` fits of each direction alone (``DIRECTIONS``: source -> target,
-        target -> source) and of the RANSAC consensus set of both ("consensus",
-        :func:`regtr_core.kabsch.consensus_weights`, ``CONSENSUS_THRESHOLD`` first gates), solved as one batch
-        over scales from the polish's first to its last gate; non-finite fits are left out. The polish reports
-        agreement when the two directions' runs end at the returned pose: the consensus fit shares both
-        directions' correspondences, so its run is no independent witness."""
+        """(4, 4) network-unit seeds of the ICP polish, from the last layer, by name: the
+        :func:`regtr_core.kabsch.robust_kabsch` fits of each direction's regressed correspondences alone
+        (``DIRECTIONS``: source -> target, target -> source), of the RANSAC consensus set of both ("consensus",
+        :func:`regtr_core.kabsch.consensus_weights`, ``CONSENSUS_THRESHOLD`` first gates), and of the RANSAC
+        consensus set of the keypoint pairs whose features are mutual nearest neighbours ("features",
+        :func:`regtr_core.matching.mutual_nearest`, weighted by the geometric mean of both keypoints' overlap).
+        All four are solved as one batch over scales from the polish's first to its last gate; fits without
+        weight (fewer than 3 consistent correspondences) or non-finite are left out. The polish reports agreement when the two directions' runs end at the returned pose: the
+        consensus fit shares both directions' correspondences, so its run is no independent witness."""
         a, b, w = stack_directions(state.src_xyz[:, 0], src_coor[-1, :, 0], torch.sigmoid(src_logit[-1, :, 0, 0]),
                                    state.tgt_xyz[:, 0], tgt_coor[-1, :, 0], torch.sigmoid(tgt_logit[-1, :, 0, 0]))
         a, b, w = a.double(), b.double(), w.double()
         from_src = torch.arange(len(w), device=w.device) < state.src_xyz.shape[0]
-        weightings = torch.stack([w * from_src, w * ~from_src,
-                                  consensus_weights(a, b, w, CONSENSUS_THRESHOLD * icp["max_distance"])])
+        threshold = CONSENSUS_THRESHOLD * icp["max_distance"]
+        src_rows, tgt_rows = mutual_nearest(state.src_feat[-1, :, 0].double(), state.tgt_feat[-1, :, 0].double())
+        matched_a, matched_b = state.src_xyz[src_rows, 0].double(), state.tgt_xyz[tgt_rows, 0].double()
+        matched_w = (torch.sigmoid(src_logit[-1, src_rows, 0, 0]) * torch.sigmoid(tgt_logit[-1, tgt_rows, 0, 0])).double().sqrt()
+        none_regressed, none_matched = torch.zeros_like(matched_w), torch.zeros_like(w)
+        weightings = torch.stack([torch.cat([w * from_src, none_regressed]), torch.cat([w * ~from_src, none_regressed]),
+                                  torch.cat([consensus_weights(a, b, w, threshold), none_regressed]),
+                                  torch.cat([none_matched, consensus_weights(matched_a, matched_b, matched_w, threshold)])])
+        a, b = torch.cat([a, matched_a]), torch.cat([b, matched_b])
         scales = np.geomspace(icp["max_distance"], icp["min_distance"], ROBUST_KABSCH_STEPS).tolist()
-        fits = robust_kabsch(a.expand(3, -1, -1), b.expand(3, -1, -1), weightings, scales)
+        fits = robust_kabsch(a.expand(len(weightings), -1, -1), b.expand(len(weightings), -1, -1), weightings, scales)
         poses = {}
-        for name, fit in zip((*DIRECTIONS, "consensus"), fits.cpu().numpy()):
+        for name, fit, weighted in zip((*DIRECTIONS, "consensus", "features"), fits.cpu().numpy(),
+                                       (weightings.sum(-1) > 0).tolist()):
             pose = np.eye(4)
             pose[:3, :] = fit
-            if np.isfinite(pose).all():
+            if weighted and np.isfinite(pose).all():
                 poses[name] = pose
         return poses
 

@@ -201,9 +201,11 @@ def test_polish_best_agreement_counts_only_the_witnesses():
     assert not polish_best(src, tgt, [np.eye(4), near], 0.5, 0.05, witnesses=[0])[1].seeds_agree  # no other
 
 
-def test_target_index_answers_like_ckdtree():
+@pytest.mark.parametrize("bounded_radius", [None, 0.05, 0.2])
+def test_target_index_answers_like_ckdtree(bounded_radius):
     """The ICP's Open3D index gives cKDTree's nearest neighbours: within the bound, none beyond it (inf and
-    index M), and none for a non-finite point (which cKDTree refuses)."""
+    index M), and none for a non-finite point (which cKDTree refuses); by k-NN search for a bound above
+    ``bounded_radius`` (0.1 here) and by fixed-radius search for one within it."""
     from scipy.spatial import cKDTree
 
     from regtr_core.refine import TargetIndex
@@ -213,13 +215,14 @@ def test_target_index_answers_like_ckdtree():
     points = rng.uniform(-1.5, 1.5, (300, 3))
     expected = cKDTree(tgt).query(points, k=1, distance_upper_bound=0.1)
     points[7] = np.nan
-    got = TargetIndex(tgt).query(points, k=1, distance_upper_bound=0.1)
+    index = TargetIndex(tgt, bounded_radius=bounded_radius)
+    got = index.query(points, k=1, distance_upper_bound=0.1)
     assert np.isinf(got[0][7]) and got[1][7] == 500
     keep = np.arange(300) != 7
     assert np.array_equal(got[1][keep], expected[1][keep])
     np.testing.assert_allclose(got[0][keep], expected[0][keep], rtol=1e-9, atol=1e-12)
     assert np.isinf(got[0]).sum() > 50  # points beyond the bound
-    empty = TargetIndex(tgt).query(np.zeros((0, 3)), 1, 0.1)
+    empty = index.query(np.zeros((0, 3)), 1, 0.1)
     assert empty[0].shape == (0,) and empty[1].shape == (0,)
 
 
