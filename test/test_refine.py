@@ -245,3 +245,29 @@ def test_clouds_outside_their_sensor_frames_keep_free_space_out_of_the_choice(de
     elsewhere = default_registrar.register(src, tgt, sensor_frames=False)
     assert len(calls) == 1 and np.isfinite(elsewhere.pose).all()
     assert build_method("regtr", sensor_frames=False).sensor_frames is False
+
+
+def test_polish_starts_from_four_seeds_and_two_witnesses(default_registrar, monkeypatch):
+    """The registrar seeds the polish with the two per-direction robust fits, their consensus fit and the fit of the
+    mutual feature matches (regtr_core.matching); only the per-direction runs witness agreement. On a room the
+    network sees well, the feature matches alone already give the pose (0.2 deg, 0.08 m here)."""
+    import regtr_core.registrar as registrar_module
+
+    seen: dict = {}
+    real_seeds, real_polish = registrar_module.Registrar._seed_poses, registrar_module.polish_best
+
+    def polish(*args, **kwargs):
+        seen["witnesses"] = kwargs["witnesses"]
+        return real_polish(*args, **kwargs)
+
+    monkeypatch.setattr(registrar_module.Registrar, "_seed_poses",
+                        staticmethod(lambda *a: seen.setdefault("seeds", real_seeds(*a))))
+    monkeypatch.setattr(registrar_module, "polish_best", polish)
+    gt = make_pose((0.3, -0.2, 0.1), (0.1, 0.05, 0.0))
+    result = default_registrar.register(moved_room(gt), room().astype(np.float32))
+    assert list(seen["seeds"]) == ["source", "target", "consensus", "features"]
+    assert seen["witnesses"] == [0, 1]
+    features = seen["seeds"]["features"].copy()
+    features[:3, 3] /= result.scale  # network units -> metres
+    assert m.relative_rotation_error(gt, features) < 2.0 and m.relative_translation_error(gt, features) < 0.3
+    assert m.relative_rotation_error(gt, result.pose) < 1.0
