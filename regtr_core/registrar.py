@@ -164,8 +164,9 @@ class Registrar:
     Refinement: when the metadata holds ``refinement = {"method": "point_to_plane", "max_distance":
     a, "min_distance": b, "iterations": n}`` (network units) the Kabsch pose is polished by robust
     point-to-plane ICP on the network's level-0 clouds (:mod:`regtr_core.refine`), run from robust
-    Kabsch poses of the network's correspondences: reweighted fits of each direction alone and a consensus
-    (RANSAC) fit of both (:meth:`_seed_poses`; the network's own pose when none is finite). The run kept is
+    Kabsch poses of the network's correspondences: reweighted fits of each direction alone, a consensus
+    (RANSAC) fit of both, and a consensus fit of the keypoints' mutual feature matches (:meth:`_seed_poses`;
+    the network's own pose when none is finite). The run kept is
     the one with the highest fitness less ``FREE_SPACE_WEIGHT`` times its free-space violation
     (:mod:`regtr_core.free_space`): a pose that explains a little more of the source but pushes a cloud into
     space the other sensor saw empty loses to one that does not.
@@ -333,8 +334,10 @@ class Registrar:
         consensus set of the keypoint pairs whose features are mutual nearest neighbours ("features",
         :func:`regtr_core.matching.mutual_nearest`, weighted by the geometric mean of both keypoints' overlap).
         All four are solved as one batch over scales from the polish's first to its last gate; fits without
-        weight (fewer than 3 consistent correspondences) or non-finite are left out. The polish reports agreement when the two directions' runs end at the returned pose: the
-        consensus fit shares both directions' correspondences, so its run is no independent witness."""
+        weight (fewer than 3 consistent correspondences) or non-finite are left out. The polish reports agreement
+        when the two directions' runs end at the returned pose: the consensus fit shares both directions'
+        correspondences, so its run is no independent witness, and the features fit stays out so that agreement
+        keeps the meaning its thresholds were calibrated for."""
         a, b, w = stack_directions(state.src_xyz[:, 0], src_coor[-1, :, 0], torch.sigmoid(src_logit[-1, :, 0, 0]),
                                    state.tgt_xyz[:, 0], tgt_coor[-1, :, 0], torch.sigmoid(tgt_logit[-1, :, 0, 0]))
         a, b, w = a.double(), b.double(), w.double()
@@ -342,11 +345,13 @@ class Registrar:
         threshold = CONSENSUS_THRESHOLD * icp["max_distance"]
         src_rows, tgt_rows = mutual_nearest(state.src_feat[-1, :, 0].double(), state.tgt_feat[-1, :, 0].double())
         matched_a, matched_b = state.src_xyz[src_rows, 0].double(), state.tgt_xyz[tgt_rows, 0].double()
-        matched_w = (torch.sigmoid(src_logit[-1, src_rows, 0, 0]) * torch.sigmoid(tgt_logit[-1, tgt_rows, 0, 0])).double().sqrt()
+        matched_w = (torch.sigmoid(src_logit[-1, src_rows, 0, 0])
+                     * torch.sigmoid(tgt_logit[-1, tgt_rows, 0, 0])).double().sqrt()
         none_regressed, none_matched = torch.zeros_like(matched_w), torch.zeros_like(w)
-        weightings = torch.stack([torch.cat([w * from_src, none_regressed]), torch.cat([w * ~from_src, none_regressed]),
-                                  torch.cat([consensus_weights(a, b, w, threshold), none_regressed]),
-                                  torch.cat([none_matched, consensus_weights(matched_a, matched_b, matched_w, threshold)])])
+        weightings = torch.stack([  # rows: the regressed correspondences, then the feature matches
+            torch.cat([w * from_src, none_regressed]), torch.cat([w * ~from_src, none_regressed]),
+            torch.cat([consensus_weights(a, b, w, threshold), none_regressed]),
+            torch.cat([none_matched, consensus_weights(matched_a, matched_b, matched_w, threshold)])])
         a, b = torch.cat([a, matched_a]), torch.cat([b, matched_b])
         scales = np.geomspace(icp["max_distance"], icp["min_distance"], ROBUST_KABSCH_STEPS).tolist()
         fits = robust_kabsch(a.expand(len(weightings), -1, -1), b.expand(len(weightings), -1, -1), weightings, scales)
