@@ -30,6 +30,7 @@ from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 NORMAL_NEIGHBOURS = 8
 _DAMPING = 1e-6
@@ -253,14 +254,15 @@ def _icp_runs(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: 
     poses = [init.copy() for init in inits]
     owner = list(range(len(inits)))  # the run whose result each seed takes
     stalled = [False] * len(inits)  # too few matches to take another step
+    wide_src = np.ascontiguousarray(src64[::WIDE_GATE_STRIDE])  # the source of the steps at wide gates
     for gate in [None, *gates]:  # None: the seeds themselves, before any step
         tolerance = (0.1 * min_distance, SAME_SEED_DEG) if gate is None else (min_distance, AGREE_DEG)
         for j in range(len(poses)):
             if owner[j] != j:
                 continue
             if gate is not None and not stalled[j]:
-                wide = gate > WIDE_GATES * min_distance
-                step = _icp_step(src64[::WIDE_GATE_STRIDE] if wide else src64, tgt64, tree, normals, poses[j], gate)
+                step = _icp_step(wide_src if gate > WIDE_GATES * min_distance else src64, tgt64, tree, normals,
+                                 poses[j], gate)
                 stalled[j] = step is None
                 poses[j] = poses[j] if step is None else step @ poses[j]
             owner[j] = next((i for i in range(j) if owner[i] == i and _same_pose(poses[i], poses[j], *tolerance)), j)
@@ -295,19 +297,9 @@ def _icp_step(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: 
     hessian = weighted @ jac
     step = np.linalg.solve(hessian + _DAMPING * np.trace(hessian) * np.eye(6), -(weighted @ residual))
     update = np.eye(4)
-    update[:3, :3] = _rotation_of(step[:3])
+    update[:3, :3] = Rotation.from_rotvec(step[:3]).as_matrix()
     update[:3, 3] = step[3:]
     return update
-
-
-def _rotation_of(rotvec: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation matrix of a (3,) rotation vector (Rodrigues' formula; scipy's ``Rotation.from_rotvec``
-    gives the same, with more overhead per call)."""
-    angle = float(np.linalg.norm(rotvec))
-    cross = np.array([[0.0, -rotvec[2], rotvec[1]], [rotvec[2], 0.0, -rotvec[0]], [-rotvec[1], rotvec[0], 0.0]])
-    if angle < 1e-8:  # second-order series
-        return np.eye(3) + cross + 0.5 * cross @ cross
-    return np.eye(3) + np.sin(angle) / angle * cross + (1.0 - np.cos(angle)) / angle ** 2 * cross @ cross
 
 
 def _evidence_of(tree: TargetIndex, normals: np.ndarray, src64: np.ndarray, init: np.ndarray, pose: np.ndarray,
