@@ -83,10 +83,10 @@ def consensus_weights(a: torch.Tensor, b: torch.Tensor, weights: torch.Tensor, t
     a, b (N, 3) corresponding points ("from" frame, "to" frame), weights (N,) >= 0 (overlap probabilities).
     ``hypotheses`` minimal sets of 3 correspondences are drawn with probability proportional to ``weights``
     (inverse-CDF draws from a ``torch.Generator`` seeded with ``seed``, so a pair always draws the same sets; a
-    set that draws one correspondence twice gives a useless hypothesis, which scores low); the Kabsch pose of
-    each is scored by the weight of the correspondences it moves within ``threshold`` (same units as a, b).
-    Returns (N,) the weights of the best pose's inliers (all zero when fewer than 3 correspondences have
-    weight). Fitting them (:func:`robust_kabsch`) follows the largest consistent group even when it holds less
+    set that repeats a correspondence or is collinear is skipped); the Kabsch pose of each
+    (:func:`triangle_kabsch`) is scored by the weight of the correspondences it moves within ``threshold`` (same
+    units as a, b). Returns (N,) the weights of the best pose's inliers (all zero when fewer than 3
+    correspondences have weight, or no set spans a triangle). Fitting them (:func:`robust_kabsch`) follows the largest consistent group even when it holds less
     than half of the weight: at low overlap, the right correspondences can be outnumbered.
     """
     if int((weights > 0).sum()) < 3:
@@ -95,8 +95,56 @@ def consensus_weights(a: torch.Tensor, b: torch.Tensor, weights: torch.Tensor, t
     cumulative = torch.cumsum(weights, 0)
     draws = torch.rand((hypotheses, 3), generator=generator, dtype=weights.dtype, device=weights.device)
     picks = torch.searchsorted(cumulative, draws * cumulative[-1]).clamp(max=len(weights) - 1)  # (H, 3)
-    inliers = squared_residuals(weighted_kabsch(a[picks], b[picks]), a, b) < threshold ** 2  # (H, N)
-    return weights * inliers[int((inliers.to(weights.dtype) @ weights).argmax())]
+    poses, spans = triangle_kabsch(a[picks], b[picks])
+    if not bool(spans.any()):
+        return torch.zeros_like(weights)
+    inliers = squared_residuals(poses, a, b) < threshold ** 2  # (H, N)
+    support = torch.where(spans, inliers.to(weights.dtype) @ weights, -1.0)
+    return weights * inliers[int(support.argmax())]
+
+
+def triangle_kabsch(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`weighted_kabsch` (uniform weights) of H sets of 3 correspondences in closed form, and which sets
+    span a triangle in both frames.
+
+    a, b (H, 3, 3): the corners ("from" frame, "to" frame). Three points lie in a plane, so the best rotation
+    maps the plane of ``a`` onto that of ``b`` (the rank-2 Kabsch solution does): in orthonormal frames of the
+    two planes (first edge, in-plane normal to it, plane normal) the problem is a 2-D Procrustes one, solved by
+    the rotation about the normal, or the half turn about the first edge followed by one, whichever fits better
+    (``atan2`` of the summed in-plane products). Equal to the SVD solution up to rounding, several times faster
+    than a batch of 3 x 3 SVDs. Returns (H, 3, 4) ``[R | t]`` and (H,) bool, False where either set is
+    (near) collinear or repeats a corner (its pose is then meaningless)."""
+    frame_a, spans_a = _triangle_frame(a)
+    frame_b, spans_b = _triangle_frame(b)
+    centre_a, centre_b = a.mean(-2), b.mean(-2)
+    in_a = (a - centre_a[:, None]) @ frame_a  # (H, 3, 3) corner coordinates in the plane frames (z = 0)
+    in_b = (b - centre_b[:, None]) @ frame_b
+    ua, va, ub, vb = in_a[..., 0], in_a[..., 1], in_b[..., 0], in_b[..., 1]
+    cos_turn, sin_turn = (ua * ub + va * vb).sum(-1), (ua * vb - va * ub).sum(-1)
+    cos_flip, sin_flip = (ua * ub - va * vb).sum(-1), (ua * vb + va * ub).sum(-1)
+    flip = torch.hypot(cos_flip, sin_flip) > torch.hypot(cos_turn, sin_turn)
+    angle = torch.where(flip, torch.atan2(sin_flip, cos_flip), torch.atan2(sin_turn, cos_turn))
+    cos, sin = torch.cos(angle), torch.sin(angle)
+    sign = 1.0 - 2.0 * flip.to(a.dtype)  # -1: the half turn about the first edge comes first
+    in_plane = a.new_zeros(a.shape[:-2] + (3, 3))
+    in_plane[..., 0, 0], in_plane[..., 0, 1] = cos, -sin * sign
+    in_plane[..., 1, 0], in_plane[..., 1, 1] = sin, cos * sign
+    in_plane[..., 2, 2] = sign
+    rotation = frame_b @ in_plane @ frame_a.transpose(-1, -2)
+    translation = centre_b - (rotation @ centre_a[..., None])[..., 0]
+    return torch.cat([rotation, translation[..., None]], -1), spans_a & spans_b
+
+
+def _triangle_frame(corners: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(H, 3, 3) orthonormal frames (columns: first edge, in-plane normal to it, plane normal) of (H, 3, 3)
+    triangle corners, and (H,) bool: the corners span a triangle (normal not below 1e-9 of the edge product)."""
+    edge, other = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+    normal = torch.linalg.cross(edge, other)
+    edge_len, normal_len = edge.norm(dim=-1), normal.norm(dim=-1)
+    spans = normal_len > 1e-9 * edge_len * other.norm(dim=-1)
+    edge = edge / edge_len.clamp(min=1e-300)[:, None]
+    normal = normal / normal_len.clamp(min=1e-300)[:, None]
+    return torch.stack([edge, torch.linalg.cross(normal, edge), normal], -1), spans
 
 
 def squared_residuals(poses: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:

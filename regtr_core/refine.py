@@ -32,6 +32,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from regtr_core.arrays import finite_row_mask
+
 NORMAL_NEIGHBOURS = 8
 _DAMPING = 1e-6
 #: seeds closer than this rotation (degrees) and a tenth of the last gate are polished once (polish_best)
@@ -39,7 +41,7 @@ SAME_SEED_DEG = 0.5
 #: polished poses closer than this rotation (degrees) and the last gate have converged to one pose (polish_best)
 AGREE_DEG = 2.0
 #: ICP gates up to this many last gates query the target by fixed-radius search (TargetIndex: faster there)
-BOUNDED_SEARCH_GATES = 2.0
+BOUNDED_SEARCH_GATES = 2.75
 #: ICP steps at gates wider than this many last gates use every WIDE_GATE_STRIDE-th source point only: a wide gate
 #: moves the pose a long way, and half the points fix that move as well (chosen on validation and training scenes)
 WIDE_GATES = 3.0
@@ -109,17 +111,22 @@ class TargetIndex:
         if k != 1:
             raise ValueError("TargetIndex answers nearest-neighbour queries only (k=1)")
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        finite = np.isfinite(points).all(axis=1)  # a non-finite point (a diverged pose) has no neighbour
-        dist, idx = np.full(len(points), np.inf), np.full(len(points), self._size, dtype=np.int64)
-        if finite.any():
-            query = self._tensor(np.ascontiguousarray(points if finite.all() else points[finite]))
-            if self._bounded is not None and distance_upper_bound <= self._bounded[0]:
-                found, dist2, _ = self._bounded[1].hybrid_search(query, float(distance_upper_bound), 1)
-                found, dist2 = found.numpy()[:, 0], dist2.numpy()[:, 0]
-                missing = found < 0
-                found[missing], dist2[missing] = self._size, np.inf
-            else:
-                found, dist2 = (t.numpy()[:, 0] for t in self._search.knn_search(query, 1))
+        finite = finite_row_mask(points)  # a non-finite point (a diverged pose) has no neighbour
+        everywhere = bool(finite.all())
+        if not finite.any():
+            return np.full(len(points), np.inf), np.full(len(points), self._size, dtype=np.int64)
+        query = self._tensor(np.ascontiguousarray(points if everywhere else points[finite]))
+        if self._bounded is not None and distance_upper_bound <= self._bounded[0]:
+            found, dist2, _ = self._bounded[1].hybrid_search(query, float(distance_upper_bound), 1)
+            found, dist2 = found.numpy()[:, 0].astype(np.int64), dist2.numpy()[:, 0]
+            missing = found < 0
+            found[missing], dist2[missing] = self._size, np.inf
+        else:
+            found, dist2 = (t.numpy()[:, 0] for t in self._search.knn_search(query, 1))
+        if everywhere:
+            dist, idx = np.sqrt(dist2), found.astype(np.int64, copy=False)
+        else:
+            dist, idx = np.full(len(points), np.inf), np.full(len(points), self._size, dtype=np.int64)
             dist[finite], idx[finite] = np.sqrt(dist2), found
         beyond = ~(dist < distance_upper_bound)
         dist[beyond], idx[beyond] = np.inf, self._size
@@ -247,9 +254,10 @@ def _same_pose(a: np.ndarray, b: np.ndarray, translation: float, degrees: float 
 def _icp_runs(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: np.ndarray, inits: Sequence[np.ndarray],
               max_distance: float, min_distance: float, iterations: int) -> list[RefineResult]:
     """One robust point-to-plane ICP run (module docstring) per (4, 4) seed, in lockstep on a prebuilt target
-    index. A seed within ``SAME_SEED_DEG`` and a tenth of ``min_distance`` of an earlier one is not run, and a
-    run that comes within ``AGREE_DEG`` and ``min_distance`` of an earlier one after any step (it has converged
-    to that run's pose) stops: both take the earlier run's result."""
+    index (each gate's steps of all runs share one nearest-neighbour query, :func:`_icp_steps`). A seed within
+    ``SAME_SEED_DEG`` and a tenth of ``min_distance`` of an earlier one is not run, and a run that comes within
+    ``AGREE_DEG`` and ``min_distance`` of an earlier one after any step (it has converged to that run's pose)
+    stops: both take the earlier run's result."""
     gates = np.geomspace(max_distance, min_distance, max(1, iterations))
     poses = [init.copy() for init in inits]
     owner = list(range(len(inits)))  # the run whose result each seed takes
@@ -257,15 +265,17 @@ def _icp_runs(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: 
     wide_src = np.ascontiguousarray(src64[::WIDE_GATE_STRIDE])  # the source of the steps at wide gates
     for gate in [None, *gates]:  # None: the seeds themselves, before any step
         tolerance = (0.1 * min_distance, SAME_SEED_DEG) if gate is None else (min_distance, AGREE_DEG)
+        stepping = [j for j in range(len(poses)) if owner[j] == j and not stalled[j]] if gate is not None else []
+        if stepping:
+            updates = _icp_steps(wide_src if gate > WIDE_GATES * min_distance else src64, tgt64, tree, normals,
+                                 [poses[j] for j in stepping], gate)
+            for j, update in zip(stepping, updates):
+                stalled[j] = update is None
+                poses[j] = poses[j] if update is None else update @ poses[j]
         for j in range(len(poses)):
-            if owner[j] != j:
-                continue
-            if gate is not None and not stalled[j]:
-                step = _icp_step(wide_src if gate > WIDE_GATES * min_distance else src64, tgt64, tree, normals,
-                                 poses[j], gate)
-                stalled[j] = step is None
-                poses[j] = poses[j] if step is None else step @ poses[j]
-            owner[j] = next((i for i in range(j) if owner[i] == i and _same_pose(poses[i], poses[j], *tolerance)), j)
+            if owner[j] == j:
+                owner[j] = next((i for i in range(j) if owner[i] == i and _same_pose(poses[i], poses[j], *tolerance)),
+                                j)
     runs = {j: _evidence_of(tree, normals, src64, inits[j], poses[j], min_distance)
             for j in range(len(poses)) if owner[j] == j}
     for j in range(len(poses)):  # a run that stopped for one that stopped later takes the latter's result
@@ -274,15 +284,17 @@ def _icp_runs(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: 
     return [runs[owner[j]] for j in range(len(poses))]
 
 
-def _icp_step(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: np.ndarray, pose: np.ndarray,
-              gate: float) -> Optional[np.ndarray]:
+def _icp_steps(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: np.ndarray,
+               poses: Sequence[np.ndarray], gate: float) -> list[Optional[np.ndarray]]:
     """(4, 4) update of one damped Gauss-Newton step of robust point-to-plane ICP at ``gate`` (module
-    docstring), to be applied on the left of ``pose``; None with fewer than 6 matches."""
-    moved = src64 @ pose[:3, :3].T + pose[:3, 3]
+    docstring) for each (4, 4) pose, to be applied on the left of it; None for a pose with fewer than 6 matches.
+    The (N, 3) source points moved by every pose are paired with the target in one query; each pose's
+    normal equations are then formed and solved as if alone."""
+    n_src = len(src64)
+    moved = np.concatenate([src64 @ pose[:3, :3].T + pose[:3, 3] for pose in poses])
     dist, idx = tree.query(moved, k=1, distance_upper_bound=gate)
     found = np.flatnonzero(np.isfinite(dist))
-    if len(found) < 6:
-        return None
+    bounds = np.searchsorted(found, np.arange(len(poses) + 1) * n_src)  # rows of each pose's matches
     p, nearest = moved[found], idx[found]
     n = normals[nearest]
     residual = np.einsum("ij,ij->i", n, p - tgt64[nearest])
@@ -293,13 +305,23 @@ def _icp_step(src64: np.ndarray, tgt64: np.ndarray, tree: TargetIndex, normals: 
     jac[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]
     jac[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
     jac[:, 3:] = n
-    weighted = jac.T * weight
-    hessian = weighted @ jac
-    step = np.linalg.solve(hessian + _DAMPING * np.trace(hessian) * np.eye(6), -(weighted @ residual))
-    update = np.eye(4)
-    update[:3, :3] = Rotation.from_rotvec(step[:3]).as_matrix()
-    update[:3, 3] = step[3:]
-    return update
+    weighted = jac * weight[:, None]
+    solvable = [k for k in range(len(poses)) if bounds[k + 1] - bounds[k] >= 6]
+    updates: list[Optional[np.ndarray]] = [None] * len(poses)
+    if not solvable:
+        return updates
+    rows = [slice(bounds[k], bounds[k + 1]) for k in solvable]
+    hessians = np.stack([weighted[r].T @ jac[r] for r in rows])
+    gradients = np.stack([weighted[r].T @ residual[r] for r in rows])
+    damping = _DAMPING * np.trace(hessians, axis1=1, axis2=2)[:, None, None] * np.eye(6)
+    steps = np.linalg.solve(hessians + damping, -gradients[..., None])[..., 0]
+    rotations = Rotation.from_rotvec(steps[:, :3]).as_matrix()
+    for k, step, rotation in zip(solvable, steps, rotations):
+        update = np.eye(4)
+        update[:3, :3] = rotation
+        update[:3, 3] = step[3:]
+        updates[k] = update
+    return updates
 
 
 def _evidence_of(tree: TargetIndex, normals: np.ndarray, src64: np.ndarray, init: np.ndarray, pose: np.ndarray,

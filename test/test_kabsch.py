@@ -152,3 +152,25 @@ def test_squared_residuals_match_the_moved_points():
                             b[torch.from_numpy(rng.integers(0, 50, (20, 3)))])
     direct = ((a @ poses[:, :, :3].transpose(-1, -2) + poses[:, None, :, 3] - b) ** 2).sum(-1)
     torch.testing.assert_close(squared_residuals(poses, a, b), direct, atol=1e-9, rtol=0)
+
+
+def test_triangle_kabsch_is_the_kabsch_fit_of_three_correspondences():
+    """Closed form of 3-point sets: the SVD solution up to rounding, for matching, mirrored and unrelated
+    triangles alike; sets that repeat a corner or are collinear are flagged."""
+    from regtr_core.kabsch import triangle_kabsch
+
+    rng = np.random.default_rng(9)
+    a = torch.from_numpy(rng.uniform(-2, 2, (300, 3, 3)))
+    rot = torch.from_numpy(np.linalg.qr(rng.normal(size=(3, 3)))[0])
+    rot = rot * torch.sign(torch.det(rot))
+    b = torch.cat([a[:100] @ rot.T + torch.from_numpy(rng.normal(0, 0.05, (100, 3, 3))),  # near-rigid copies
+                   a[100:200] * torch.tensor([1.0, 1.0, -1.0], dtype=torch.float64),  # mirror images
+                   torch.from_numpy(rng.uniform(-2, 2, (100, 3, 3)))])  # unrelated triangles
+    poses, spans = triangle_kabsch(a, b)
+    assert spans.all()
+    torch.testing.assert_close(poses, weighted_kabsch(a, b), atol=1e-9, rtol=0)
+    degenerate = a[:3].clone()
+    degenerate[0, 2] = degenerate[0, 0]  # a repeated corner
+    degenerate[1, 2] = 0.5 * (degenerate[1, 0] + degenerate[1, 1])  # collinear corners
+    assert triangle_kabsch(degenerate, b[:3])[1].tolist() == [False, False, True]
+    assert triangle_kabsch(b[:3], degenerate)[1].tolist() == [False, False, True]

@@ -150,13 +150,13 @@ def test_polish_best_runs_near_identical_seeds_once(monkeypatch):
     tgt = room().astype(np.float32)
     src = moved_room(make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03)))
     steps = []
-    real = refine._icp_step
-    monkeypatch.setattr(refine, "_icp_step", lambda *a: steps.append(1) or real(*a))
+    real = refine._icp_steps
+    monkeypatch.setattr(refine, "_icp_steps", lambda *a: steps.append(len(a[4])) or real(*a))  # a[4]: the poses
     nudged = make_pose((0.1, 0.0, 0.0), (0.001, 0.0, 0.0))  # 0.1 deg, 1 mm: the same start
     other = make_pose((3.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # another start in the same basin
     best, fit = polish_best(src, tgt, [np.eye(4), nudged, other], 0.5, 0.05, iterations=15)
     # the nudged seed never runs; the other one stops once it has caught up with the first run
-    assert 15 < len(steps) < 30 and fit.fitness > 0.9 and fit.seeds_agree
+    assert 15 < sum(steps) < 30 and fit.fitness > 0.9 and fit.seeds_agree
 
 
 def test_polish_best_reports_seeds_that_converge_to_one_pose():
@@ -271,3 +271,18 @@ def test_polish_starts_from_four_seeds_and_two_witnesses(default_registrar, monk
     features[:3, 3] /= result.scale  # network units -> metres
     assert m.relative_rotation_error(gt, features) < 2.0 and m.relative_translation_error(gt, features) < 0.3
     assert m.relative_rotation_error(gt, result.pose) < 1.0
+
+
+def test_icp_steps_of_several_poses_are_those_of_each_alone():
+    """The lockstep runs share one nearest-neighbour query per gate; each pose's update is the one it gets alone,
+    and a pose with fewer than 6 matches gets none."""
+    import regtr_core.refine as refine
+
+    tgt = room().astype(np.float64)
+    src = moved_room(make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03))).astype(np.float64)
+    tree, normals = refine.TargetIndex(tgt), target_normals(tgt)
+    poses = [np.eye(4), make_pose((-1.0, 0.5, 0.0), (0.0, 0.06, -0.04)), make_pose((0.0, 0.0, 0.0), (90.0, 0.0, 0.0))]
+    together = refine._icp_steps(src, tgt, tree, normals, poses, 0.3)
+    assert together[2] is None  # moved 90 m away: nothing within the gate
+    for pose, update in zip(poses[:2], together[:2]):
+        np.testing.assert_allclose(update, refine._icp_steps(src, tgt, tree, normals, [pose], 0.3)[0], atol=1e-12)
