@@ -79,7 +79,7 @@ class FreeSpaceTest:
     tolerance, same units. Calling it with a (4, 4) pose (source -> target, ``x_t = R x_s + t``) returns the
     larger of the two clouds' violations (in [0, 1]; 0 = consistent): the source checked against the target's
     range image, and the target, moved by the inverse pose, against the source's. ValueError for another
-    shape or non-finite values.
+    shape or non-finite values. Each pose's answer is kept (the registrar asks again for the pose it returns).
     """
 
     def __init__(self, src: np.ndarray, tgt: np.ndarray, margin: float, bins: int = BINS_PER_FACE) -> None:
@@ -88,12 +88,16 @@ class FreeSpaceTest:
         self.margin = margin
         self.src_image = RangeImage.of(self.src, bins)
         self.tgt_image = RangeImage.of(self.tgt, bins)
+        self._answers: dict[bytes, float] = {}
 
     def __call__(self, pose: np.ndarray) -> float:
         pose = _checked("pose", pose, "(4, 4)")
-        rot, trans = pose[:3, :3], pose[:3, 3]
-        return max(self.tgt_image.violation(self.src @ rot.T + trans, self.margin),
-                   self.src_image.violation((self.tgt - trans) @ rot, self.margin))
+        key = pose.tobytes()
+        if key not in self._answers:
+            rot, trans = pose[:3, :3], pose[:3, 3]
+            self._answers[key] = max(self.tgt_image.violation(self.src @ rot.T + trans, self.margin),
+                                     self.src_image.violation((self.tgt - trans) @ rot, self.margin))
+        return self._answers[key]
 
 
 def free_space_violation(src: np.ndarray, tgt: np.ndarray, pose: np.ndarray, margin: float,

@@ -29,3 +29,14 @@ def test_bench_inference_prints_stages_and_arithmetic_floor(shared_dir, tmp_path
     assert len(floor) == 2  # one arithmetic-floor row per pair
     gflop = float(floor[0].split("|")[3])
     assert 25.0 < gflop < 50.0  # ModelNet preset: ~32-38 GFLOP per call
+
+
+def test_bench_real_stages_prints_one_row_of_stage_medians(shared_dir, capsys):
+    bench = load_script("bench_real_stages")
+    if not (shared_dir / "data" / "3dmatch_real").is_dir():
+        pytest.skip("shared 3dmatch_real data not found")
+    assert bench.main(["--shared", str(shared_dir), "--pairs", "2", "--threads", "1"]) == 0
+    table = [line for line in capsys.readouterr().out.splitlines() if line.startswith("|")]
+    assert table[0].split("|")[1:-1] == [f" {c} " for c in (*bench.STAGES, "call")]
+    medians = dict(zip((*bench.STAGES, "call"), map(float, table[2].split("|")[1:-1])))
+    assert min(medians.values()) >= 0.0 and medians["call"] >= medians["total"] > medians["backbone"] > 0.0
