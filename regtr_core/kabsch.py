@@ -86,8 +86,9 @@ def consensus_weights(a: torch.Tensor, b: torch.Tensor, weights: torch.Tensor, t
     set that repeats a correspondence or is collinear is skipped); the Kabsch pose of each
     (:func:`triangle_kabsch`) is scored by the weight of the correspondences it moves within ``threshold`` (same
     units as a, b). Returns (N,) the weights of the best pose's inliers (all zero when fewer than 3
-    correspondences have weight, or no set spans a triangle). Fitting them (:func:`robust_kabsch`) follows the largest consistent group even when it holds less
-    than half of the weight: at low overlap, the right correspondences can be outnumbered.
+    correspondences have weight, or no set spans a triangle). Fitting them (:func:`robust_kabsch`) follows the
+    largest consistent group even when it holds less than half of the weight: at low overlap, the right
+    correspondences can be outnumbered.
     """
     if int((weights > 0).sum()) < 3:
         return torch.zeros_like(weights)

@@ -40,7 +40,8 @@ _DAMPING = 1e-6
 SAME_SEED_DEG = 0.5
 #: polished poses closer than this rotation (degrees) and the last gate have converged to one pose (polish_best)
 AGREE_DEG = 2.0
-#: ICP gates up to this many last gates query the target by fixed-radius search (TargetIndex: faster there)
+#: ICP gates up to this many last gates query the target by fixed-radius search (TargetIndex: faster there, measured
+#: on real fragments up to about 2.75; PERFORMANCE.md)
 BOUNDED_SEARCH_GATES = 2.75
 #: ICP steps at gates wider than this many last gates use every WIDE_GATE_STRIDE-th source point only: a wide gate
 #: moves the pose a long way, and half the points fix that move as well (chosen on validation and training scenes)
