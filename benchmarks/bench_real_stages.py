@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from regtr_core.cli.benchmark import BENCHMARKS, locate_3dmatch
+from regtr_core.cli.benchmark import BENCHMARKS, BenchmarkDataError, locate_3dmatch
 from regtr_core.registrar import Registrar
 
 REPO = Path(__file__).resolve().parents[1]
@@ -35,9 +35,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--pairs", type=int, default=40)
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args(argv)
+    if args.pairs < 1:
+        parser.error(f"--pairs must be at least 1, got {args.pairs}")
     torch.set_num_threads(args.threads)
-    layout = locate_3dmatch(args.shared / "data" / "3dmatch_real", args.benchmark)
-    pairs = layout.pairs(layout.scene_names(args.scenes))[:args.pairs]
+    try:
+        layout = locate_3dmatch(args.shared / "data" / "3dmatch_real", args.benchmark)
+        pairs = layout.pairs(layout.scene_names(args.scenes))[:args.pairs]
+    except BenchmarkDataError as exc:
+        parser.exit(2, f"bench_real_stages: {exc}\n")
     registrar = Registrar.default()
     rows: list[dict[str, float]] = []
     for pair in tqdm(pairs, desc="bench_real_stages", dynamic_ncols=True):

@@ -119,7 +119,7 @@ class TargetIndex:
         query = self._tensor(np.ascontiguousarray(points if everywhere else points[finite]))
         if self._bounded is not None and distance_upper_bound <= self._bounded[0]:
             found, dist2, _ = self._bounded[1].hybrid_search(query, float(distance_upper_bound), 1)
-            found, dist2 = found.numpy()[:, 0].astype(np.int64), dist2.numpy()[:, 0]
+            found, dist2 = found.numpy()[:, 0], dist2.numpy()[:, 0]
             missing = found < 0
             found[missing], dist2[missing] = self._size, np.inf
         else:

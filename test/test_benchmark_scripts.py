@@ -40,3 +40,13 @@ def test_bench_real_stages_prints_one_row_of_stage_medians(shared_dir, capsys):
     assert table[0].split("|")[1:-1] == [f" {c} " for c in (*bench.STAGES, "call")]
     medians = dict(zip((*bench.STAGES, "call"), map(float, table[2].split("|")[1:-1])))
     assert min(medians.values()) >= 0.0 and medians["call"] >= medians["total"] > medians["backbone"] > 0.0
+
+
+def test_bench_real_stages_refuses_missing_data_and_no_pairs(tmp_path, capsys):
+    bench = load_script("bench_real_stages")
+    with pytest.raises(SystemExit) as missing:
+        bench.main(["--shared", str(tmp_path)])
+    assert missing.value.code == 2 and "is not a folder" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as none:
+        bench.main(["--pairs", "0"])
+    assert none.value.code == 2 and "--pairs must be at least 1" in capsys.readouterr().err
