@@ -20,6 +20,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from regtr_core.allocator import reuse_freed_memory
 from regtr_core.cli.benchmark import BENCHMARKS, BenchmarkDataError, locate_3dmatch
 from regtr_core.registrar import Registrar
 
@@ -38,6 +39,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.pairs < 1:
         parser.error(f"--pairs must be at least 1, got {args.pairs}")
     torch.set_num_threads(args.threads)
+    reuse_freed_memory()
     try:
         layout = locate_3dmatch(args.shared / "data" / "3dmatch_real", args.benchmark)
         pairs = layout.pairs(layout.scene_names(args.scenes))[:args.pairs]

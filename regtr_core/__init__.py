@@ -14,9 +14,11 @@ __all__ = [
     "RegistrationInputError",
     "CheckpointMismatchError",
     "PointCloudFileError",
+    "reuse_freed_memory",
 ]
 
-_LAZY = {"Registrar": "regtr_core.registrar", "RegistrationResult": "regtr_core.registrar"}
+_LAZY = {"Registrar": "regtr_core.registrar", "RegistrationResult": "regtr_core.registrar",
+         "reuse_freed_memory": "regtr_core.allocator"}
 
 
 def __getattr__(name: str) -> Any:

@@ -28,6 +28,7 @@ from sensor_msgs.msg import PointCloud2
 from std_srvs.srv import Trigger
 
 from msg_tools.sync import ApproximateTimeSynchronizer
+from regtr_core.allocator import reuse_freed_memory
 from regtr_ros import messages
 from regtr_ros.diagnostics import Stats
 from regtr_ros.parameters import (ParameterValueError, declare, load_registrar, pipeline_config, pose_matrix,
@@ -270,6 +271,7 @@ class RegistrarNode(Node):
 
 def main(args: Optional[list[str]] = None) -> int:
     """Console entry point ``registrar``; returns 0 on shutdown, 2 on invalid parameters or weights."""
+    reuse_freed_memory()
     rclpy.init(args=args)
     node = None
     code = 0

@@ -37,10 +37,27 @@ fi
 lock=requirements.lock
 stamp=.venv/.regtr_ros_installed
 want="$(cat setup.py setup.cfg requirements.txt requirements-test.txt "$lock" | sha256sum | cut -d' ' -f1)"
+# The install takes ~7 GiB in .venv (torch with its CUDA libraries, open3d) and ~3 GiB of downloads that pip holds
+# in $TMPDIR (default /tmp) until it is done; --no-cache-dir keeps it from storing a third copy in ~/.cache/pip.
+free_gib() { df -Pk "$1" | awk 'NR == 2 {printf "%d", $4 / 1048576}'; }
+check_space() {
+  local tmp="${TMPDIR:-/tmp}" need_here=10 need_tmp=0
+  if [[ "$(stat -c %d "$REPO")" != "$(stat -c %d "$tmp")" ]]; then need_here=7; need_tmp=3; fi
+  if (( $(free_gib "$REPO") < need_here )); then
+    echo "error: installing needs about $need_here GiB free on the disk of $REPO, $(free_gib "$REPO") GiB are free" >&2
+    exit 1
+  fi
+  if (( need_tmp && $(free_gib "$tmp") < need_tmp )); then
+    echo "error: installing needs about $need_tmp GiB free in $tmp for pip's downloads, $(free_gib "$tmp") GiB are" \
+         "free; point TMPDIR at a larger disk" >&2
+    exit 1
+  fi
+}
 if [[ ! -f "$stamp" || "$(cat "$stamp")" != "$want" ]] || ! .venv/bin/python -c 'import regtr_core, msg_tools, regtr_ros' 2>/dev/null; then
+  check_space
   echo "[bootstrap] installing regtr_ros (editable) and its dependencies at the versions of $lock into .venv (first run downloads ~3 GB)"
-  .venv/bin/python -m pip install -q -c "$lock" pip setuptools wheel
-  .venv/bin/python -m pip install -q -c "$lock" --build-constraint "$lock" -e ".[test]"
+  .venv/bin/python -m pip install -q --no-cache-dir -c "$lock" pip setuptools wheel
+  .venv/bin/python -m pip install -q --no-cache-dir -c "$lock" --build-constraint "$lock" -e ".[test]"
   echo "$want" > "$stamp"
 fi
 # tf2_msgs/msg/TFMessage has no wheel: build its type support from the ROS 2 Jazzy generator wheels

@@ -83,10 +83,9 @@ exit 0
 """
 
 
-def test_bootstrap_installs_from_the_lock(tmp_path):
-    """scripts/bootstrap.sh (run in a copy of the repository, .venv/bin/python a stub that logs its calls)
-    installs pip / setuptools / wheel and the package constrained by requirements.lock, build
-    dependencies included, and reinstalls when the lock changes."""
+def repo_with_stub_python(tmp_path: Path) -> Path:
+    """A copy of the repository's set-up files under ``tmp_path/repo`` whose .venv/bin/python is :data:`STUB` and
+    whose other set-up scripts do nothing."""
     repo = tmp_path / "repo"
     (repo / "scripts").mkdir(parents=True)
     for script in (REPO / "scripts").glob("*.sh"):  # the other set-up steps bootstrap calls: no-ops here
@@ -98,6 +97,14 @@ def test_bootstrap_installs_from_the_lock(tmp_path):
     python.parent.mkdir(parents=True)
     python.write_text(STUB)
     python.chmod(0o755)
+    return repo
+
+
+def test_bootstrap_installs_from_the_lock(tmp_path):
+    """scripts/bootstrap.sh (run in a copy of the repository, .venv/bin/python a stub that logs its calls)
+    installs pip / setuptools / wheel and the package constrained by requirements.lock, build
+    dependencies included, without filling pip's cache, and reinstalls when the lock changes."""
+    repo = repo_with_stub_python(tmp_path)
     log = tmp_path / "calls.log"
     env = {**os.environ, "PYTHON": sys.executable, "STUB_LOG": str(log)}
 
@@ -108,11 +115,31 @@ def test_bootstrap_installs_from_the_lock(tmp_path):
         assert run.returncode == 0, run.stdout + run.stderr
         return [line for line in log.read_text().splitlines() if line.startswith("-m pip")]
 
-    assert bootstrap() == ["-m pip install -q -c requirements.lock pip setuptools wheel",
-                           "-m pip install -q -c requirements.lock --build-constraint requirements.lock -e .[test]"]
+    assert bootstrap() == ["-m pip install -q --no-cache-dir -c requirements.lock pip setuptools wheel",
+                           "-m pip install -q --no-cache-dir -c requirements.lock --build-constraint requirements.lock "
+                           "-e .[test]"]
     stamp = (repo / ".venv" / ".regtr_ros_installed").read_text().strip()
     assert stamp == hashlib.sha256(b"".join((repo / name).read_bytes() for name in STAMPED)).hexdigest()
     assert bootstrap() == []  # unchanged: no reinstall
     with open(repo / "requirements.lock", "a") as lock:
         lock.write("# changed\n")
     assert len(bootstrap()) == 2
+
+
+def test_bootstrap_refuses_to_start_an_install_that_cannot_fit(tmp_path):
+    """Before installing, bootstrap checks the free disk space (``df``; a stub here reports 2 GiB) and stops with
+    a one-line error naming what it needs, instead of failing inside pip with "No space left on device"."""
+    repo = repo_with_stub_python(tmp_path)
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "df").write_text("#!/bin/sh\necho 'Filesystem 1024-blocks Used Available Capacity Mounted on'\n"
+                                "echo '/dev/x 100000000 97902848 2097152 98% /'\n")
+    (bin_dir / "df").chmod(0o755)
+    log = tmp_path / "calls.log"
+    env = {**os.environ, "PYTHON": sys.executable, "STUB_LOG": str(log), "PATH": f"{bin_dir}:{os.environ['PATH']}"}
+    run = subprocess.run(["bash", str(repo / "scripts" / "bootstrap.sh")], env=env, capture_output=True, text=True,
+                         timeout=60)
+    assert run.returncode == 1
+    assert "installing needs about" in run.stderr and "2 GiB are free" in run.stderr
+    calls = log.read_text().splitlines() if log.exists() else []
+    assert not any(call.startswith("-m pip") for call in calls)

@@ -46,6 +46,7 @@ from typing import Any, Iterable, Optional, Sequence
 import numpy as np
 
 from regtr_core import metrics
+from regtr_core.allocator import reuse_freed_memory
 from regtr_core.baselines import PAIR_METHODS, PairMethod, make_pair_method
 from regtr_core.errors import PointCloudFileError
 from regtr_core.pointcloud_io import load_info_pickle
@@ -551,6 +552,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point; returns 0, or 2 with a one-line error for bad data / arguments."""
     args = build_parser().parse_args(argv)
     set_threads(args.threads)
+    reuse_freed_memory()
     try:
         method = build_method(args.method, args.checkpoint, args.config, args.device, args.voxel_size, args.profile,
                               sensor_frames=in_sensor_frames(args.dataset))

@@ -21,6 +21,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from regtr_core.allocator import reuse_freed_memory
 from regtr_core.errors import PointCloudFileError
 from regtr_core.pointcloud_io import SUFFIXES, load_points
 from regtr_core.profiles import add_profile_argument
@@ -122,6 +123,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point; returns the exit code (0 ok, 2 bad input)."""
     args = build_parser().parse_args(argv)
+    reuse_freed_memory()
     try:
         report = _run(args)
     except (PointCloudFileError, ValueError, FileNotFoundError) as exc:

@@ -22,6 +22,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from regtr_core.allocator import reuse_freed_memory
 from regtr_core.baselines import METHODS, ODOMETRY_METHODS, make_odometry_method, make_pair_method
 from regtr_core.cli import benchmark
 from regtr_ros.evaluation import options, plots, report
@@ -212,6 +213,7 @@ def write_comparison(out: Path, rows: list[dict[str, Any]], plot_data: dict[str,
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point: 0 on success, 2 with a one-line error for bad input."""
     args = build_parser().parse_args(argv)
+    reuse_freed_memory()
     try:
         methods = parse_methods(args.methods)
         dataset = detect_dataset(args.bag) if args.dataset == "auto" else args.dataset

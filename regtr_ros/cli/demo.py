@@ -25,6 +25,7 @@ from typing import Optional, Sequence
 
 from msg_tools.bags import bag_info, read_messages
 from regtr_core.acceptance import RULE_OFF
+from regtr_core.allocator import reuse_freed_memory
 from regtr_core.metrics import relative_rotation_error, relative_translation_error
 from regtr_core.profiles import AUTO, PROFILES, add_profile_argument
 from regtr_ros.cli.replay import run_live
@@ -120,6 +121,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"))
     parser.add_argument("--shared", type=Path, default=SHARED)
     args = parser.parse_args(argv)
+    reuse_freed_memory()
     bags = args.bag or list(DEFAULT_BAGS)
     try:
         checkpoint, config, sentence = choose_weights(args.checkpoint, args.config, args.shared, args.profile)

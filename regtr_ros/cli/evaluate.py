@@ -24,6 +24,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from regtr_core.allocator import reuse_freed_memory
 from regtr_ros.evaluation import options, report
 from regtr_ros.evaluation.inputs import read_results
 from regtr_ros.evaluation.run import PairOutcome, RegtrRunner, ScanOutcome, run_pairs, run_scans
@@ -106,6 +107,7 @@ def evaluate(args: argparse.Namespace) -> str:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point: 0 on success, 2 with a one-line error for bad input (missing topics, GT, files)."""
     args = build_parser().parse_args(argv)
+    reuse_freed_memory()
     try:
         text = evaluate(args)
     except (ValueError, FileNotFoundError) as exc:

@@ -26,6 +26,7 @@ from tqdm import tqdm
 
 from msg_tools.bags import BagWriter, read_messages
 from msg_tools.sync import ApproximateTimeSynchronizer
+from regtr_core.allocator import reuse_freed_memory
 from regtr_core.profiles import add_profile_argument
 from regtr_ros import messages
 from regtr_ros.diagnostics import Stats
@@ -198,6 +199,7 @@ def run_live(bag: Path, out: Path, values: dict[str, Any], topics: list[str], ra
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
+    reuse_freed_memory()
     try:
         values = node_values(args)
     except ParameterValueError as err:
