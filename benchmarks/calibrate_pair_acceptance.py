@@ -10,13 +10,16 @@ max_free_space_violation`` (the share of either cloud the pose puts into the oth
 space, :mod:`regtr_core.free_space`) and ``translation_conditioning >= min_translation_conditioning`` (whether
 the matched surfaces fix the translation in every direction, :func:`regtr_core.refine.translation_conditioning`);
 for a pose the ICP polish converged to from both of its seeds (``seeds_agree``) the fitness and conditioning
-tests use ``agreed_min_fitness`` / ``agreed_min_translation_conditioning`` where they are smaller. Every pair
-goes through ``regtr_ros.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, so the evidence is the node's own
-(:func:`regtr_core.acceptance.pair_evidence`).
+tests use ``agreed_min_fitness`` / ``agreed_min_translation_conditioning`` where they are smaller; a pose the
+registration the other way round confirms (``reverse_agrees``, :func:`regtr_core.acceptance.reverse_agreement`)
+needs only the free-space test and an RMS within ``confirmed_max_inlier_rms`` as well. Every pair goes through
+``regtr_ros.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, so the evidence is the
+node's own (:func:`regtr_core.acceptance.pair_evidence`); RGB-D pairs are also registered the other way round, on the
+same subsampled clouds, as the node does.
 
 Choice (:func:`choose_rule`, per model, on its calibration pairs only): every combination of FITNESS_GRID,
 RMS_GRID, FREE_SPACE_GRID (1.0 = off), CONDITIONING_GRID (0.0 = off) and the AGREED_* grids (values at most
-the base thresholds) is scored by its recall R (correct pairs that are accepted) and precision P (accepted pairs that are correct); the rule with the highest recall
+the base thresholds) and CONFIRMED_RMS_GRID (0.0 = off; RGB-D only, LiDAR: off) is scored by its recall R (correct pairs that are accepted) and precision P (accepted pairs that are correct); the rule with the highest recall
 among those with ``P >= --precision`` (0.95) wins (ties: higher precision, then the grid's first, strictest,
 values). Precision first: a refused pair costs a user one update, a wrong one is a silent bad transform.
 
@@ -56,7 +59,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from regtr_core import metrics  # noqa: E402
-from regtr_core.acceptance import RULE_KEYS, RULE_OFF, pair_evidence, relaxed_thresholds  # noqa: E402
+from regtr_core.acceptance import (RULE_KEYS, RULE_OFF, pair_evidence, relaxed_thresholds,  # noqa: E402
+                                   reverse_agreement)
 from regtr_core.cli.benchmark import RealLayout  # noqa: E402
 from regtr_core.datasets.threedmatch_real import TRAIN_SCENES, VAL_SCENES  # noqa: E402
 from regtr_core.profiles import PROFILES  # noqa: E402
@@ -71,6 +75,9 @@ CONDITIONING_GRID = (0.15, 0.12, 0.1, 0.08, 0.06, 0.05, 0.04, 0.03, 0.02, 0.0)
 #: relaxed thresholds for poses the polish's seeds converged to (only values at most the base ones are tried)
 AGREED_FITNESS_GRID = (0.3, 0.25, 0.2, 0.15, 0.1)
 AGREED_CONDITIONING_GRID = CONDITIONING_GRID
+#: RMS within which a pose the reverse registration confirms needs no fitness or conditioning test; 0.0 (off) first,
+#: so that ties keep it off
+CONFIRMED_RMS_GRID = (0.0, 0.44, 0.46, 0.48, 0.5, 0.52)
 
 
 def rgbd_pairs(root: Path, scenes: Sequence[str]) -> Iterable[tuple[dict, np.ndarray, np.ndarray, Callable]]:
@@ -137,18 +144,29 @@ def write_acceptance(path: Path, values: dict[str, float]) -> Path:
 
 
 def evidence_rows(pipeline: Pipeline, pairs: Iterable[tuple[dict, np.ndarray, np.ndarray, Callable]],
-                  desc: str) -> list[dict[str, Any]]:
-    """Register every pair through ``pipeline``; row = identity + correct + evidence. The pipeline is reset
-    first, so a set's rows (its seeded subsampling) do not depend on what the pipeline registered before."""
+                  desc: str, reverse: Optional[Pipeline] = None) -> list[dict[str, Any]]:
+    """Register every pair through ``pipeline``; row = identity + correct + evidence, and with ``reverse`` (a
+    second pipeline on the same registrar) whether the registration of the same subsampled clouds the other way
+    round confirms the pose (``reverse_agrees``). The pipelines are reset first, so a set's rows (its seeded
+    subsampling) do not depend on what they registered before."""
     pipeline.reset()
     rows = []
     for row, src, tgt, correct in tqdm(list(pairs), desc=desc, dynamic_ncols=True):
+        try:  # subsampled as register_pair would, so that the reverse registration sees the same points
+            src, tgt = pipeline.prepare(Cloud(src, 0, "src")), pipeline.prepare(Cloud(tgt, 0, "tgt"))
+        except ValueError:
+            pass  # register_pair reports the cloud invalid
         record = pipeline.register_pair(Cloud(src, 0, "src"), Cloud(tgt, 0, "tgt"))
         if record.pose is None:
             rows.append({**row, "correct": False, "fitness": 0.0, "inlier_rms_ratio": 1.0, "free_space_violation": 1.0,
-                         "translation_conditioning": 0.0, "seeds_agree": 0.0})
+                         "translation_conditioning": 0.0, "seeds_agree": 0.0, "reverse_agrees": 0.0})
             continue
-        rows.append({**row, "correct": correct(record.pose), **pair_evidence(record.result, record.detail)})
+        agrees = False
+        if reverse is not None:
+            back = reverse.register_pair(Cloud(tgt, 0, "src"), Cloud(src, 0, "tgt"))
+            agrees = back.pose is not None and reverse_agreement(record.pose, back.pose, record.result.polish_gate)[0]
+        rows.append({**row, "correct": correct(record.pose), **pair_evidence(record.result, record.detail),
+                     "reverse_agrees": float(agrees)})
     return rows
 
 
@@ -166,14 +184,16 @@ def cached(path: Path, make: Callable[[], list[dict[str, Any]]]) -> list[dict[st
                  "inlier_rms_ratio": float(r.get("inlier_rms_ratio") or 1.0),
                  "free_space_violation": float(r.get("free_space_violation") or 1.0),
                  "translation_conditioning": float(r.get("translation_conditioning") or 0.0),
-                 "seeds_agree": float(r.get("seeds_agree") or 0.0)}
+                 "seeds_agree": float(r.get("seeds_agree") or 0.0),
+                 "reverse_agrees": float(r.get("reverse_agrees") or 0.0)}
                 for r in csv.DictReader(f)]
 
 
 Rule = dict  # RULE_KEYS -> threshold
 
 
-EVIDENCE = ("fitness", "inlier_rms_ratio", "free_space_violation", "translation_conditioning", "seeds_agree")
+EVIDENCE = ("fitness", "inlier_rms_ratio", "free_space_violation", "translation_conditioning", "seeds_agree",
+            "reverse_agrees")
 
 
 def columns(rows: Sequence[dict]) -> dict[str, np.ndarray]:
@@ -188,9 +208,11 @@ def accepted_mask(cols: dict[str, np.ndarray], rule: Rule) -> np.ndarray:
     min_fitness, min_conditioning = relaxed_thresholds(
         cols["seeds_agree"] > 0.5, rule["min_fitness"], rule["min_translation_conditioning"],
         rule["agreed_min_fitness"], rule["agreed_min_translation_conditioning"])
-    return ((cols["fitness"] >= min_fitness) & (cols["inlier_rms_ratio"] <= rule["max_inlier_rms"])
-            & (cols["free_space_violation"] <= rule["max_free_space_violation"])
-            & (cols["translation_conditioning"] >= min_conditioning))
+    free_space = cols["free_space_violation"] <= rule["max_free_space_violation"]
+    passes = (free_space & (cols["inlier_rms_ratio"] <= rule["max_inlier_rms"]) & (cols["fitness"] >= min_fitness)
+              & (cols["translation_conditioning"] >= min_conditioning))
+    confirmed_rms = min(rule["max_inlier_rms"], rule["confirmed_max_inlier_rms"])
+    return passes | (free_space & (cols["inlier_rms_ratio"] <= confirmed_rms) & (cols["reverse_agrees"] > 0.5))
 
 
 def rates(rows: Sequence[dict] | dict[str, np.ndarray], rule: Rule,
@@ -213,15 +235,19 @@ def rates(rows: Sequence[dict] | dict[str, np.ndarray], rule: Rule,
             "wrong_accepted": fp, "precision": precision, "recall": recall}
 
 
-def choose_rule(rows: Sequence[dict], precision: float, base_rate: Optional[float] = None) -> Rule:
-    """The rule of the module docstring's choice over ``rows`` (precision at ``base_rate``, see :func:`rates`)."""
+def choose_rule(rows: Sequence[dict], precision: float, base_rate: Optional[float] = None,
+                confirmed_grid: Sequence[float] = (0.0,)) -> Rule:
+    """The rule of the module docstring's choice over ``rows`` (precision at ``base_rate``, see :func:`rates`),
+    ``confirmed_max_inlier_rms`` taking the values of ``confirmed_grid``."""
     cols = columns(rows)
     best: tuple = ()
-    grids = (FITNESS_GRID, RMS_GRID, FREE_SPACE_GRID, CONDITIONING_GRID, AGREED_FITNESS_GRID, AGREED_CONDITIONING_GRID)
+    grids = (FITNESS_GRID, RMS_GRID, FREE_SPACE_GRID, CONDITIONING_GRID, AGREED_FITNESS_GRID, AGREED_CONDITIONING_GRID,
+             confirmed_grid)
     for order, values in enumerate(itertools.product(*grids)):
         rule = dict(zip(RULE_KEYS, map(float, values)))
         if (rule["agreed_min_fitness"] > rule["min_fitness"]
-                or rule["agreed_min_translation_conditioning"] > rule["min_translation_conditioning"]):
+                or rule["agreed_min_translation_conditioning"] > rule["min_translation_conditioning"]
+                or rule["confirmed_max_inlier_rms"] > rule["max_inlier_rms"]):
             continue
         r = rates(cols, rule, base_rate)
         if not (np.isfinite(r["precision"]) and r["precision"] >= precision):
@@ -268,16 +294,20 @@ def sweep(calibration: Sequence[dict], base_rate: float, test: Sequence[dict], l
 
 def agreement_table(groups: dict[str, Sequence[dict]], rule: Rule) -> str:
     """Per set: how often the polish's seeds agree on correct and on wrong poses, and how many of the wrong poses
-    they agree on the (never relaxed) free-space test of ``rule`` refuses."""
+    they agree on the (never relaxed) free-space test of ``rule`` refuses; the same for the reverse registration."""
     lines = ["| pairs | seeds agree: correct poses % | seeds agree: wrong poses % | wrong poses agreed on, refused by "
-             "free space |", "|---|---|---|---|"]
+             "free space | reverse agrees: correct poses % | reverse agrees: wrong poses % | wrong poses the reverse "
+             "agrees on, refused by free space |", "|---|---|---|---|---|---|---|"]
     for label, rows in groups.items():
         cols = columns(rows)
-        agree, correct = cols["seeds_agree"] > 0.5, cols["correct"]
+        correct = cols["correct"]
         refused = cols["free_space_violation"] > rule["max_free_space_violation"]
-        lines.append(f"| {label} | {_pct(agree[correct].mean() if correct.any() else np.nan)} | "
-                     f"{_pct(agree[~correct].mean() if (~correct).any() else np.nan)} | "
-                     f"{int((refused & agree & ~correct).sum())} / {int((agree & ~correct).sum())} |")
+        cells = []
+        for agree in (cols["seeds_agree"] > 0.5, cols["reverse_agrees"] > 0.5):
+            cells += [_pct(agree[correct].mean() if correct.any() else np.nan),
+                      _pct(agree[~correct].mean() if (~correct).any() else np.nan),
+                      f"{int((refused & agree & ~correct).sum())} / {int((agree & ~correct).sum())}"]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -354,18 +384,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             pipelines[profile] = Pipeline(loaders[profile](), config)
         return pipelines[profile]
 
-    val = cached(cache / "rgbd_val.csv", lambda: evidence_rows(pipeline("rgbd"), rgbd_pairs(root, ["val"]), "val"))
+    def rgbd_rows(scenes: Sequence[str], desc: str) -> list[dict[str, Any]]:
+        return evidence_rows(pipeline("rgbd"), rgbd_pairs(root, scenes), desc, Pipeline(pipeline("rgbd").registrar,
+                                                                                         config))
+
+    val = cached(cache / "rgbd_val.csv", lambda: rgbd_rows(["val"], "val"))
     trained_on = [s for s in TRAIN_SCENES if s not in VAL_SCENES]
-    train = cached(cache / "rgbd_train.csv",
-                   lambda: evidence_rows(pipeline("rgbd"), rgbd_pairs(root, trained_on), "train"))
+    train = cached(cache / "rgbd_train.csv", lambda: rgbd_rows(trained_on, "train"))
     lidar = cached(cache / "lidar.csv", lambda: evidence_rows(pipeline("lidar"), lidar_pairs(shared), "lidar"))
-    test = (cached(cache / "rgbd_test.csv", lambda: evidence_rows(pipeline("rgbd"), rgbd_pairs(root, ["test"]), "test"))
-            if args.test else [])
+    test = cached(cache / "rgbd_test.csv", lambda: rgbd_rows(["test"], "test")) if args.test else []
     by = (lambda rows, key, value: [r for r in rows if r[key] == value])
     keyframes, bag = by(lidar, "benchmark", "keyframes"), by(lidar, "benchmark", "bag")
     unseen_rate = (float(np.mean([r["correct"] for r in val])) if args.unseen_rate is None
                    else float(args.unseen_rate))
-    chosen = {"rgbd": choose_rule(val + train, args.precision, unseen_rate),
+    chosen = {"rgbd": choose_rule(val + train, args.precision, unseen_rate, CONFIRMED_RMS_GRID),
               "lidar": choose_rule(keyframes, args.precision)}
     print(f"rgbd: {describe(chosen['rgbd'])} (chosen on the five train scenes, precision >= {args.precision} at "
           f"an unseen scene's rate of correct poses {unseen_rate:.3f})")

@@ -8,7 +8,7 @@ Runs, each as its own process (progress bars on stderr):
    bags: bags/3dmatch_demo and bags/synthetic_pairs (pair mode, GT topic /ground_truth) and
    bags/synthetic_sequence (odometry mode, GT from /tf); its per-method folders hold the full
    ``regtr-eval`` reports (REGTR runs once per bag);
-2. ``regtr-benchmark 3dmatch`` with regtr and fpfh_ransac on the two real test scenes of
+2. ``regtr-benchmark 3dmatch --method regtr,fpfh_ransac`` (interleaved pair by pair) on the two real test scenes of
    ``../shared/data/3dmatch_real`` (3DMatch and 3DLoMatch protocols; scenes no model was trained on);
 3. ``regtr-compare`` on the shared ModelNet airplane shapes (partial 0.7 and 0.5, first
    ``--modelnet-limit`` test shapes; airplane is one of REGTR's *training* categories).
@@ -128,19 +128,21 @@ def main(argv: Optional[list[str]] = None) -> int:
     for bench in ("3DMatch", "3DLoMatch"):
         if not real.is_dir():
             break
+        out = work / "real3dmatch" / bench
+        run_tool("regtr_core.cli.benchmark", ["3dmatch", "--root", str(real), "--benchmark", bench, "--scenes", "test",
+                                              "--method", REAL_METHODS, "--threads", "2", *bench_model,
+                                              "--out", str(out)], env)
         table = []
         for method in REAL_METHODS.split(","):
-            out = work / "real3dmatch" / f"{bench}_{method}"
-            run_tool("regtr_core.cli.benchmark", ["3dmatch", "--root", str(real), "--benchmark", bench, "--scenes",
-                                                  "test", "--method", method, "--threads", "2",
-                                                  *(bench_model if method == "regtr" else []), "--out", str(out)], env)
-            summary = load(out / "summary.json")
+            summary = load(out / method / "summary.json")
             table.append({"method": method, "success_rate": summary["registration_recall"],
-                          "time_ms_median": summary["time_ms_median"], "markdown": (out / "summary.md").read_text()})
+                          "time_ms_median": summary["time_ms_median"],
+                          "markdown": (out / method / "summary.md").read_text()})
         per_method = "".join(f"\n#### {row['method']}\n\n" + strip_title(row["markdown"]) for row in table)
         sections.append(f"## {bench} protocol on the real test scenes of `3dmatch_real`\n\n"
                         f"Command: `regtr-benchmark 3dmatch --root {real} --benchmark {bench} --scenes test "
-                        f"--method M --threads 2` for M in {REAL_METHODS} (one after the other, same machine). The "
+                        f"--method {REAL_METHODS} --threads 2` (the methods interleaved pair by pair, so both are "
+                        "timed under the same machine conditions). The "
                         "two test scenes (hotel3, mit_lab_hj) are reporting-only: no model was trained, selected or "
                         "calibrated on them ([RESULTS_3DMATCH_REAL.md](RESULTS_3DMATCH_REAL.md)).\n" + per_method)
         readme_rows.append((f"{bench} real test scenes (2)", table))

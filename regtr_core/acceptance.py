@@ -7,7 +7,9 @@ the polish's final gate of a target point (``fitness``), how tightly those inlie
 had to move the network's pose, whether those inliers fix the translation in every direction
 (:func:`regtr_core.refine.translation_conditioning`) and whether the pose leaves each sensor's observed free
 space empty (:mod:`regtr_core.free_space`). docs/ACCEPTANCE.md shows how these separate correct from wrong poses on real
-pairs.
+pairs. In pair mode a pose the rule refuses for its fitness or conditioning alone can still be confirmed by the
+registration of the same pair the other way round (:func:`reverse_agreement`), when its inliers sit within
+``confirmed_max_inlier_rms`` (a model's calibrated value; 0 = off).
 """
 from __future__ import annotations
 
@@ -18,8 +20,9 @@ import numpy as np
 from regtr_core.confidence import CONFIDENT_OVERLAP, Confidence
 from regtr_core.metrics import rotation_angle_deg
 
-__all__ = ["pair_evidence", "geometric_rejection", "relaxed_thresholds", "rule_thresholds", "MIN_FITNESS", "MAX_INLIER_RMS",
-           "MAX_FREE_SPACE_VIOLATION", "MIN_TRANSLATION_CONDITIONING", "RULE_KEYS", "RULE_OFF"]
+__all__ = ["pair_evidence", "geometric_rejection", "relaxed_thresholds", "rule_thresholds", "reverse_agreement",
+           "MIN_FITNESS", "MAX_INLIER_RMS", "MAX_FREE_SPACE_VIOLATION", "MIN_TRANSLATION_CONDITIONING",
+           "CONFIRMED_MAX_INLIER_RMS", "RULE_KEYS", "RULE_OFF", "REVERSE_AGREE_DEG", "REVERSE_AGREE_GATES"]
 
 #: library defaults of the geometric rule, for checkpoints whose metadata has no ``acceptance`` block; the
 #: bundled models carry their own, calibrated by benchmarks/calibrate_pair_acceptance.py (docs/ACCEPTANCE.md)
@@ -30,17 +33,26 @@ MAX_INLIER_RMS = 0.5
 MAX_FREE_SPACE_VIOLATION = 1.0
 #: 0.0 = the conditioning test off (a checkpoint's calibration sets it)
 MIN_TRANSLATION_CONDITIONING = 0.0
+#: 0.0 = no pose is confirmed by the reverse registration, which then never runs (a checkpoint's calibration sets it)
+CONFIRMED_MAX_INLIER_RMS = 0.0
 #: the thresholds of the rule, in the order of :func:`rule_thresholds` and :func:`geometric_rejection`; the
 #: ``agreed_*`` two relax ``min_fitness`` / ``min_translation_conditioning`` for poses the polish's seeds
-#: converged to (``RegistrationResult.seeds_agree``)
+#: converged to (``RegistrationResult.seeds_agree``); ``confirmed_max_inlier_rms``: the inlier RMS at most which a
+#: pose the reverse registration confirms needs neither test
 RULE_KEYS = ("min_fitness", "max_inlier_rms", "max_free_space_violation", "min_translation_conditioning",
-             "agreed_min_fitness", "agreed_min_translation_conditioning")
-_DEFAULTS = dict(zip(RULE_KEYS[:4], (MIN_FITNESS, MAX_INLIER_RMS, MAX_FREE_SPACE_VIOLATION,
-                                     MIN_TRANSLATION_CONDITIONING)))
+             "agreed_min_fitness", "agreed_min_translation_conditioning", "confirmed_max_inlier_rms")
+_DEFAULTS = {"min_fitness": MIN_FITNESS, "max_inlier_rms": MAX_INLIER_RMS,
+             "max_free_space_violation": MAX_FREE_SPACE_VIOLATION,
+             "min_translation_conditioning": MIN_TRANSLATION_CONDITIONING,
+             "confirmed_max_inlier_rms": CONFIRMED_MAX_INLIER_RMS}
 #: an ``agreed_*`` threshold the model does not set defaults to the base threshold it relaxes (no relaxation)
 _RELAXES = {"agreed_min_fitness": "min_fitness", "agreed_min_translation_conditioning": "min_translation_conditioning"}
 #: thresholds that accept every measured pose (scoring every pose, showing untrained weights' poses)
-RULE_OFF = dict(zip(RULE_KEYS, (0.0, 1.0, 1.0, 0.0, 0.0, 0.0)))
+RULE_OFF = dict(zip(RULE_KEYS, (0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0)))
+#: the reverse registration confirms a pose when the inverse of its pose lies within this rotation (degrees) and
+#: this many of the polish's last gates of it: the tolerance of seeds that agree (regtr_core.refine.AGREE_DEG)
+REVERSE_AGREE_DEG = 2.0
+REVERSE_AGREE_GATES = 1.0
 
 
 def pair_evidence(result: Any, confidence: Confidence) -> dict[str, float]:
@@ -97,10 +109,25 @@ def relaxed_thresholds(seeds_agree: Any, min_fitness: float, min_translation_con
                      min_translation_conditioning))
 
 
+def reverse_agreement(pose: np.ndarray, reverse_pose: np.ndarray, gate: float) -> tuple[bool, float, float]:
+    """Whether the registration of the same pair the other way round confirms ``pose``: (agrees, rotation in
+    degrees, translation) between ``pose`` (4, 4) source -> target and the inverse of ``reverse_pose`` (4, 4) target
+    -> source, agreeing within ``REVERSE_AGREE_DEG`` and ``REVERSE_AGREE_GATES`` times ``gate`` (the polish's last
+    gate, input units like the translations). Non-finite poses never agree."""
+    pose, reverse_pose = np.asarray(pose, dtype=np.float64), np.asarray(reverse_pose, dtype=np.float64)
+    if not (np.isfinite(pose).all() and np.isfinite(reverse_pose).all() and np.isfinite(gate)):
+        return False, float("nan"), float("nan")
+    back = np.linalg.inv(reverse_pose)
+    degrees = float(rotation_angle_deg(pose[:3, :3].T @ back[:3, :3]))
+    translation = float(np.linalg.norm(back[:3, 3] - pose[:3, 3]))
+    return bool(degrees < REVERSE_AGREE_DEG and translation < REVERSE_AGREE_GATES * gate), degrees, translation
+
+
 def geometric_rejection(fitness: float, inlier_rms_ratio: float, free_space: float, conditioning: float,
                         seeds_agree: bool, min_fitness: float, max_inlier_rms: float, max_free_space_violation: float,
                         min_translation_conditioning: float, agreed_min_fitness: float,
-                        agreed_min_translation_conditioning: float) -> str:
+                        agreed_min_translation_conditioning: float, confirmed_max_inlier_rms: float,
+                        reverse_confirmed: bool = False) -> str:
     """Why the polished pose fails the geometric rule, or "" when it passes (or was not measured: nan).
 
     Accepted when at least ``min_fitness`` of the source lands within the polish's last gate of the target,
@@ -112,17 +139,23 @@ def geometric_rejection(fitness: float, inlier_rms_ratio: float, free_space: flo
     cloud ends up where the other sensor saw nothing, or the planes leave it free to slide.
     When ``seeds_agree`` (the polish converged to this pose from more than one start, so it is pinned down
     where a sliding pose is not), the fitness and conditioning tests use the smaller of each base threshold
-    and its ``agreed_*`` one.
+    and its ``agreed_*`` one. When ``reverse_confirmed`` (the registration the other way round reached the same
+    pose, :func:`reverse_agreement`) they are not applied, and the RMS test uses the smaller of ``max_inlier_rms``
+    and ``confirmed_max_inlier_rms``; the free-space test is never relaxed.
     """
     if not np.isfinite(fitness):
         return ""
     agreed = " (seeds agree)" if seeds_agree else ""
     min_fitness, min_translation_conditioning = map(float, relaxed_thresholds(
         seeds_agree, min_fitness, min_translation_conditioning, agreed_min_fitness, agreed_min_translation_conditioning))
+    confirmed = " (confirmed by the reverse registration)" if reverse_confirmed else ""
+    if reverse_confirmed:
+        min_fitness, min_translation_conditioning = 0.0, 0.0
+        max_inlier_rms = min(max_inlier_rms, confirmed_max_inlier_rms)
     if fitness < min_fitness:
         return f"ICP inlier fraction {fitness:.3f} < min_fitness {min_fitness:.3f}{agreed}"
     if np.isfinite(inlier_rms_ratio) and inlier_rms_ratio > max_inlier_rms:
-        return f"inlier RMS {inlier_rms_ratio:.3f} of the ICP gate > max_inlier_rms {max_inlier_rms:.3f}"
+        return f"inlier RMS {inlier_rms_ratio:.3f} of the ICP gate > max_inlier_rms {max_inlier_rms:.3f}{confirmed}"
     if np.isfinite(free_space) and free_space > max_free_space_violation:
         return (f"free-space violation {free_space:.3f} > max_free_space_violation "
                 f"{max_free_space_violation:.3f}")

@@ -72,6 +72,8 @@ class RegistrationResult:
     NaN when no refinement ran.
     seeds_agree: the ICP runs from both per-direction seeds of the polish converged to ``pose``
     (:func:`regtr_core.refine.polish_best`, :meth:`Registrar._seed_poses`); False when no refinement ran.
+    polish_gate: the polish's last gate (its inlier distance ``min_distance``) in input units; NaN when no
+    refinement ran.
     acceptance: the model's calibrated thresholds of the pair acceptance rule (checkpoint metadata
     ``acceptance``, e.g. ``{"min_fitness": 0.3, "max_inlier_rms": 0.47}``; empty = the library defaults,
     :mod:`regtr_core.acceptance`).
@@ -96,6 +98,7 @@ class RegistrationResult:
     free_space_violation: float = float("nan")
     translation_conditioning: float = float("nan")
     seeds_agree: bool = False
+    polish_gate: float = float("nan")
     profile: str = CUSTOM
     acceptance: dict[str, float] = field(default_factory=dict)
 
@@ -287,7 +290,7 @@ class Registrar:
                 raise RegistrationInputError("the network produced a non-finite pose for this pair (degenerate "
                                              "geometry or a broken checkpoint); no pose is returned")
             refined_pose, refined, source = net_pose, False, "network"
-            fitness = rms = free_space = conditioning = float("nan")
+            fitness = rms = free_space = conditioning = gate = float("nan")
             seeds_agree = False
             if icp is not None:
                 with self._timed(timings, "refine"):
@@ -307,6 +310,7 @@ class Registrar:
                 source, fitness, rms = ("network" if best < n_network else "initial_guess"), fit.fitness, \
                     fit.inlier_rms_ratio
                 conditioning, seeds_agree = fit.translation_conditioning, fit.seeds_agree
+                gate = float(icp["min_distance"]) / scale
         coarse_pose, pose = (self._to_input_units(p, scale) for p in (net_pose, refined_pose))
         timings["total"] = (time.perf_counter() - t_start) * 1e3
 
@@ -321,7 +325,7 @@ class Registrar:
             tgt_overlap=torch.sigmoid(tgt_logit[-1, :, 0, 0]).cpu().numpy().astype(np.float32),
             timings_ms=timings, scale=float(scale), coarse_pose=coarse_pose, refined=refined,
             pose_source=source, fitness=fitness, inlier_rms_ratio=rms, free_space_violation=free_space,
-            translation_conditioning=conditioning, seeds_agree=seeds_agree, profile=self.profile,
+            translation_conditioning=conditioning, seeds_agree=seeds_agree, polish_gate=gate, profile=self.profile,
             acceptance=dict(self.metadata.get("acceptance") or {}))
 
     @staticmethod

@@ -10,7 +10,9 @@ prior won, "local_map", "network+local_map", "" without a pose) and, in odometry
 ``last/odometry_status`` ("initial", "chained", "predicted" / "held" when the scan's pose comes from
 the motion model, not a measurement, or "relocalized" when the local map restarted there) and ``last/pose_std_m`` (the largest translation standard deviation
 of the published odometry pose) (the diagnostics published right after each job therefore identify
-that job's outcome). ``count/predicted`` counts scans whose odometry came from the motion model.
+that job's outcome). ``count/predicted`` counts scans whose odometry came from the motion model, and
+``count/reverse_confirmed`` the accepted pairs that the registration the other way round confirmed
+(``RegistrationRecord.reverse_confirmed``; pair mode, ``confirmed_max_inlier_rms``).
 """
 from __future__ import annotations
 
@@ -23,7 +25,8 @@ import numpy as np
 
 RATE_WINDOW_S = 5.0
 EVENTS = ("received_source", "received_target", "received_points", "bad_messages", "sync_drops",
-          "queue_drops", "processed", "accepted", "rejected", "invalid", "errors", "resets", "predicted")
+          "queue_drops", "processed", "accepted", "rejected", "invalid", "errors", "resets", "predicted",
+          "reverse_confirmed")
 RATE_EVENTS = ("received_source", "received_target", "received_points", "processed")
 OK, WARN = 0, 1
 
@@ -76,6 +79,8 @@ class Stats:
             self.reason(record.status == "rejected", record.reason)
         if record.odometry is not None and record.odometry.status in ("predicted", "held"):
             self.count("predicted")
+        if getattr(record, "reverse_confirmed", False):
+            self.count("reverse_confirmed")
         self.record_timings({**record.timings_ms, "latency": record.latency_ms})
         with self._lock:
             self.last = {"status": record.status, "source_stamp_ns": record.source_stamp_ns,

@@ -75,6 +75,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("agreed_min_translation_conditioning", -1.0, "min_translation_conditioning for results the ICP "
               "polish converged to from both of its per-direction seeds (the smaller of the two applies); -1 = the "
               "model's calibrated value (docs/ACCEPTANCE.md)", -1.0, 1.0),
+    ParamSpec("confirmed_max_inlier_rms", -1.0, "pair mode: a result refused for its fitness or conditioning alone, "
+              "whose ICP inliers' RMS is at most this fraction of the gate, is registered the other way round too and "
+              "published when that registration confirms the pose; -1 = the model's calibrated value, 0 = off "
+              "(docs/ACCEPTANCE.md)", -1.0, 1.0),
     ParamSpec("min_confidence", 0.0, "reject results with a lower network confidence (docs/COVARIANCE.md; "
               "0 = off)", 0.0, 1.0),
     ParamSpec("min_inlier_keypoints", 0, "reject results with fewer confident keypoints (0 = off)", 0, INT_MAX),

@@ -20,7 +20,10 @@ max_inlier_rms``, ``free_space_violation <= max_free_space_violation`` and ``tra
 min_translation_conditioning``, the first and last relaxed to ``agreed_min_fitness`` /
 ``agreed_min_translation_conditioning`` when the polish's per-direction seeds converged to the pose); then, without a motion prior,
 the network's own confidence ``confidence >= min_confidence  and  inlier_keypoints >= min_inlier_keypoints`` (regtr_core.confidence,
-docs/COVARIANCE.md; off by default: both 0).
+docs/COVARIANCE.md; off by default: both 0). In pair mode a pose the geometric rule refuses for its fitness or
+conditioning alone, whose inlier RMS is at most ``confirmed_max_inlier_rms`` (the rgbd model's calibration sets it; 0 =
+off), is registered the other way round too, and accepted when that registration confirms it
+(:func:`regtr_core.acceptance.reverse_agreement`); only such refused pairs pay for the second registration.
 
 Stamps are integer nanoseconds (``sec * 10**9 + nanosec``); ``received_ns`` are
 ``time.monotonic_ns()`` arrival times used for latency. Not thread-safe: use one worker thread.
@@ -34,7 +37,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from regtr_core.acceptance import RULE_KEYS, geometric_rejection, rule_thresholds
+from regtr_core.acceptance import RULE_KEYS, geometric_rejection, reverse_agreement, rule_thresholds
 from regtr_core.arrays import column_max, column_min, finite_row_mask
 from regtr_core.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.errors import RegistrationInputError
@@ -77,8 +80,9 @@ class PipelineConfig:
     chooses its pose without the free-space test; set ``max_free_space_violation`` 1.0 as well);
     min_points: fewer finite points than this -> invalid;
     min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning, agreed_min_fitness,
-    agreed_min_translation_conditioning, min_confidence, min_inlier_keypoints: acceptance rule (module
-    docstring; negative for the first six = the model's calibrated value, ``RegistrationResult.acceptance``);
+    agreed_min_translation_conditioning, confirmed_max_inlier_rms, min_confidence, min_inlier_keypoints: acceptance
+    rule (module docstring; negative for the first seven = the model's calibrated value,
+    ``RegistrationResult.acceptance``);
     keyframe_* and odometry_fallback:
     see regtr_core.odometry; odometry_prior: "constant_velocity" gives the registrar the
     constant-velocity prediction of each scan's motion as ``initial_guess`` (refined next to the
@@ -106,6 +110,7 @@ class PipelineConfig:
     min_translation_conditioning: float = -1.0
     agreed_min_fitness: float = -1.0
     agreed_min_translation_conditioning: float = -1.0
+    confirmed_max_inlier_rms: float = -1.0
     keyframe_min_translation: float = 0.0
     keyframe_min_rotation_deg: float = 0.0
     odometry_fallback: str = "constant_velocity"
@@ -159,7 +164,9 @@ class RegistrationRecord:
     "total") plus the registrar's own stages prefixed "registrar/"; odometry: the
     :class:`OdometryState` after this scan (odometry mode only); pose_source: where the pose came from
     ("network", "initial_guess" — the odometry prior won the registrar's polish —, "local_map" or
-    "network+local_map" — the network's pose, tracked on the local map; "" without a pose).
+    "network+local_map" — the network's pose, tracked on the local map; "" without a pose);
+    reverse_confirmed: pair mode accepted the pose because the registration the other way round confirmed it
+    (timings_ms then has "reverse").
     """
 
     status: str
@@ -180,6 +187,7 @@ class RegistrationRecord:
     timings_ms: dict = field(default_factory=dict)
     odometry: Optional[OdometryState] = None
     pose_source: str = ""
+    reverse_confirmed: bool = False
 
     @property
     def accepted(self) -> bool:
@@ -305,25 +313,22 @@ class Pipeline:
         return xyz
 
     def _register(self, source: Cloud, target: Cloud, target_xyz: Optional[np.ndarray] = None,
-                  initial_guess: Optional[np.ndarray] = None) -> tuple[RegistrationRecord, Optional[np.ndarray]]:
+                  initial_guess: Optional[np.ndarray] = None) -> tuple[RegistrationRecord, Optional[np.ndarray],
+                                                                       Optional[np.ndarray]]:
         """Register ``source`` -> ``target``; ``target_xyz`` = already prepared target points;
         ``initial_guess`` (4,4) source -> target handed to the registrar (only when given).
-        Returns the record and the prepared source points (None when invalid)."""
+        Returns the record and the prepared source and target points (None when invalid)."""
         t0 = time.perf_counter()
         record = RegistrationRecord(INVALID, "", source.stamp_ns, source.frame_id,
                                     target.stamp_ns, target.frame_id)
-        src = None
+        src = tgt = None
         try:
             src = self.prepare(source)
             tgt = self.prepare(target) if target_xyz is None else target_xyz
             record.num_source_points, record.num_target_points = src.shape[0], tgt.shape[0]
             t1 = time.perf_counter()
-            cfg = self.config
-            voxel = cfg.voxel_size if cfg.voxel_size > 0 else None
-            extra = {} if initial_guess is None else {"initial_guess": initial_guess}
-            if not cfg.sensor_frames:
-                extra["sensor_frames"] = False
-            result = self.registrar.register(src, tgt, voxel_size=voxel, refine=refine_flag(cfg.refine), **extra)
+            result = self._registrar_call(src, tgt, **({} if initial_guess is None else
+                                                      {"initial_guess": initial_guess}))
             t2 = time.perf_counter()
             pose = np.asarray(result.pose, dtype=np.float64)
             detail = compute_confidence(
@@ -334,7 +339,7 @@ class Pipeline:
             record.reason = f"invalid input: {exc}"
             record.timings_ms = {"total": (time.perf_counter() - t0) * 1e3}
             record.latency_ms = self._latency(record.timings_ms["total"], source, target)
-            return record, None
+            return record, None, None
         t3 = time.perf_counter()
         record.pose, record.covariance, record.result, record.detail = pose, detail.covariance, result, detail
         record.confidence, record.inlier_keypoints = detail.score, detail.inlier_keypoints
@@ -342,14 +347,36 @@ class Pipeline:
                              "confidence": (t3 - t2) * 1e3, "total": (t3 - t0) * 1e3, **_timings(result)}
         record.latency_ms = self._latency(record.timings_ms["total"], source, target)
         record.pose_source = str(getattr(result, "pose_source", "network"))
-        fitness = float(getattr(result, "fitness", float("nan")))
-        thresholds = rule_thresholds(getattr(result, "acceptance", {}), *(getattr(cfg, key) for key in RULE_KEYS))
+        self._decide(record, initial_guess is not None)
+        return record, src, tgt
+
+    def _registrar_call(self, src: np.ndarray, tgt: np.ndarray, **extra: Any) -> Any:
+        """``registrar.register(src, tgt)`` with the configured voxel size, refinement and frames (``extra``: the
+        odometry prior)."""
+        cfg = self.config
+        if not cfg.sensor_frames:
+            extra["sensor_frames"] = False
+        return self.registrar.register(src, tgt, voxel_size=cfg.voxel_size if cfg.voxel_size > 0 else None,
+                                       refine=refine_flag(cfg.refine), **extra)
+
+    def _geometric_rejection(self, result: Any, reverse_confirmed: bool = False) -> str:
+        """:func:`regtr_core.acceptance.geometric_rejection` of ``result`` with the thresholds in force."""
+        thresholds = rule_thresholds(getattr(result, "acceptance", {}),
+                                     *(getattr(self.config, key) for key in RULE_KEYS))
         evidence = (float(getattr(result, key, float("nan")))
-                    for key in ("inlier_rms_ratio", "free_space_violation", "translation_conditioning"))
-        geometric = geometric_rejection(fitness, *evidence, bool(getattr(result, "seeds_agree", False)), *thresholds)
+                    for key in ("fitness", "inlier_rms_ratio", "free_space_violation", "translation_conditioning"))
+        return geometric_rejection(*evidence, bool(getattr(result, "seeds_agree", False)), *thresholds,
+                                   reverse_confirmed=reverse_confirmed)
+
+    def _decide(self, record: RegistrationRecord, with_prior: bool, reverse_confirmed: bool = False) -> None:
+        """Set ``record.status`` / ``reason`` by the acceptance rule (module docstring) from its result and
+        confidence; ``with_prior``: the registrar was given the odometry prior."""
+        cfg, detail = self.config, record.detail
+        fitness = float(getattr(record.result, "fitness", float("nan")))
+        geometric = self._geometric_rejection(record.result, reverse_confirmed)
         # odometry with a motion prior: the pose is the better-fitting of the refined network pose and the
         # refined prediction, so its evidence is geometric only (the ICP inlier fraction)
-        geometric_only = initial_guess is not None and np.isfinite(fitness)
+        geometric_only = with_prior and np.isfinite(fitness)
         if geometric_only:
             record.confidence = fitness
         if geometric:
@@ -363,8 +390,38 @@ class Pipeline:
             record.status, record.reason = REJECTED, (
                 f"{detail.inlier_keypoints} confident keypoints < min_inlier_keypoints {cfg.min_inlier_keypoints}")
         else:
-            record.status = ACCEPTED
-        return record, src
+            record.status, record.reason = ACCEPTED, ""
+
+    def _confirm_by_reverse(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray,
+                            source: Cloud, target: Cloud) -> None:
+        """Pair mode: when a confirmation could make the refused ``record`` pass (the geometric rule refuses its
+        pose, and would not if it were confirmed: its fitness or conditioning fails, its RMS is within
+        ``confirmed_max_inlier_rms``), register the prepared ``tgt`` (M, 3) onto ``src`` (N, 3) and accept the pose
+        when the inverse of that pose confirms it (``reverse_confirmed``); else add why not to the reason."""
+        result = record.result
+        if not self._geometric_rejection(result) or self._geometric_rejection(result, True):
+            return  # refused by the confidence tests, or by a test a confirmation does not waive
+        t0 = time.perf_counter()
+        try:
+            reverse = self._registrar_call(tgt, src)
+        except ValueError as exc:
+            record.reason += f"; the reverse registration failed: {exc}"
+            return
+        finally:
+            record.timings_ms["reverse"] = (time.perf_counter() - t0) * 1e3
+            record.timings_ms["total"] += record.timings_ms["reverse"]
+            record.latency_ms = self._latency(record.timings_ms["total"], source, target)
+        agrees, degrees, distance = reverse_agreement(record.pose, reverse.pose,
+                                                       float(getattr(result, "polish_gate", float("nan"))))
+        if not agrees:
+            record.reason += (f"; the reverse registration does not confirm it ({degrees:.1f} deg, {distance:.3g} "
+                              "apart)")
+            return
+        reason = record.reason
+        self._decide(record, False, reverse_confirmed=True)
+        record.reverse_confirmed = record.accepted
+        if not record.accepted:
+            record.reason = f"{reason}; confirmed by the reverse registration, but {record.reason}"
 
     @staticmethod
     def _latency(processing_ms: float, *clouds: Cloud) -> float:
@@ -374,8 +431,12 @@ class Pipeline:
         return (time.monotonic_ns() - max(arrivals)) * 1e-6
 
     def register_pair(self, source: Cloud, target: Cloud) -> RegistrationRecord:
-        """Pair mode: register ``source`` -> ``target``; pose maps source-frame points into the target frame."""
-        return self._register(source, target)[0]
+        """Pair mode: register ``source`` -> ``target``; pose maps source-frame points into the target frame. A
+        refused pose may be confirmed by the registration the other way round (``confirmed_max_inlier_rms``)."""
+        record, src, tgt = self._register(source, target)
+        if record.status == REJECTED and src is not None:
+            self._confirm_by_reverse(record, src, tgt, source, target)
+        return record
 
     def odometry_step(self, scan: Cloud) -> RegistrationRecord:
         """Odometry mode: register ``scan`` (``odometry_method``) and chain it, or hold / predict.
@@ -419,7 +480,7 @@ class Pipeline:
         ref_scan, ref_xyz = ref.payload
         use_prior = self._takes_guess and self.config.odometry_prior == "constant_velocity"
         guess = self.odometry.predict(scan.stamp_ns) if use_prior else None
-        record, xyz = self._register(scan, ref_scan, target_xyz=ref_xyz, initial_guess=guess)
+        record, xyz, _ = self._register(scan, ref_scan, target_xyz=ref_xyz, initial_guess=guess)
         if record.status == ACCEPTED:
             record.odometry = self.odometry.update(scan.stamp_ns, record.pose, (scan, xyz), record.covariance)
         elif record.status == REJECTED:
@@ -502,7 +563,7 @@ class Pipeline:
         if ref_xyz is None:
             ref_xyz = self.prepare(ref_scan)
         guess = predicted if self._takes_guess and self.config.odometry_prior == "constant_velocity" else None
-        net, _ = self._register(scan, ref_scan, target_xyz=ref_xyz, initial_guess=guess)
+        net, _, _ = self._register(scan, ref_scan, target_xyz=ref_xyz, initial_guess=guess)
         timings["network"] = (time.perf_counter() - t0) * 1e3
         if net.pose is None:
             return track

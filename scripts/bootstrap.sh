@@ -37,12 +37,13 @@ fi
 lock=requirements.lock
 stamp=.venv/.regtr_ros_installed
 want="$(cat setup.py setup.cfg requirements.txt requirements-test.txt "$lock" | sha256sum | cut -d' ' -f1)"
-# The install takes ~7 GiB in .venv (torch with its CUDA libraries, open3d) and ~3 GiB of downloads that pip holds
-# in $TMPDIR (default /tmp) until it is done; --no-cache-dir keeps it from storing a third copy in ~/.cache/pip.
+# The install takes ~7 GiB in .venv (torch with its CUDA libraries, open3d) and, while pip works, ~3 GiB of downloads
+# and their unpacked copies in $TMPDIR (default /tmp): 13.4 GiB at the peak of a fresh install measured on one disk.
+# --no-cache-dir keeps pip from storing one more copy in ~/.cache/pip.
 free_gib() { df -Pk "$1" | awk 'NR == 2 {printf "%d", $4 / 1048576}'; }
 check_space() {
-  local tmp="${TMPDIR:-/tmp}" need_here=10 need_tmp=0
-  if [[ "$(stat -c %d "$REPO")" != "$(stat -c %d "$tmp")" ]]; then need_here=7; need_tmp=3; fi
+  local tmp="${TMPDIR:-/tmp}" need_here=14 need_tmp=0
+  if [[ "$(stat -c %d "$REPO")" != "$(stat -c %d "$tmp")" ]]; then need_here=10; need_tmp=5; fi
   if (( $(free_gib "$REPO") < need_here )); then
     echo "error: installing needs about $need_here GiB free on the disk of $REPO, $(free_gib "$REPO") GiB are free" >&2
     exit 1

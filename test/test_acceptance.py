@@ -7,28 +7,31 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from regtr_core.acceptance import (MAX_FREE_SPACE_VIOLATION, MAX_INLIER_RMS, MIN_FITNESS, MIN_TRANSLATION_CONDITIONING,
-                                   RULE_KEYS, geometric_rejection, rule_thresholds)
+from regtr_core.acceptance import (CONFIRMED_MAX_INLIER_RMS, MAX_FREE_SPACE_VIOLATION, MAX_INLIER_RMS, MIN_FITNESS,
+                                   MIN_TRANSLATION_CONDITIONING, REVERSE_AGREE_DEG, REVERSE_AGREE_GATES, RULE_KEYS,
+                                   geometric_rejection, reverse_agreement, rule_thresholds)
 from regtr_core.refine import inlier_stats
 from regtr_ros.pipeline import ACCEPTED, REJECTED, Cloud, Pipeline, PipelineConfig
 
 
 def test_geometric_rule_reasons():
     nan = float("nan")
-    # min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning, and the agreed_* two
-    rule = (0.3, 0.5, 0.1, 0.05, 0.3, 0.05)
+    # min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning, the agreed_* two and
+    # confirmed_max_inlier_rms
+    rule = (0.3, 0.5, 0.1, 0.05, 0.3, 0.05, 0.0)
     assert geometric_rejection(nan, nan, nan, nan, False, *rule) == ""  # no polish: not measured
     assert geometric_rejection(0.8, 0.4, 0.05, 0.2, False, *rule) == ""
     assert "min_fitness" in geometric_rejection(0.2, 0.1, 0.0, 0.2, False, *rule)
     assert "max_inlier_rms" in geometric_rejection(0.8, 0.6, 0.0, 0.2, False, *rule)
     assert "max_free_space_violation" in geometric_rejection(0.8, 0.4, 0.3, 0.2, False, *rule)
     assert "min_translation_conditioning" in geometric_rejection(0.8, 0.4, 0.05, 0.01, False, *rule)
-    defaults = (0.3, 0.5, MAX_FREE_SPACE_VIOLATION, MIN_TRANSLATION_CONDITIONING, 0.3, MIN_TRANSLATION_CONDITIONING)
+    defaults = (0.3, 0.5, MAX_FREE_SPACE_VIOLATION, MIN_TRANSLATION_CONDITIONING, 0.3, MIN_TRANSLATION_CONDITIONING,
+                CONFIRMED_MAX_INLIER_RMS)
     assert geometric_rejection(0.8, 0.4, 0.3, 0.0, False, *defaults) == ""  # library defaults: both new tests off
 
 
 def test_agreeing_seeds_relax_fitness_and_conditioning_only():
-    rule = (0.3, 0.5, 0.1, 0.1, 0.2, 0.04)
+    rule = (0.3, 0.5, 0.1, 0.1, 0.2, 0.04, 0.0)
     low_fitness, sliding = (0.25, 0.4, 0.05, 0.2), (0.8, 0.4, 0.05, 0.06)
     for evidence, name in ((low_fitness, "min_fitness"), (sliding, "min_translation_conditioning")):
         assert name in geometric_rejection(*evidence, False, *rule)
@@ -36,26 +39,67 @@ def test_agreeing_seeds_relax_fitness_and_conditioning_only():
     assert "(seeds agree)" in geometric_rejection(0.15, 0.4, 0.05, 0.2, True, *rule)
     assert "max_free_space_violation" in geometric_rejection(0.8, 0.4, 0.3, 0.2, True, *rule)  # not relaxed
     assert "max_inlier_rms" in geometric_rejection(0.8, 0.6, 0.0, 0.2, True, *rule)
-    stricter = (0.3, 0.5, 0.1, 0.1, 0.5, 0.5)  # an agreed_* value above its base one never tightens the rule
+    stricter = (0.3, 0.5, 0.1, 0.1, 0.5, 0.5, 0.0)  # an agreed_* value above its base one never tightens the rule
     assert geometric_rejection(0.35, 0.4, 0.05, 0.12, True, *stricter) == ""
+
+
+def test_a_reverse_confirmation_waives_fitness_and_conditioning_only():
+    """A pose the reverse registration confirms needs neither the fitness nor the conditioning test, but its
+    inliers must sit within confirmed_max_inlier_rms (0 = no confirmation counts), and free space still holds."""
+    rule = (0.3, 0.5, 0.1, 0.1, 0.2, 0.04, 0.45)
+    for evidence in ((0.05, 0.4, 0.05, 0.2), (0.8, 0.4, 0.05, 0.0), (0.05, 0.4, 0.05, 0.0)):
+        assert geometric_rejection(*evidence, False, *rule)
+        assert geometric_rejection(*evidence, False, *rule, reverse_confirmed=True) == ""
+        assert geometric_rejection(*evidence, False, *rule[:6], 0.0, reverse_confirmed=True)  # off
+    loose = geometric_rejection(0.05, 0.47, 0.05, 0.2, False, *rule, reverse_confirmed=True)
+    assert "max_inlier_rms 0.450" in loose and "confirmed by the reverse registration" in loose
+    assert "max_free_space_violation" in geometric_rejection(0.8, 0.4, 0.3, 0.2, True, *rule, reverse_confirmed=True)
+    assert "max_inlier_rms" in geometric_rejection(0.8, 0.6, 0.0, 0.2, True, *rule[:6], 0.9, reverse_confirmed=True)
+
+
+def make_pose(degrees_about_z: float, translation: tuple[float, float, float]) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_euler("z", degrees_about_z, degrees=True).as_matrix()
+    pose[:3, 3] = translation
+    return pose
+
+
+def test_reverse_agreement_compares_a_pose_with_the_inverse_of_the_reverse_pose():
+    pose = make_pose(40.0, (1.0, -2.0, 0.5))
+    gate = 0.05
+    agrees, degrees, distance = reverse_agreement(pose, np.linalg.inv(pose), gate)
+    assert agrees and degrees < 1e-6 and distance < 1e-9
+    near = np.linalg.inv(make_pose(40.0 + 0.5 * REVERSE_AGREE_DEG, (1.0, -2.0, 0.5 + 0.5 * REVERSE_AGREE_GATES * gate)))
+    assert reverse_agreement(pose, near, gate)[0]
+    turned = np.linalg.inv(make_pose(40.0 + 1.5 * REVERSE_AGREE_DEG, (1.0, -2.0, 0.5)))
+    assert not reverse_agreement(pose, turned, gate)[0]
+    assert reverse_agreement(pose, turned, gate)[1] == pytest.approx(1.5 * REVERSE_AGREE_DEG)
+    slid = np.linalg.inv(make_pose(40.0, (1.0, -2.0, 0.5 + 1.5 * REVERSE_AGREE_GATES * gate)))
+    assert not reverse_agreement(pose, slid, gate)[0]
+    assert not reverse_agreement(pose, np.linalg.inv(pose), float("nan"))[0]  # no polish: no gate
+    broken = np.full((4, 4), np.nan)
+    assert not reverse_agreement(pose, broken, gate)[0] and not reverse_agreement(broken, pose, gate)[0]
 
 
 def test_thresholds_come_from_the_model_unless_given():
     model = {"min_fitness": 0.4, "max_inlier_rms": 0.45, "max_free_space_violation": 0.07,
-             "min_translation_conditioning": 0.04, "agreed_min_fitness": 0.2, "agreed_min_translation_conditioning": 0.02}
+             "min_translation_conditioning": 0.04, "agreed_min_fitness": 0.2, "agreed_min_translation_conditioning": 0.02,
+             "confirmed_max_inlier_rms": 0.42}
     off = (-1.0,) * len(RULE_KEYS)
-    assert rule_thresholds(model, *off) == (0.4, 0.45, 0.07, 0.04, 0.2, 0.02)
-    assert rule_thresholds(model, 0.2, -1.0, 1.0, 0.0, 0.1, -1.0) == (0.2, 0.45, 1.0, 0.0, 0.1, 0.02)
-    base_only = {k: model[k] for k in RULE_KEYS[:4]}  # a model calibrated before the agreed_* keys: no relaxation
-    assert rule_thresholds(base_only, *off) == (0.4, 0.45, 0.07, 0.04, 0.4, 0.04)
-    assert rule_thresholds(base_only, 0.25, -1.0, -1.0, 0.08, -1.0, -1.0)[4:] == (0.25, 0.08)
-    assert rule_thresholds({}, -1.0, 0.6, -1.0, -1.0, -1.0, -1.0) == (
+    assert rule_thresholds(model, *off) == (0.4, 0.45, 0.07, 0.04, 0.2, 0.02, 0.42)
+    assert rule_thresholds(model, 0.2, -1.0, 1.0, 0.0, 0.1, -1.0, 0.0) == (0.2, 0.45, 1.0, 0.0, 0.1, 0.02, 0.0)
+    base_only = {k: model[k] for k in RULE_KEYS[:4]}  # calibrated before the later keys: no relaxation, no confirming
+    assert rule_thresholds(base_only, *off) == (0.4, 0.45, 0.07, 0.04, 0.4, 0.04, CONFIRMED_MAX_INLIER_RMS)
+    assert rule_thresholds(base_only, 0.25, -1.0, -1.0, 0.08, -1.0, -1.0, -1.0)[4:6] == (0.25, 0.08)
+    assert rule_thresholds({}, -1.0, 0.6, -1.0, -1.0, -1.0, -1.0, -1.0) == (
         MIN_FITNESS, 0.6, MAX_FREE_SPACE_VIOLATION, MIN_TRANSLATION_CONDITIONING, MIN_FITNESS,
-        MIN_TRANSLATION_CONDITIONING)
+        MIN_TRANSLATION_CONDITIONING, CONFIRMED_MAX_INLIER_RMS)
     with pytest.raises(TypeError, match=f"needs {len(RULE_KEYS)} values"):
         rule_thresholds(model, -1.0)
     for name in ("max_inlier_rms", "max_free_space_violation", "min_translation_conditioning", "agreed_min_fitness",
-                 "agreed_min_translation_conditioning"):
+                 "agreed_min_translation_conditioning", "confirmed_max_inlier_rms"):
         with pytest.raises(ValueError, match=name):
             PipelineConfig(**{name: 1.5})
 
@@ -113,7 +157,39 @@ def test_bundled_rule_refuses_the_wrong_lidar_pair(synthetic_pairs):
     assert metrics.relative_translation_error(synthetic_pairs[5]["pose"], records[5].pose) < 2.0  # outdoor criterion
     result = records[5].result
     rule = dict(zip(RULE_KEYS, rule_thresholds(result.acceptance, *(-1.0,) * len(RULE_KEYS))))
-    assert set(result.acceptance) == set(RULE_KEYS)  # the bundled model is calibrated for every test
+    assert set(RULE_KEYS) <= set(result.acceptance)  # the bundled model is calibrated for every test
     assert result.fitness >= rule["min_fitness"] and result.inlier_rms_ratio <= rule["max_inlier_rms"]
     assert 0.0 <= result.free_space_violation <= rule["max_free_space_violation"]
     assert rule["min_translation_conditioning"] <= result.translation_conditioning <= 1.0
+
+
+def test_a_real_pair_refused_alone_is_published_once_the_reverse_registration_confirms_it(shared_dir):
+    """A correct real pair of the validation scene (hotel1, 3DMatch 18 -> 5) whose matched surfaces leave the
+    bundled rgbd model's rule unsure (conditioning 0.08): with the node's defaults the pipeline registers it the
+    other way round too, and publishes it because both registrations agree. With ``confirmed_max_inlier_rms: 0`` no
+    second registration runs and the pair is refused, with the same pose."""
+    from regtr_core import Registrar, metrics
+    from regtr_core.datasets.scene_fragments import SceneFragments
+    from regtr_core.datasets.threedmatch_real import VAL_SCENES
+    from regtr_ros.diagnostics import Stats
+
+    root = shared_dir / "data" / "3dmatch_real"
+    if not (root / f"{VAL_SCENES[0]}.npz").is_file():
+        pytest.skip("3dmatch_real is not in ../shared")
+    scene = SceneFragments.load(root, VAL_SCENES[0])
+    src, tgt, gt = scene.fragment(18), scene.fragment(5), scene.relative_pose(5, 18)
+    registrar = Registrar.default()
+    confirmed = Pipeline(registrar).register_pair(Cloud(src, 0, "src"), Cloud(tgt, 0, "tgt"))
+    alone = Pipeline(registrar, PipelineConfig(confirmed_max_inlier_rms=0.0)).register_pair(
+        Cloud(src, 0, "src"), Cloud(tgt, 0, "tgt"))
+    assert alone.status == REJECTED and "min_translation_conditioning" in alone.reason
+    assert "reverse" not in alone.timings_ms and not alone.reverse_confirmed
+    assert confirmed.status == ACCEPTED and confirmed.reverse_confirmed, confirmed.reason
+    assert confirmed.timings_ms["reverse"] > 0 and confirmed.timings_ms["total"] > confirmed.timings_ms["reverse"]
+    np.testing.assert_allclose(confirmed.pose, alone.pose, atol=1e-9)
+    assert metrics.relative_rotation_error(gt, confirmed.pose) < 5.0
+    assert metrics.relative_translation_error(gt, confirmed.pose) < 0.2
+    stats = Stats()  # the node's diagnostics count it
+    for record in (confirmed, alone):
+        stats.record(record)
+    assert stats.counts["reverse_confirmed"] == 1 and stats.counts["accepted"] == 1

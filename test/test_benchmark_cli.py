@@ -92,6 +92,49 @@ def test_3dmatch_protocol_on_hand_made_layout(tmp_path: Path):
     assert not summary["partial"]
 
 
+class Logged(Oracle):
+    """An Oracle that logs its name at every call, into a list shared with other methods."""
+
+    def __init__(self, name: str, poses: dict[int, np.ndarray], calls: list[str]) -> None:
+        super().__init__(poses)
+        self.name, self.calls = name, calls
+
+    def register(self, src, tgt, init=None):
+        self.calls.append(self.name)
+        return super().register(src, tgt, init)
+
+
+def test_several_methods_run_interleaved_pair_by_pair(tmp_path: Path):
+    """Each pair goes to every method in turn, the first method alternating from pair to pair (so both are timed
+    under the same conditions), and each method's results are those it gets alone, in its own folder."""
+    estimates = make_layout(tmp_path)
+    layout = bench.locate_3dmatch(tmp_path, "3DMatch")
+    calls: list[str] = []
+    wrong = {size: _pose(3.0) for size in estimates}
+    a, b = Logged("a", estimates, calls), Logged("b", wrong, calls)
+    together = bench.run_3dmatch_interleaved([a, b], layout, [tmp_path / "a", tmp_path / "b"], "3DMatch",
+                                             show_progress=False)
+    assert calls == ["a", "b", "b", "a", "a", "b", "b", "a"]  # four pairs, the order rotating
+    alone = bench.run_3dmatch(Oracle(estimates), layout, tmp_path / "alone", "3DMatch", show_progress=False)
+    assert together[0]["per_scene"] == alone["per_scene"] and together[1]["registration_recall"] == 0.0
+    assert [s["method"] for s in together] == ["a", "b"]
+    assert (tmp_path / "a" / "pairs.csv").is_file() and (tmp_path / "b" / "scene_a" / "est.log").is_file()
+
+
+def test_cli_takes_a_comma_separated_method_list_for_3dmatch_only(tmp_path: Path, capsys):
+    make_layout(tmp_path)
+    common = ["--root", str(tmp_path), "--out", str(tmp_path / "out"), "--no-progress"]
+    assert bench.main(["3dmatch", *common, "--method", "icp,gicp", "--voxel-size", "0.5"]) == 0
+    for name in ("icp", "gicp"):
+        assert (tmp_path / "out" / name / "summary.json").is_file()
+    assert bench.main(["3dmatch", *common, "--method", "icp,nope"]) == 2
+    assert "unknown method" in capsys.readouterr().err
+    assert bench.main(["3dmatch", *common, "--method", "icp,icp"]) == 2
+    assert "twice" in capsys.readouterr().err
+    assert bench.main(["modelnet", "--data", str(tmp_path), "--out", str(tmp_path / "m"), "--method", "icp,gicp"]) == 2
+    assert "one method for modelnet" in capsys.readouterr().err
+
+
 def test_info_pkl_refuses_code(tmp_path: Path):
     make_layout(tmp_path)
 

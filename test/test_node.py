@@ -115,7 +115,7 @@ def test_diagnostics(pair_node):
     assert session.spin_until(lambda: rec.count("processed") >= 1, 10.0)
     diag = rec.diagnostics()
     for key in ("rate_hz/processed", "count/queue_drops", "count/bad_messages", "count/rejected",
-                "timing_ms/last/register", "timing_ms/mean/registrar/backbone", "last_reject_reason"):
+                "count/reverse_confirmed", "timing_ms/last/register", "timing_ms/mean/registrar/backbone", "last_reject_reason"):
         assert key in diag, key
     assert diag["last/pose_source"] in ("network", "")  # pair mode: never the odometry prior
     n = len(rec.on("/diagnostics"))

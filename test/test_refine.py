@@ -123,7 +123,9 @@ def test_initial_guess_is_refined_next_to_the_network_pose(default_registrar):
     far = default_registrar.register(src, tgt, initial_guess=make_pose((0, 0, 0), (80.0, 0, 0)))
     assert far.pose_source == "network" and np.allclose(far.pose, plain.pose)
     off = default_registrar.register(src, tgt, refine=False, initial_guess=gt)
-    assert off.pose_source == "network" and np.isnan(off.fitness)
+    assert off.pose_source == "network" and np.isnan(off.fitness) and np.isnan(off.polish_gate)
+    last_gate = default_registrar.refinement(None)["min_distance"]
+    assert plain.polish_gate == pytest.approx(last_gate / plain.scale)  # the polish's inlier distance, metres
 
 
 @pytest.mark.parametrize("guess,match", [(np.eye(3), "4x4"), (np.full((4, 4), np.nan), "4x4"),

@@ -1,6 +1,6 @@
 """``regtr-benchmark``: the paper's evaluation protocols on the authors' data layouts (spec §12).
 
-    regtr-benchmark 3dmatch --root DIR --benchmark 3DMatch|3DLoMatch [--scenes ...] [--method M] --out OUT
+    regtr-benchmark 3dmatch --root DIR --benchmark 3DMatch|3DLoMatch [--scenes ...] [--method M[,M2...]] --out OUT
     regtr-benchmark modelnet --data PATH --partial 0.7|0.5 [--checkpoint CK | --profile P] --out OUT
 
 3DMatch / 3DLoMatch, two data layouts (``--layout auto`` tells them apart):
@@ -28,7 +28,9 @@ ModelNet40 by default; reports isotropic RRE / RTE (mean, RMSE), DCP-style error
 Chamfer distance.
 
 Outputs in ``--out``: ``pairs.csv``, ``summary.json``, ``summary.md`` (+ ``<scene>/est.log`` for 3DMatch).
-Any method of :mod:`regtr_core.baselines` can be benchmarked with ``--method``; ``regtr`` without
+Any method of :mod:`regtr_core.baselines` can be benchmarked with ``--method``. For 3DMatch several, comma-separated,
+run interleaved (:func:`run_3dmatch_interleaved`: every pair registered by each method in turn, so that all are
+timed under the same machine conditions), each into ``OUT/<method>/``. ``regtr`` without
 ``--checkpoint`` is the bundled model of ``--profile`` (auto, lidar, rgbd; :mod:`regtr_core.profiles`).
 Torch runs on ``--threads`` (2) CPU threads.
 """
@@ -347,6 +349,19 @@ def run_3dmatch(method: PairMethod, layout: ThreeDMatchLayout | RealLayout, out:
     """Register the layout's pairs (of ``scenes``; the first ``pairs_per_scene`` of each, the first ``limit``
     in all) with ``method``, write ``<scene>/est.log`` + ``pairs.csv`` under ``out`` and return the summary
     dict (see module docstring)."""
+    return run_3dmatch_interleaved([method], layout, [out], benchmark, skip_missing, limit, scenes, show_progress,
+                                   pairs_per_scene)[0]
+
+
+def run_3dmatch_interleaved(methods: Sequence[PairMethod], layout: ThreeDMatchLayout | RealLayout, outs: Sequence[Path],
+                            benchmark: str, skip_missing: bool = False, limit: Optional[int] = None,
+                            scenes: Optional[Sequence[str]] = None, show_progress: bool = True,
+                            pairs_per_scene: Optional[int] = None) -> list[dict[str, Any]]:
+    """:func:`run_3dmatch` of several ``methods`` in one pass: each pair's clouds are loaded once and registered by
+    every method in turn, the first method rotating from pair to pair, so that all methods are timed under the
+    same machine conditions (on a machine whose speed drifts from minute to minute, methods run one after the
+    other would each be timed in a different spell). ``outs``: one output folder per method. Returns one summary
+    per method."""
     pairs = layout.pairs(scenes)
     missing = [p for p in pairs if not layout.has_clouds(p)]
     if missing and not skip_missing:
@@ -357,10 +372,22 @@ def run_3dmatch(method: PairMethod, layout: ThreeDMatchLayout | RealLayout, out:
     subset = limit is not None or pairs_per_scene is not None
     if not pairs:
         raise BenchmarkDataError(f"no pair of the {layout.name} layout under {layout.gt_dir.parent} has its fragments")
-    rows, est = [], {}
-    for pair in progress(pairs, len(pairs), f"{benchmark} {method.name}", show_progress):
-        pose, ms = method.register(*layout.clouds(pair))
-        est.setdefault(pair.scene, []).append((pair, pose, ms))
+    estimates: list[dict[str, list]] = [{} for _ in methods]
+    label = " + ".join(m.name for m in methods)
+    for k, pair in enumerate(progress(pairs, len(pairs), f"{benchmark} {label}", show_progress)):
+        clouds = layout.clouds(pair)
+        for j in np.roll(np.arange(len(methods)), -k):
+            pose, ms = methods[j].register(*clouds)
+            estimates[j].setdefault(pair.scene, []).append((pair, pose, ms))
+    return [_score_3dmatch(method, est, layout, out, benchmark, len(pairs), len(missing), skip_missing, subset)
+            for method, est, out in zip(methods, estimates, outs)]
+
+
+def _score_3dmatch(method: PairMethod, est: dict[str, list], layout: ThreeDMatchLayout | RealLayout, out: Path,
+                   benchmark: str, evaluated: int, missing: int, skip_missing: bool, subset: bool) -> dict[str, Any]:
+    """Score one method's ``est`` (scene -> [(pair, pose, ms)]): ``<scene>/est.log`` and ``pairs.csv`` under
+    ``out``, and the summary dict."""
+    rows = []
     scene_results, times = {}, {}
     for scene, items in sorted(est.items()):
         gt_log, gt_info = layout.gt_dir / scene / "gt.log", layout.gt_dir / scene / "gt.info"
@@ -383,12 +410,12 @@ def run_3dmatch(method: PairMethod, layout: ThreeDMatchLayout | RealLayout, out:
                          "evaluated": k is not None,
                          "rmse_proxy_m2": float(res.error[k]) if k is not None else float("nan"),
                          "success": bool(res.success[k]) if k is not None else False, "time_ms": ms})
+    out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "pairs.csv", rows)
-    summary = {"benchmark": benchmark, "method": method.name, "layout": layout.name, "pairs_evaluated": len(pairs),
-               "pairs_missing_fragments": len(missing), "subset": subset, "partial": bool(missing) or subset,
-               "criterion": "x^T Omega x / Omega_00 <= 0.2^2 (gt.info), j - i > 1, first gt.log pair ignored",
-               **_summarise_scenes(scene_results, times)}
-    return summary
+    return {"benchmark": benchmark, "method": method.name, "layout": layout.name, "pairs_evaluated": evaluated,
+            "pairs_missing_fragments": missing, "subset": subset, "partial": bool(missing) or subset,
+            "criterion": "x^T Omega x / Omega_00 <= 0.2^2 (gt.info), j - i > 1, first gt.log pair ignored",
+            **_summarise_scenes(scene_results, times)}
 
 
 def format_3dmatch(summary: dict[str, Any]) -> str:
@@ -530,7 +557,9 @@ def build_parser() -> argparse.ArgumentParser:
     pm.add_argument("--partial", type=float, choices=MODELNET_PARTIALS, default=0.7)
     pm.add_argument("--categories", default="half2", help="half2 (default, test categories), half1, all, or a,b,c")
     for p in (p3, pm):
-        p.add_argument("--method", choices=sorted(PAIR_METHODS), default="regtr")
+        p.add_argument("--method", default="regtr",
+                       help=f"one of {', '.join(sorted(PAIR_METHODS))}; 3dmatch: several, comma-separated "
+                            "(e.g. regtr,fpfh_ransac), run interleaved pair by pair into OUT/<method>/")
         add_method_arguments(p)
         p.add_argument("--limit", type=int, help="evaluate only the first N pairs / shapes")
         p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
@@ -548,29 +577,46 @@ def set_threads(n: int) -> None:
     torch.set_num_threads(max(1, int(n)))
 
 
+def method_names(value: str, several: bool) -> list[str]:
+    """The ``--method`` value as a list of method names (comma-separated when ``several`` are allowed);
+    ValueError for an unknown name, a repeated one, or a list where one method is expected."""
+    names = [name.strip() for name in value.split(",") if name.strip()]
+    unknown = [name for name in names if name not in PAIR_METHODS]
+    if not names or unknown:
+        raise ValueError(f"--method: unknown method(s) {unknown or [value]}; choose from {sorted(PAIR_METHODS)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"--method names a method twice: {value}")
+    if len(names) > 1 and not several:
+        raise ValueError("--method takes one method for modelnet")
+    return names
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point; returns 0, or 2 with a one-line error for bad data / arguments."""
     args = build_parser().parse_args(argv)
     set_threads(args.threads)
     reuse_freed_memory()
     try:
-        method = build_method(args.method, args.checkpoint, args.config, args.device, args.voxel_size, args.profile,
-                              sensor_frames=in_sensor_frames(args.dataset))
+        names = method_names(args.method, several=args.dataset == "3dmatch")
+        methods = [build_method(name, args.checkpoint, args.config, args.device, args.voxel_size, args.profile,
+                                sensor_frames=in_sensor_frames(args.dataset)) for name in names]
+        outs = [args.out] if len(methods) == 1 else [args.out / name for name in names]
         args.out.mkdir(parents=True, exist_ok=True)
         if args.dataset == "3dmatch":
             layout = locate_3dmatch(args.root, args.benchmark, args.info, args.gt_dir, args.layout)
-            summary = run_3dmatch(method, layout, args.out, args.benchmark, args.skip_missing, args.limit,
-                                  args.scenes, not args.no_progress, args.pairs_per_scene)
-            text = format_3dmatch(summary)
+            summaries = run_3dmatch_interleaved(methods, layout, outs, args.benchmark, args.skip_missing, args.limit,
+                                                args.scenes, not args.no_progress, args.pairs_per_scene)
+            texts = [format_3dmatch(summary) for summary in summaries]
         else:
-            summary = run_modelnet(method, args.data, args.partial, args.out, args.categories, args.limit,
-                                   not args.no_progress)
-            text = format_modelnet(summary)
+            summaries = [run_modelnet(methods[0], args.data, args.partial, args.out, args.categories, args.limit,
+                                      not args.no_progress)]
+            texts = [format_modelnet(summaries[0])]
     except (ValueError, FileNotFoundError) as exc:
         print(f"regtr-benchmark: error: {exc}", file=sys.stderr)
         return 2
-    write_reports(args.out, summary, text)
-    print(text)
+    for out, summary, text in zip(outs, summaries, texts):
+        write_reports(out, summary, text)
+        print(text)
     return 0
 
 
