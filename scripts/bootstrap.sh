@@ -38,12 +38,13 @@ lock=requirements.lock
 stamp=.venv/.regtr_ros_installed
 want="$(cat setup.py setup.cfg requirements.txt requirements-test.txt "$lock" | sha256sum | cut -d' ' -f1)"
 # The install takes ~7 GiB in .venv (torch with its CUDA libraries, open3d) and, while pip works, ~3 GiB of downloads
-# and their unpacked copies in $TMPDIR (default /tmp): 13.4 GiB at the peak of a fresh install measured on one disk.
+# and their unpacked copies in $TMPDIR (default /tmp): 10.3 GiB at the peak of a fresh clone's .ci/run, measured on
+# one disk (df every 3 s); the check below asks for 12.
 # --no-cache-dir keeps pip from storing one more copy in ~/.cache/pip.
 free_gib() { df -Pk "$1" | awk 'NR == 2 {printf "%d", $4 / 1048576}'; }
 check_space() {
-  local tmp="${TMPDIR:-/tmp}" need_here=14 need_tmp=0
-  if [[ "$(stat -c %d "$REPO")" != "$(stat -c %d "$tmp")" ]]; then need_here=10; need_tmp=5; fi
+  local tmp="${TMPDIR:-/tmp}" need_here=12 need_tmp=0
+  if [[ "$(stat -c %d "$REPO")" != "$(stat -c %d "$tmp")" ]]; then need_here=8; need_tmp=4; fi
   if (( $(free_gib "$REPO") < need_here )); then
     echo "error: installing needs about $need_here GiB free on the disk of $REPO, $(free_gib "$REPO") GiB are free" >&2
     exit 1
