@@ -140,16 +140,18 @@ def geometric_rejection(fitness: float, inlier_rms_ratio: float, free_space: flo
     When ``seeds_agree`` (the polish converged to this pose from more than one start, so it is pinned down
     where a sliding pose is not), the fitness and conditioning tests use the smaller of each base threshold
     and its ``agreed_*`` one. When ``reverse_confirmed`` (the registration the other way round reached the same
-    pose, :func:`reverse_agreement`) they are not applied, and the RMS test uses the smaller of ``max_inlier_rms``
-    and ``confirmed_max_inlier_rms``; the free-space test is never relaxed.
+    pose, :func:`reverse_agreement`) and ``confirmed_max_inlier_rms`` is positive, they are not applied, and the
+    RMS test uses the smaller of ``max_inlier_rms`` and ``confirmed_max_inlier_rms``; the free-space test is never
+    relaxed.
     """
     if not np.isfinite(fitness):
         return ""
     agreed = " (seeds agree)" if seeds_agree else ""
     min_fitness, min_translation_conditioning = map(float, relaxed_thresholds(
         seeds_agree, min_fitness, min_translation_conditioning, agreed_min_fitness, agreed_min_translation_conditioning))
-    confirmed = " (confirmed by the reverse registration)" if reverse_confirmed else ""
-    if reverse_confirmed:
+    waived = reverse_confirmed and confirmed_max_inlier_rms > 0.0  # 0: confirmations count for nothing
+    confirmed = " (confirmed by the reverse registration)" if waived else ""
+    if waived:
         min_fitness, min_translation_conditioning = 0.0, 0.0
         max_inlier_rms = min(max_inlier_rms, confirmed_max_inlier_rms)
     if fitness < min_fitness:

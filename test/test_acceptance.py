@@ -50,7 +50,8 @@ def test_a_reverse_confirmation_waives_fitness_and_conditioning_only():
     for evidence in ((0.05, 0.4, 0.05, 0.2), (0.8, 0.4, 0.05, 0.0), (0.05, 0.4, 0.05, 0.0)):
         assert geometric_rejection(*evidence, False, *rule)
         assert geometric_rejection(*evidence, False, *rule, reverse_confirmed=True) == ""
-        assert geometric_rejection(*evidence, False, *rule[:6], 0.0, reverse_confirmed=True)  # off
+        off = geometric_rejection(*evidence, False, *rule[:6], 0.0, reverse_confirmed=True)
+        assert off == geometric_rejection(*evidence, False, *rule)  # 0: the confirmation changes nothing
     loose = geometric_rejection(0.05, 0.47, 0.05, 0.2, False, *rule, reverse_confirmed=True)
     assert "max_inlier_rms 0.450" in loose and "confirmed by the reverse registration" in loose
     assert "max_free_space_violation" in geometric_rejection(0.8, 0.4, 0.3, 0.2, True, *rule, reverse_confirmed=True)
