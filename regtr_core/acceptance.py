@@ -18,7 +18,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from regtr_core.confidence import CONFIDENT_OVERLAP, Confidence
-from regtr_core.metrics import rotation_angle_deg
+from regtr_core.metrics import (invert_poses, relative_rotation_error, relative_translation_error,
+                                rotation_angle_deg)
 
 __all__ = ["pair_evidence", "geometric_rejection", "relaxed_thresholds", "rule_thresholds", "reverse_agreement",
            "MIN_FITNESS", "MAX_INLIER_RMS", "MAX_FREE_SPACE_VIOLATION", "MIN_TRANSLATION_CONDITIONING",
@@ -117,9 +118,8 @@ def reverse_agreement(pose: np.ndarray, reverse_pose: np.ndarray, gate: float) -
     pose, reverse_pose = np.asarray(pose, dtype=np.float64), np.asarray(reverse_pose, dtype=np.float64)
     if not (np.isfinite(pose).all() and np.isfinite(reverse_pose).all() and np.isfinite(gate)):
         return False, float("nan"), float("nan")
-    back = np.linalg.inv(reverse_pose)
-    degrees = float(rotation_angle_deg(pose[:3, :3].T @ back[:3, :3]))
-    translation = float(np.linalg.norm(back[:3, 3] - pose[:3, 3]))
+    back = invert_poses(reverse_pose)
+    degrees, translation = float(relative_rotation_error(pose, back)), float(relative_translation_error(pose, back))
     return bool(degrees < REVERSE_AGREE_DEG and translation < REVERSE_AGREE_GATES * gate), degrees, translation
 
 

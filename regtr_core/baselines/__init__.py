@@ -11,11 +11,11 @@ the method that needs it, with a message naming the pip package.
 from __future__ import annotations
 
 from importlib import import_module
-from typing import Any
+from typing import Any, Iterable
 
 from regtr_core.baselines.base import OdometryMethod, PairMethod, PairwiseOdometry
 
-__all__ = ["PAIR_METHODS", "ODOMETRY_METHODS", "METHODS", "make_pair_method", "make_odometry_method",
+__all__ = ["PAIR_METHODS", "ODOMETRY_METHODS", "METHODS", "make_pair_method", "make_odometry_method", "method_list",
            "PairMethod", "OdometryMethod", "PairwiseOdometry", "UnknownMethodError"]
 
 # name -> (module, class, pip package)
@@ -33,6 +33,17 @@ METHODS = tuple(PAIR_METHODS) + tuple(ODOMETRY_METHODS)
 
 class UnknownMethodError(ValueError):
     """A method name is not registered, not usable in the requested mode, or its package is missing."""
+
+
+def method_list(text: str, available: Iterable[str]) -> list[str]:
+    """The method names of a comma-separated ``text`` (a CLI's ``--methods``), in order, repeats kept;
+    UnknownMethodError when one is not in ``available`` or there is none."""
+    known = list(available)
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    unknown = [name for name in names if name not in known]
+    if unknown or not names:
+        raise UnknownMethodError(f"unknown method(s) {unknown or [text]}; available: {', '.join(known)}")
+    return names
 
 
 def _load(table: dict, name: str, params: dict) -> Any:

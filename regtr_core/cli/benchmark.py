@@ -49,7 +49,7 @@ import numpy as np
 
 from regtr_core import metrics
 from regtr_core.allocator import reuse_freed_memory
-from regtr_core.baselines import PAIR_METHODS, PairMethod, make_pair_method
+from regtr_core.baselines import PAIR_METHODS, PairMethod, make_pair_method, method_list
 from regtr_core.errors import PointCloudFileError
 from regtr_core.pointcloud_io import load_info_pickle
 from regtr_core.profiles import AUTO, add_profile_argument
@@ -580,10 +580,7 @@ def set_threads(n: int) -> None:
 def method_names(value: str, several: bool) -> list[str]:
     """The ``--method`` value as a list of method names (comma-separated when ``several`` are allowed);
     ValueError for an unknown name, a repeated one, or a list where one method is expected."""
-    names = [name.strip() for name in value.split(",") if name.strip()]
-    unknown = [name for name in names if name not in PAIR_METHODS]
-    if not names or unknown:
-        raise ValueError(f"--method: unknown method(s) {unknown or [value]}; choose from {sorted(PAIR_METHODS)}")
+    names = method_list(value, sorted(PAIR_METHODS))
     if len(set(names)) != len(names):
         raise ValueError(f"--method names a method twice: {value}")
     if len(names) > 1 and not several:

@@ -23,7 +23,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from regtr_core.allocator import reuse_freed_memory
-from regtr_core.baselines import METHODS, ODOMETRY_METHODS, make_odometry_method, make_pair_method
+from regtr_core.baselines import METHODS, ODOMETRY_METHODS, make_odometry_method, make_pair_method, method_list
 from regtr_core.cli import benchmark
 from regtr_ros.evaluation import options, plots, report
 from regtr_ros.evaluation.run import BaselineRunner, RegtrRunner, run_pairs, run_scans
@@ -48,11 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def parse_methods(text: str) -> list[str]:
     """Validated, de-duplicated method names."""
-    names = list(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
-    unknown = [n for n in names if n not in METHODS]
-    if unknown or not names:
-        raise ValueError(f"unknown method(s) {unknown or text!r}; available: {', '.join(METHODS)}")
-    return names
+    return list(dict.fromkeys(method_list(text, METHODS)))
 
 
 def detect_dataset(path: Path) -> str:
