@@ -47,8 +47,11 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("sync_slop", 0.05, "pair mode: max stamp difference (s) of a source/target pair", 0.0, 3600.0,
               static=True),
     ParamSpec("sync_queue_size", 10, "pair mode: unmatched messages kept per input", 1, 10000, static=True),
-    ParamSpec("qos_reliability", "best_effort", "input QoS: best_effort (SensorDataQoS) or reliable (depth 10)",
-              choices=("best_effort", "reliable"), static=True),
+    ParamSpec("qos_reliability", "auto", "input QoS: auto (reliable while every publisher of the topic is reliable, "
+              "else best effort, as ros2 bag record adapts; docs/NODE.md, Large clouds over DDS), best_effort "
+              "(SensorDataQoS) or reliable (depth 10)", choices=("auto", "best_effort", "reliable"), static=True),
+    ParamSpec("input_silence_warning", 5.0, "warn (log and /diagnostics) when an input topic has publishers but no "
+              "message arrived for this many seconds (0 = never)", 0.0, 3600.0, static=True),
     ParamSpec("max_points", 20000, "subsample clouds with more points to this many (0 = never)", 0, INT_MAX),
     ParamSpec("subsample", "random", "subsampling above max_points", choices=("random", "voxel")),
     ParamSpec("voxel_size", 0.0, "input voxel size given to the registrar (0 = its own choice)", 0.0, 1e6),

@@ -19,7 +19,7 @@ ISSUE_PARAMETERS = {"checkpoint", "config", "device", "num_threads", "mode", "sy
 
 def test_table_covers_the_interface():
     assert ISSUE_PARAMETERS <= set(SPECS)
-    assert SPECS["mode"].default == "pair" and SPECS["qos_reliability"].default == "best_effort"
+    assert SPECS["mode"].default == "pair" and SPECS["qos_reliability"].default == "auto"
     assert SPECS["odom_frame"].default == "odom" and SPECS["base_frame"].default == ""
     assert set(SPECS["device"].choices) == {"cpu", "cuda", "auto"}
     pipeline_config(DEFAULTS)  # defaults form a valid pipeline configuration

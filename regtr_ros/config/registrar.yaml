@@ -18,8 +18,10 @@ registrar:
     sync_slop: 0.05
     # pair mode: unmatched messages kept per input [1 .. 10000] (static)
     sync_queue_size: 10
-    # input QoS: best_effort (SensorDataQoS) or reliable (depth 10) [best_effort, reliable] (static)
-    qos_reliability: "best_effort"
+    # input QoS: auto (reliable while every publisher of the topic is reliable, else best effort, as ros2 bag record adapts; docs/NODE.md, Large clouds over DDS), best_effort (SensorDataQoS) or reliable (depth 10) [auto, best_effort, reliable] (static)
+    qos_reliability: "auto"
+    # warn (log and /diagnostics) when an input topic has publishers but no message arrived for this many seconds (0 = never) [0 .. 3600] (static)
+    input_silence_warning: 5.0
     # subsample clouds with more points to this many (0 = never) [0 .. 2.14748e+09]
     max_points: 20000
     # subsampling above max_points [random, voxel]
