@@ -10,8 +10,8 @@ Input: the 50 consecutive raw KITTI-360 HDL-64E sweeps of ../shared/data/kitti36
    bundled weights, defaults: local-map tracking, the network on the first motion and where tracking fails)
    next to the KISS-ICP and small_gicp odometry baselines (regtr_core.baselines) fed the same finite
    points; median / p95 / max ms and the implied rate.
-2. **node over DDS, end to end**: the real ``registrar`` node (mode odometry, reliable QoS, 2 torch
-   threads) gets every sweep as a PointCloud2 and this process waits for its ``~/odometry`` before sending
+2. **node over DDS, end to end**: the real ``registrar`` node (mode odometry, 2 torch threads, otherwise its
+   defaults: its input follows this process's reliable publisher) gets every sweep as a PointCloud2 and this process waits for its ``~/odometry`` before sending
    the next (lock-step): latency = publish -> odometry received (conversion, preprocessing, tracking /
    network, publishing, both DDS hops), and the sustained rate = sweeps / wall time from the third sweep
    on (the second, the first motion, always runs the network).
@@ -83,7 +83,7 @@ def node_lockstep(sweeps: list[np.ndarray], threads: int) -> tuple[list[float], 
     from regtr_ros.live import ClientSession, NodeProcess, Recorder, cloud_msg, output_topics
     from regtr_ros.messages import stamp_to_ns
 
-    params = {"mode": "odometry", "device": "cpu", "num_threads": threads, "qos_reliability": "reliable"}
+    params = {"mode": "odometry", "num_threads": threads}  # else the node's defaults
     msgs = [cloud_msg(xyz, SEC + k * PERIOD_NS, "velodyne") for k, xyz in enumerate(sweeps)]
     latencies = []
     with NodeProcess(params, NODE) as proc, ClientSession("bench_odometry_rate") as s:

@@ -5,7 +5,8 @@ overload at a multiple of the node's capacity.
 
 The 50 raw KITTI-360 sweeps are played forward and backward (0..49, 48..1, 0..49, ...: a continuous,
 drivable trajectory; the velocity flips at each end) with stamps at ``--rate`` Hz, paced by the wall clock,
-into the real ``registrar`` node (mode odometry, bundled weights, 2 threads, reliable QoS). Measured:
+into the real ``registrar`` node (mode odometry, bundled weights, 2 threads, otherwise its defaults:
+its input follows this reliable publisher). Measured:
 
 * **soak**: every sweep's ``~/odometry`` arrives (none lost while input is within capacity); publish ->
   odometry latency percentiles per block of sweeps; the node's resident memory (RSS) per block, growth
@@ -67,7 +68,7 @@ def main() -> int:
 
     sweeps = kitti360_sweeps(SHARED)
     msgs = [cloud_msg(x, 0, "velodyne") for x in sweeps]
-    params = {"mode": "odometry", "device": "cpu", "num_threads": args.threads, "qos_reliability": "reliable"}
+    params = {"mode": "odometry", "device": "cpu", "num_threads": args.threads}
     topic = f"/{NODE}/odometry"
     with NodeProcess(params, NODE) as proc, ClientSession("soak_odometry") as s:
         s.wait_for_node(proc)

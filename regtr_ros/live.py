@@ -21,6 +21,10 @@ from typing import Any, Callable, Mapping, Optional
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 STOP_TIMEOUT_S = 15.0
+# The Fast DDS profile for sensor-size clouds (docs/NODE.md, "Large clouds over DDS"), and the variables
+# through which Fast DDS 2.x (ROS 2 Jazzy) and 3.x read a user's own profile.
+LARGE_DATA_PROFILE = Path(__file__).resolve().parent / "config" / "fastdds.xml"
+PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
 
 def output_topics(mode: str, node_name: str = "registrar") -> dict[str, type]:
@@ -42,6 +46,20 @@ def ros_env(extra: Optional[Mapping[str, str]] = None) -> dict[str, str]:
     env["PYTHONUNBUFFERED"] = "1"
     env.update(extra or {})
     return env
+
+
+def large_data_profile(env: Mapping[str, str]) -> dict[str, str]:
+    """The variables that give a process started with ``env`` the shipped Fast DDS profile: none when
+    ``env`` already names a profile of the user's."""
+    if any(env.get(name) for name in PROFILE_VARIABLES):
+        return {}
+    return {name: str(LARGE_DATA_PROFILE) for name in PROFILE_VARIABLES}
+
+
+def use_large_data_profile() -> None:
+    """Give this process and the processes it starts the shipped profile (unless the user set one). Call it
+    before the process's first ``rclpy.init``: Fast DDS reads the profile once, at its first participant."""
+    os.environ.update(large_data_profile(os.environ))
 
 
 def _param_text(value: Any) -> str:
@@ -72,11 +90,14 @@ def node_command(params: Mapping[str, Any], node_name: str = "registrar",
 
 
 class NodeProcess:
-    """The node as a subprocess (context manager); its stdout/stderr go to ``log_path``."""
+    """The node as a subprocess (context manager); its stdout/stderr go to ``log_path``; its environment is
+    ``env`` (default :func:`ros_env`)."""
 
     def __init__(self, params: Mapping[str, Any], node_name: str = "registrar",
-                 remaps: Optional[Mapping[str, str]] = None, log_path: Optional[Path] = None) -> None:
+                 remaps: Optional[Mapping[str, str]] = None, log_path: Optional[Path] = None,
+                 env: Optional[Mapping[str, str]] = None) -> None:
         self.command = node_command(params, node_name, remaps)
+        self.env = dict(env) if env is not None else ros_env()
         self.node_name = node_name
         self.log_path = Path(log_path) if log_path else Path(tempfile.mkstemp(prefix="registrar_", suffix=".log")[1])
         self.proc: Optional[subprocess.Popen] = None
@@ -90,7 +111,7 @@ class NodeProcess:
 
     def start(self) -> None:
         with open(self.log_path, "wb") as log:
-            self.proc = subprocess.Popen(self.command, stdout=log, stderr=subprocess.STDOUT, env=ros_env(),
+            self.proc = subprocess.Popen(self.command, stdout=log, stderr=subprocess.STDOUT, env=self.env,
                                          cwd=str(REPO_ROOT))
 
     def alive(self) -> bool:
@@ -160,6 +181,10 @@ class Recorder:
         """``count/<key>`` of the newest diagnostics (0 before the first)."""
         return int(self.diagnostics(node_name).get(f"count/{key}", 0))
 
+    def counts(self, node_name: str = "registrar") -> dict[str, int]:
+        """Every ``count/<key>`` of the newest diagnostics, by key."""
+        return {k.split("/", 1)[1]: int(v) for k, v in self.diagnostics(node_name).items() if k.startswith("count/")}
+
     def clear(self) -> None:
         with self._lock:
             self.messages.clear()
@@ -194,6 +219,22 @@ class ClientSession:
 
     def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
         return spin_until(self.executor, predicate, timeout)
+
+    def settled_counts(self, rec: Recorder, node_name: str = "registrar", timeout: float = 60.0) -> dict[str, int]:
+        """The node's counters once its queue is empty and two diagnostics a second apart agree: every job
+        it received is processed or dropped. TimeoutError if that does not happen in ``timeout`` s."""
+        last: dict[str, int] = {}
+
+        def settled() -> bool:
+            nonlocal last
+            self.spin_until(lambda: False, 1.2)  # the node publishes diagnostics every second
+            now = rec.counts(node_name)
+            done = bool(now) and now == last and rec.diagnostics(node_name).get("queue_depth") == "0"
+            last = now
+            return done
+        if not self.spin_until(settled, timeout):
+            raise TimeoutError(f"{node_name}'s counters did not settle in {timeout:.0f} s")
+        return last
 
     def wait_for_node(self, process: NodeProcess, timeout: float = 120.0) -> None:
         """Wait until the node's ``~/reset`` service is up; RuntimeError (with its log) if it died or timed out."""

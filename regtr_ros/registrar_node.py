@@ -21,7 +21,6 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rcl_interfaces.msg import SetParametersResult
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import PointCloud2
@@ -30,7 +29,8 @@ from std_srvs.srv import Trigger
 from msg_tools.sync import ApproximateTimeSynchronizer
 from regtr_core.allocator import reuse_freed_memory
 from regtr_ros import messages
-from regtr_ros.diagnostics import Stats
+from regtr_ros.diagnostics import WARN, Stats
+from regtr_ros.inputs import POLL_PERIOD_S, CloudInput
 from regtr_ros.parameters import (ParameterValueError, declare, load_registrar, pipeline_config, pose_matrix,
                                   validate)
 from regtr_ros.pipeline import INVALID, REJECTED, Cloud, Pipeline, cloud_from_msg
@@ -107,18 +107,16 @@ class RegistrarNode(Node):
         self.outputs = messages.output_builder(self.values)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        qos_in = (qos_profile_sensor_data if self.values["qos_reliability"] == "best_effort"
-                  else QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self._outputs_pubs = {name: self.create_publisher(cls, f"~/{name}", 10)
                               for name, cls in messages.output_types(self.mode).items()}
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.tf_output = None
         self._static_sent = False
         if self.mode == "pair":
-            self.create_subscription(PointCloud2, "source/points", lambda m: self._on_pair_cloud(0, m), qos_in)
-            self.create_subscription(PointCloud2, "target/points", lambda m: self._on_pair_cloud(1, m), qos_in)
+            self.inputs = [self._input("source/points", lambda m: self._on_pair_cloud(0, m)),
+                           self._input("target/points", lambda m: self._on_pair_cloud(1, m))]
         else:
-            self.create_subscription(PointCloud2, "points", self._on_scan, qos_in)
+            self.inputs = [self._input("points", self._on_scan)]
             if self.values["publish_tf"]:
                 self.tf_output = TfOutput(self)
                 if self.tf_output.backend == "none":
@@ -126,6 +124,7 @@ class RegistrarNode(Node):
                                               "broadcast on /tf (scripts/build_tf2_msgs.sh builds tf2_msgs)")
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(POLL_PERIOD_S, self._poll_inputs)
         self._worker = threading.Thread(target=self._work, name="registrar-worker", daemon=True)
         self._running = True
         self._worker.start()
@@ -133,6 +132,14 @@ class RegistrarNode(Node):
                                f"device={registrar.device}")
 
     # ------------------------------------------------------------------ set-up helpers
+    def _input(self, topic: str, callback: Any) -> CloudInput:
+        return CloudInput(self, topic, callback, self.values["qos_reliability"],
+                          self.values["input_silence_warning"])
+
+    def _poll_inputs(self) -> None:
+        for cloud_input in self.inputs:
+            cloud_input.poll()
+
     def _new_sync(self) -> ApproximateTimeSynchronizer:
         return ApproximateTimeSynchronizer(self.values["sync_queue_size"], self.values["sync_slop"])
 
@@ -210,6 +217,11 @@ class RegistrarNode(Node):
     def _publish_diagnostics(self) -> None:
         level, message, values = self.stats.values([("mode", self.mode), ("weights", self.weights)],
                                                    len(self._slot))
+        now = time.monotonic()
+        for cloud_input in self.inputs:
+            values += cloud_input.health.values(now)
+            if cloud_input.health.warning:
+                level, message = WARN, cloud_input.health.warning
         self.pub_diag.publish(messages.diagnostics_msg(
             self.get_clock().now().nanoseconds, f"{self.get_name()}: registration", level, message, values,
             hardware_id=self.get_fully_qualified_name()))

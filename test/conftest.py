@@ -14,6 +14,16 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DIR = Path(os.environ.get("REGTR_SHARED", REPO_ROOT.parent / "shared")).resolve()
 
 
+@pytest.fixture(autouse=True)
+def fast_dds_defaults(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every test starts with Fast DDS's default transports (no XML profile in the environment), and a tool
+    that sets the shipped profile (regtr-demo, regtr-replay --live) does not leak it into later tests."""
+    from regtr_ros.live import PROFILE_VARIABLES
+
+    for name in PROFILE_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+
+
 @pytest.fixture(scope="session")
 def repo_root() -> Path:
     return REPO_ROOT

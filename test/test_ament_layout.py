@@ -18,9 +18,11 @@ def test_setup_py_install_puts_registrar_where_ros2_run_looks(repo_root: Path, t
     assert (prefix / "lib" / "regtr_ros" / "registrar").is_file()
     assert (prefix / "share" / "ament_index" / "resource_index" / "packages" / "regtr_ros").is_file()
     assert (prefix / "share" / "regtr_ros" / "package.xml").is_file()
+    assert (prefix / "share" / "regtr_ros" / "config" / "fastdds.xml").is_file()  # the launch file's profile
     site = next((prefix / "lib").glob("python3*/site-packages"))
     for package in ("regtr_core", "msg_tools", "regtr_ros"):
         assert (site / package / "__init__.py").is_file()
+    assert (site / "regtr_ros" / "config" / "fastdds.xml").is_file()  # regtr_ros.live.LARGE_DATA_PROFILE
 
 
 def test_package_xml_declares_the_ros_dependencies(repo_root: Path) -> None:

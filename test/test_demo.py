@@ -2,6 +2,7 @@
 bundled pair bag; one table row per ground-truth pair."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,7 @@ pytest.importorskip("rclpy")
 
 def test_demo_replays_a_bag_into_the_node_and_prints_the_table(repo_root: Path, tmp_path: Path, capsys):
     from regtr_ros.cli import demo
+    from regtr_ros.live import LARGE_DATA_PROFILE
 
     assert demo.main(["--bag", str(repo_root / "bags" / "synthetic_pairs"), "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
@@ -19,6 +21,7 @@ def test_demo_replays_a_bag_into_the_node_and_prints_the_table(repo_root: Path, 
     assert len(rows) == 6 and all("no answer" not in r for r in rows)
     assert (tmp_path / "demo_table.md").read_text().count("| pair |") == 1
     assert (tmp_path / "synthetic_pairs_outputs" / "metadata.yaml").is_file()
+    assert os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(LARGE_DATA_PROFILE)  # for the node and the player
 
 
 def test_demo_reports_a_missing_bag(tmp_path: Path, capsys):

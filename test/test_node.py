@@ -186,11 +186,10 @@ def test_odometry_mode(conformance_weights, registrar, shared_dir, tmp_path):
     from nav_msgs.msg import Odometry, Path
 
     scans = _scan_sequence(shared_dir)
-    # the network on every scan (the default local-map odometry over DDS: test_odometry_stream_dds.py)
-    # reliable input: one lost scan (a best-effort sample sent before the node's reader matched) would leave
-    # this lock-step test waiting for an answer that never comes
+    # the network on every scan (the default local-map odometry over DDS: test_odometry_stream_dds.py); the
+    # reliable publisher gets a reliable input (qos_reliability auto), so no scan of this lock-step test is lost
     proc = NodeProcess(_params(conformance_weights("modelnet"), mode="odometry", odom_frame="map_odom",
-                               odometry_method="scan_to_scan", qos_reliability="reliable"),
+                               odometry_method="scan_to_scan"),
                        node_name="registrar_odom", log_path=tmp_path / "odom.log")
     with proc, ClientSession("test_odom_client") as session:
         session.wait_for_node(proc)

@@ -51,8 +51,7 @@ def _tf_types():
 
 
 def test_node_survives_faults_and_keeps_the_trajectory(sweeps, reference, tmp_path):
-    params = {"mode": "odometry", "device": "cpu", "num_threads": 2, "qos_reliability": "reliable",
-              "base_frame": "base_link", "base_to_sensor": BASE_TO_SENSOR}
+    params = {"mode": "odometry", "base_frame": "base_link", "base_to_sensor": BASE_TO_SENSOR}  # else defaults
     tf_type = _tf_types()
     base_to_sensor = pose_matrix(BASE_TO_SENSOR)
     with NodeProcess(params, NODE, log_path=tmp_path / "node.log") as proc, ClientSession("stream_client") as s:

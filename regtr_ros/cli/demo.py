@@ -30,6 +30,7 @@ from regtr_core.metrics import relative_rotation_error, relative_translation_err
 from regtr_core.profiles import AUTO, PROFILES, add_profile_argument
 from regtr_ros.cli.replay import run_live
 from regtr_ros.diagnostics import parse_values
+from regtr_ros.live import use_large_data_profile
 from regtr_ros.messages import pose_from_msg, stamp_to_ns
 from regtr_ros.parameters import DEFAULTS
 
@@ -138,6 +139,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if "UNTRAINED" in sentence:  # untrained weights never pass the acceptance rule: show the poses anyway
         values.update(RULE_OFF, min_confidence=0.0, min_inlier_keypoints=0)
         sentence += "; acceptance rule disabled (" + ", ".join(f"{k} {v:g}" for k, v in RULE_OFF.items()) + ")"
+    use_large_data_profile()
     report, answered = [sentence], True
     for bag in bags:
         out = out_root / f"{bag.name}_outputs"

@@ -30,6 +30,7 @@ from regtr_core.allocator import reuse_freed_memory
 from regtr_core.profiles import add_profile_argument
 from regtr_ros import messages
 from regtr_ros.diagnostics import Stats
+from regtr_ros.live import use_large_data_profile
 from regtr_ros.parameters import DEFAULTS, SPECS, ParameterValueError, load_registrar, pipeline_config, validate
 from regtr_ros.pipeline import Pipeline, RegistrationRecord, cloud_from_msg
 
@@ -152,7 +153,7 @@ def run_live(bag: Path, out: Path, values: dict[str, Any], topics: list[str], ra
     from regtr_ros.live import ClientSession, NodeProcess, Recorder, output_topics
 
     node_inputs = ["/source/points", "/target/points"] if values["mode"] == "pair" else ["/points"]
-    params = _changed(dict(values, qos_reliability="reliable"))
+    params = _changed(values)
     proc = NodeProcess(params, node_name, remaps=dict(zip(node_inputs, topics)), log_path=log_path)
     raw_events = list(_bag_events(bag, topics, raw=True))
     msgs = [deserialize_message(m.data, PointCloud2) for _, m, _ in raw_events]
@@ -208,6 +209,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     topics = input_topics(args)
     try:
         if args.live:
+            use_large_data_profile()
             count = run_live(args.bag, args.out, values, topics, args.rate, args.node_name)
             print(f"live replay: node handled {count} jobs; outputs in {args.out}")
         else:

@@ -2,23 +2,34 @@
 
     ros2 launch regtr_ros registrar.launch.py mode:=pair source_topic:=/cam0/points \
         target_topic:=/cam1/points checkpoint:=/path/to/weights.pth
-    ros2 launch regtr_ros registrar.launch.py mode:=odometry points_topic:=/lidar/points
+    ros2 launch regtr_ros registrar.launch.py mode:=odometry points_topic:=/lidar/points \
+        driver_launch:=/path/to/lidar_driver.launch.py
 
 Launch arguments: ``mode``, ``source_topic``, ``target_topic``, ``points_topic``, ``checkpoint``
 (empty = bundled weights), ``profile`` (bundled model: auto | lidar | rgbd), ``config`` (model config for
-official-layout checkpoints), ``params_file`` (default: the package's config/registrar.yaml), ``namespace``.
+official-layout checkpoints), ``params_file`` (default: the package's config/registrar.yaml), ``namespace``,
+``driver_launch`` (a launch file, e.g. the LiDAR driver's, started beside the node; empty = none) and
+``large_data_profile`` (true: every process this launch starts, the driver included, gets the package's
+config/fastdds.xml unless FASTRTPS_DEFAULT_PROFILES_FILE / FASTDDS_DEFAULT_PROFILES_FILE is already set;
+docs/NODE.md, "Large clouds over DDS").
 """
 import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
+from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription, SetEnvironmentVariable
+from launch.conditions import IfCondition
+from launch.launch_description_sources import AnyLaunchDescriptionSource
+from launch.substitutions import LaunchConfiguration, NotEqualsSubstitution
 from launch_ros.actions import Node
+
+from regtr_ros.live import large_data_profile
 
 
 def generate_launch_description() -> LaunchDescription:
-    default_params = os.path.join(get_package_share_directory("regtr_ros"), "config", "registrar.yaml")
+    share = get_package_share_directory("regtr_ros")
+    default_params = os.path.join(share, "config", "registrar.yaml")
+    profile = os.path.join(share, "config", "fastdds.xml")
     args = [
         DeclareLaunchArgument("mode", default_value="pair", description="pair | odometry"),
         DeclareLaunchArgument("source_topic", default_value="source/points", description="pair mode source clouds"),
@@ -29,7 +40,17 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("config", default_value="", description="model config of an official checkpoint"),
         DeclareLaunchArgument("params_file", default_value=default_params, description="parameter yaml"),
         DeclareLaunchArgument("namespace", default_value="", description="node namespace"),
+        DeclareLaunchArgument("driver_launch", default_value="", description="launch file started beside the node"),
+        DeclareLaunchArgument("large_data_profile", default_value="true",
+                              description="give every process started here config/fastdds.xml (unless a profile "
+                                          "is set already)"),
     ]
+    # before anything is started, so that the driver's participant gets the profile too
+    wanted = IfCondition(LaunchConfiguration("large_data_profile"))
+    profile_env = [SetEnvironmentVariable(name, profile, condition=wanted) for name in large_data_profile(os.environ)]
+    driver = IncludeLaunchDescription(AnyLaunchDescriptionSource(LaunchConfiguration("driver_launch")),
+                                      condition=IfCondition(NotEqualsSubstitution(LaunchConfiguration("driver_launch"),
+                                                                                  "")))
     node = Node(
         package="regtr_ros",
         executable="registrar",
@@ -45,4 +66,4 @@ def generate_launch_description() -> LaunchDescription:
                     ("target/points", LaunchConfiguration("target_topic")),
                     ("points", LaunchConfiguration("points_topic"))],
     )
-    return LaunchDescription(args + [node])
+    return LaunchDescription(args + profile_env + [driver, node])
