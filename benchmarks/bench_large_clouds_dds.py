@@ -1,13 +1,15 @@
 """Sensor-size clouds over DDS: how many of a driver's sweeps reach the node, per publisher set-up.
 
-    ROS_DOMAIN_ID=49 python benchmarks/bench_large_clouds_dds.py [--count 100] [--rate 10] [--plot docs/figures/large_clouds_dds.png]
+    ROS_DOMAIN_ID=49 python benchmarks/bench_large_clouds_dds.py [--count 100] [--rate 10] \
+        [--plot docs/figures/large_clouds_dds.png]
 
 A separate process (``test/cloud_stream_publisher.py``) publishes ``--count`` real KITTI-360 sweeps at
 ``--rate`` Hz, 1.4 MB (x y z) or 3.9 MB (32-byte driver points) each, reliable or best effort, with Fast DDS's
 defaults or the shipped ``regtr_ros/config/fastdds.xml``, into the real ``registrar`` node (mode odometry,
 no profile of its own) with its input QoS ``auto`` (the default) and with ``best_effort`` (the default before
 ``auto``). One table row per case: received (``count/received_points``), processed, queue drops, the node's
-subscription and whether it warned; each case runs once, in this order, on one node per setting.
+subscription while the publisher ran and whether it warned; each case runs once, in this order, on one node
+per setting.
 """
 from __future__ import annotations
 
@@ -50,21 +52,22 @@ def run_setting(qos: str, count: int, rate: float) -> list[dict]:
                 env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LARGE_DATA_PROFILE)
             before = session.settled_counts(rec, NODE)
             publisher = publisher_process(SHARED, reliability, layout, ["/points"], count, rate, env)
-            warned = False
+            warned, subscribed = False, set()
 
             def finished() -> bool:
                 nonlocal warned
-                warned |= bool(rec.diagnostics(NODE).get("input/points/warning"))
+                diag = rec.diagnostics(NODE)
+                warned |= bool(diag.get("input/points/warning"))
+                subscribed.add(diag.get("input/points/subscription", "none"))
                 return publisher.poll() is not None
             session.spin_until(finished, 60.0 + 2 * count / rate)
             sent = summary(publisher)
             after = session.settled_counts(rec, NODE)
-            diag = rec.diagnostics(NODE)
             rows.append({"qos": qos, "publisher": reliability, "profile": profile, "layout": layout,
                          "mb": sent["bytes"] / 1e6, "sent": sent["sent"],
                          **{k: after.get(k, 0) - before.get(k, 0) for k in ("received_points", "processed",
                                                                              "queue_drops")},
-                         "subscription": diag.get("input/points/subscription", ""), "warned": warned})
+                         "subscription": "/".join(sorted(subscribed - {"none"})), "warned": warned})
     return rows
 
 
@@ -74,8 +77,9 @@ def plot(rows: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = [f"{r['publisher']}{' + profile' if r['profile'] else ''}\n{r['mb']:.1f} MB" for r in rows[:len(CASES)]]
-    fig, ax = plt.subplots(figsize=(10, 4))
+    labels = [f"{r['publisher']} publisher\n{'+ fastdds.xml' if r['profile'] else 'DDS defaults'}\n{r['mb']:.1f} MB"
+              for r in rows[:len(CASES)]]
+    fig, ax = plt.subplots(figsize=(11, 4.5))
     width = 0.4
     for i, qos in enumerate(("best_effort", "auto")):
         values = [100 * r["received_points"] / r["sent"] for r in rows if r["qos"] == qos]
@@ -83,9 +87,9 @@ def plot(rows: list[dict], path: Path) -> None:
                label=f"node input {qos}" + (" (default)" if qos == "auto" else " (old default)"))
     ax.set_xticks(range(len(labels)), labels, fontsize=8)
     ax.set_ylabel("sweeps received (%)")
-    ax.set_ylim(0, 105)
+    ax.set_ylim(0, 125)
     ax.axhline(99, color="grey", lw=0.8, ls="--")
-    ax.legend(loc="lower right")
+    ax.legend(loc="upper center", ncol=2)
     ax.set_title("KITTI-360 sweeps at 10 Hz from a separate process into the registrar node (one host)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

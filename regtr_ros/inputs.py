@@ -42,8 +42,9 @@ class InputHealth:
 
     A warning is due while publishers are matched and either no message arrived for ``silence_s`` seconds
     (since the last message, or since the publishers matched) or DDS reported more than
-    ``LOSS_WARN_FRACTION`` of the samples of the last ``LOSS_WINDOW_S`` seconds lost. ``silence_s`` 0 turns
-    the watch off. Times are ``time.monotonic()`` seconds."""
+    ``LOSS_WARN_FRACTION`` of the samples of the last ``LOSS_WINDOW_S`` seconds lost; and when the topic has
+    had publishers for ``silence_s`` seconds none of which matched the subscription (a fixed reliability they
+    do not offer). ``silence_s`` 0 turns the watch off. Times are ``time.monotonic()`` seconds."""
 
     def __init__(self, topic: str, silence_s: float) -> None:
         self.topic = topic
@@ -51,6 +52,7 @@ class InputHealth:
         self._lock = threading.Lock()
         self._last_message: Optional[float] = None
         self._matched_since: Optional[float] = None
+        self._unmatched_since: Optional[float] = None
         self._recent: collections.deque = collections.deque()  # (time, received, lost)
         self.received = 0
         self.lost = 0
@@ -80,6 +82,10 @@ class InputHealth:
                 self._matched_since = None
             elif self._matched_since is None:
                 self._matched_since = now
+            if self.matched or not self.publishers:
+                self._unmatched_since = None
+            elif self._unmatched_since is None:
+                self._unmatched_since = now
             while self._recent and self._recent[0][0] < now - LOSS_WINDOW_S:
                 self._recent.popleft()
             self.warning = self._warning(now)
@@ -92,7 +98,13 @@ class InputHealth:
             return self.warning
 
     def _warning(self, now: float) -> str:
-        if self.silence_s <= 0 or self._matched_since is None:
+        if self.silence_s <= 0:
+            return ""
+        if self._unmatched_since is not None and now - self._unmatched_since >= self.silence_s:
+            return (f"{self.topic}: {len(self.publishers)} publisher{'s' * (len(self.publishers) != 1)} "
+                    f"({', '.join(self.publishers)}) but none matches the node's {self.subscription} subscription: "
+                    f"set qos_reliability to auto (the default) or to what the publishers offer")
+        if self._matched_since is None:
             return ""
         got = sum(r for _, r, _ in self._recent)
         lost = sum(n for _, _, n in self._recent)
@@ -137,10 +149,11 @@ def _qos(reliability: str) -> Any:
 
 
 class CloudInput:
-    """One PointCloud2 input of ``node``: ``reliability`` "auto" (subscribe once publishers appear, as
-    :func:`choose_reliability` says, re-subscribing when that changes), "reliable" or "best_effort" (fixed,
-    subscribed at once). :meth:`poll` (the node's timer, every ``POLL_PERIOD_S``) applies the rule and the
-    watch."""
+    """One PointCloud2 input of ``node``: ``reliability`` "auto" (subscribed while the topic has publishers,
+    as :func:`choose_reliability` says, re-subscribing when that changes; unsubscribed when the last publisher
+    leaves, so that a new reliable publisher cannot match a best-effort reader before the rule sees it), or
+    "reliable" / "best_effort" (fixed, subscribed at once). :meth:`poll` (the node's timer, every
+    ``POLL_PERIOD_S``) applies the rule and the watch."""
 
     def __init__(self, node: Any, topic: str, callback: Callable[[Any], None], reliability: str,
                  silence_s: float) -> None:
@@ -154,12 +167,16 @@ class CloudInput:
         if reliability != AUTO:
             self._subscribe(reliability)
 
+    def _unsubscribe(self) -> None:
+        if self.subscription is not None:
+            self._node.destroy_subscription(self.subscription)
+        self.subscription, self.reliability = None, "none"
+
     def _subscribe(self, reliability: str) -> None:
         from rclpy.event_handler import SubscriptionEventCallbacks
         from sensor_msgs.msg import PointCloud2
 
-        if self.subscription is not None:
-            self._node.destroy_subscription(self.subscription)
+        self._unsubscribe()
         events = SubscriptionEventCallbacks(message_lost=lambda info: self.health.on_lost(
             int(info.total_count_change), time.monotonic()))
         self.subscription = self._node.create_subscription(PointCloud2, self.topic, self._on_message,
@@ -176,7 +193,9 @@ class CloudInput:
                    for info in self._node.get_publishers_info_by_topic(self.topic)]
         if self.mode == AUTO:
             wanted = choose_reliability(offered)
-            if wanted is not None and wanted != self.reliability:
+            if wanted is None and self.subscription is not None:
+                self._unsubscribe()
+            elif wanted is not None and wanted != self.reliability:
                 self._subscribe(wanted)
         matched = self.subscription.get_publisher_count() if self.subscription is not None else 0
         to_log = self.health.update(time.monotonic(), matched, offered, self.reliability)

@@ -4,7 +4,8 @@ Run: ``ros2 run regtr_ros registrar`` or ``python -m regtr_ros.registrar_node [-
 Topics, parameters, frames and the confidence rule: docs/NODE.md.
 
 Threads: the executor thread runs the subscription callbacks (convert + validate + pair + enqueue),
-the diagnostics timer and the reset service; one worker thread runs the registrations and publishes
+the diagnostics timer, the inputs' timer (:mod:`regtr_ros.inputs`: the subscription's QoS follows the
+publishers, the watch for clouds that do not arrive) and the reset service; one worker thread runs the registrations and publishes
 the results. Between them sits a short queue of the newest pending jobs (one in pair mode, two scans in
 odometry mode; older pending jobs are dropped and counted), so latency stays bounded when input
 outpaces the model.

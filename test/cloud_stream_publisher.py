@@ -9,8 +9,8 @@ time float32, ring uint16, padded to 32 bytes like a driver's point: 3.9 MB a sw
 ``--topics`` each gets the same sweep with the same stamp (pair mode: source and target). The sweeps run
 forwards then backwards (a continuous drive). The publisher waits up to ``--wait`` s for a subscriber on
 every topic, publishes, keeps its participant up 3 s so reliable retransmissions finish, and prints one
-JSON line ``{"sent": N, "bytes": B, "waited_s": W}``. Fast DDS settings come from the environment
-(``FASTRTPS_DEFAULT_PROFILES_FILE``), as for a real driver.
+JSON line ``{"sent": N, "bytes": B, "waited_s": W}`` (B: the mean message size). Fast DDS settings come
+from the environment (``FASTRTPS_DEFAULT_PROFILES_FILE``), as for a real driver.
 """
 from __future__ import annotations
 
@@ -100,15 +100,16 @@ def main() -> int:
         rclpy.spin_once(node, timeout_sec=0.05)
     waited = time.monotonic() - t0
     period = 1.0 / args.rate
-    start = time.monotonic()
+    start, sizes = time.monotonic(), []
     for k in range(args.count):
         time.sleep(max(0.0, start + k * period - time.monotonic()))
         msg = msgs[order[k % len(order)]]
+        sizes.append(len(msg.data))
         msg.header.stamp = ns_to_stamp(args.first_stamp_s * SEC + int(k * period * SEC))
         for pub in pubs:
             pub.publish(msg)
     time.sleep(3.0)
-    print(json.dumps({"sent": args.count, "bytes": len(msgs[0].data), "waited_s": round(waited, 2)}), flush=True)
+    print(json.dumps({"sent": args.count, "bytes": int(np.mean(sizes)), "waited_s": round(waited, 2)}), flush=True)
     node.destroy_node()
     rclpy.shutdown()
     return 0

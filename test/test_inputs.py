@@ -58,3 +58,12 @@ def test_the_watch_can_be_switched_off():
     health.update(0.0, 1, ["best_effort"], "best_effort")
     health.on_lost(50, 1.0)
     assert health.update(1000.0, 1, ["best_effort"], "best_effort") == "" and health.warning == ""
+
+
+def test_publishers_that_never_match_a_fixed_reliability_warn():
+    health = InputHealth("/points", silence_s=5.0)
+    assert health.update(0.0, 0, ["best_effort"], "reliable") == ""
+    logged = health.update(5.0, 0, ["best_effort"], "reliable")
+    assert "1 publisher (best_effort) but none matches the node's reliable subscription" in logged
+    assert "qos_reliability" in logged
+    assert health.update(6.0, 1, ["best_effort"], "best_effort") == ""  # matched now (and just so)

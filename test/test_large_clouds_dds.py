@@ -66,11 +66,18 @@ class NodeUnderTest:
     def diagnostics(self) -> dict[str, str]:
         return self.rec.diagnostics(self.name)
 
-    def stream(self, publisher: subprocess.Popen, timeout: float = 120.0) -> dict:
-        """Spin while ``publisher`` runs; its summary."""
-        assert self.session.spin_until(lambda: publisher.poll() is not None, timeout), "publisher did not finish"
+    def stream(self, publisher: subprocess.Popen, timeout: float = 120.0) -> tuple[dict, set[str]]:
+        """Spin while ``publisher`` runs; its summary, and the input subscriptions the node reported meanwhile
+        (``<topic>: <reliability>``)."""
+        seen = set()
+
+        def finished() -> bool:
+            seen.update(f"{k[len('input'):-len('/subscription')]}: {v}" for k, v in self.diagnostics().items()
+                        if k.startswith("input/") and k.endswith("/subscription"))
+            return publisher.poll() is not None
+        assert self.session.spin_until(finished, timeout), "publisher did not finish"
         assert self.proc.alive(), self.proc.log()[-3000:]
-        return summary(publisher)
+        return summary(publisher), seen
 
 
 def node_under_test(mode: str, name: str, tmp_path_factory: pytest.TempPathFactory):
@@ -94,18 +101,25 @@ def delta(after: dict[str, int], before: dict[str, int], key: str) -> int:
     return after.get(key, 0) - before.get(key, 0)
 
 
-@pytest.mark.parametrize("layout", ["xyz", "lidar32"])
-@pytest.mark.parametrize("reliability,profile", CASES, ids=CASE_IDS)
+# in this order on one node: each reliable publisher follows a best-effort one (the node re-subscribes)
+ODOMETRY_CASES = [("best_effort", True, "xyz"), ("reliable", False, "xyz"),
+                  ("best_effort", True, "lidar32"), ("reliable", False, "lidar32")]
+ODOMETRY_IDS = ["best-effort-profile-1.4MB", "reliable-default-transports-1.4MB",
+                "best-effort-profile-3.9MB", "reliable-default-transports-3.9MB"]
+
+
+@pytest.mark.parametrize("reliability,profile,layout", ODOMETRY_CASES, ids=ODOMETRY_IDS)
 def test_odometry_node_receives_sensor_size_clouds(odometry_node, kitti360, reliability, profile, layout):
     before = odometry_node.counts()
-    sent = odometry_node.stream(publish(kitti360, reliability, layout, profile, ["/points"]))
+    sent, subscribed = odometry_node.stream(publish(kitti360, reliability, layout, profile, ["/points"]))
     after = odometry_node.counts()
-    assert sent["bytes"] > (3_500_000 if layout == "lidar32" else 1_300_000)
+    assert sent["bytes"] > (3_800_000 if layout == "lidar32" else 1_400_000)  # mean message size
     received = delta(after, before, "received_points")
     assert received >= 0.99 * COUNT, (received, odometry_node.diagnostics())
     assert delta(after, before, "bad_messages") == 0
     assert delta(after, before, "processed") + delta(after, before, "queue_drops") == received
-    assert odometry_node.diagnostics()["input/points/subscription"] == reliability
+    assert f"/points: {reliability}" in subscribed
+    assert odometry_node.diagnostics()["input/points/subscription"] == "none"  # the publisher has left
 
 
 def test_odometry_node_warns_when_a_best_effort_publishers_clouds_are_lost(odometry_node, kitti360):
@@ -132,11 +146,12 @@ def test_odometry_node_warns_when_a_best_effort_publishers_clouds_are_lost(odome
 @pytest.mark.parametrize("reliability,profile", CASES, ids=CASE_IDS)
 def test_pair_node_receives_sensor_size_pairs(pair_node, kitti360, reliability, profile):
     before = pair_node.counts()
-    pair_node.stream(publish(kitti360, reliability, "xyz", profile, ["/source/points", "/target/points"]))
+    _, subscribed = pair_node.stream(publish(kitti360, reliability, "xyz", profile,
+                                             ["/source/points", "/target/points"]))
     after = pair_node.counts()
     for side in ("source", "target"):
         assert delta(after, before, f"received_{side}") >= 0.99 * COUNT, pair_node.diagnostics()
-        assert pair_node.diagnostics()[f"input/{side}/points/subscription"] == reliability
+        assert f"/{side}/points: {reliability}" in subscribed
     assert delta(after, before, "bad_messages") == 0
     pairs = min(delta(after, before, "received_source"), delta(after, before, "received_target"))
     assert delta(after, before, "processed") + delta(after, before, "queue_drops") >= pairs - 1
