@@ -50,7 +50,9 @@ def in_process(sweeps: list[np.ndarray]) -> list[tuple[str, list[float], str]]:
     """(method, per-step ms after the first sweep, note) for REGTR's pipeline, KISS-ICP and small_gicp."""
     from regtr_core import Registrar
     from regtr_core.baselines import make_odometry_method
-    from regtr_ros.pipeline import Cloud, Pipeline, PipelineConfig
+    from regtr_core.pipeline import Pipeline
+    from regtr_core.pipeline_config import PipelineConfig
+    from regtr_core.records import Cloud
 
     rows = []
     pipe = Pipeline(Registrar.default(profile="lidar"), PipelineConfig())  # the node: lidar in odometry mode

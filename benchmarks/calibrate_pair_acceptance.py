@@ -3,7 +3,7 @@
     python benchmarks/calibrate_pair_acceptance.py [--test] [--write] [--rgbd-checkpoint P] [--out docs/figures]
                                                    [--cache runs/accept] [--unseen-rate P]
 
-The rule (:func:`regtr_core.acceptance.geometric_rejection`): accept when ``fitness >= min_fitness`` (the
+The rule (:func:`regtr_core.acceptance.accepts`, the pair decision :func:`regtr_core.acceptance.decide`): accept when ``fitness >= min_fitness`` (the
 fraction of the source the ICP polish lands within its last gate of the target), ``inlier_rms_ratio <=
 max_inlier_rms`` (how tightly those inliers sit, RMS over the gate), ``free_space_violation <=
 max_free_space_violation`` (the share of either cloud the pose puts into the other sensor's observed free
@@ -13,7 +13,7 @@ for a pose the ICP polish converged to from both of its seeds (``seeds_agree``) 
 tests use ``agreed_min_fitness`` / ``agreed_min_translation_conditioning`` where they are smaller; a pose the
 registration the other way round confirms (``reverse_agrees``, :func:`regtr_core.acceptance.reverse_agreement`)
 needs only the free-space test and an RMS within ``confirmed_max_inlier_rms`` as well. Every pair goes through
-``regtr_ros.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, so the evidence is the
+``regtr_core.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, so the evidence is the
 node's own (:func:`regtr_core.acceptance.pair_evidence`); RGB-D pairs are also registered the other way round, on the
 same subsampled clouds, as the node does.
 
@@ -59,12 +59,14 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from regtr_core import metrics  # noqa: E402
-from regtr_core.acceptance import (RULE_KEYS, RULE_OFF, pair_evidence, relaxed_thresholds,  # noqa: E402
+from regtr_core.acceptance import (RULE_KEYS, RULE_OFF, Evidence, Thresholds, decide, pair_evidence,  # noqa: E402
                                    reverse_agreement)
 from regtr_core.cli.benchmark import RealLayout  # noqa: E402
 from regtr_core.datasets.threedmatch_real import TRAIN_SCENES, VAL_SCENES  # noqa: E402
 from regtr_core.profiles import PROFILES  # noqa: E402
-from regtr_ros.pipeline import Cloud, Pipeline, PipelineConfig  # noqa: E402
+from regtr_core.pipeline import Pipeline  # noqa: E402
+from regtr_core.pipeline_config import PipelineConfig  # noqa: E402
+from regtr_core.records import Cloud  # noqa: E402
 
 BENCHMARKS = ("3DMatch", "3DLoMatch")
 LIDAR_RRE_DEG, LIDAR_RTE_M = 5.0, 2.0
@@ -204,15 +206,11 @@ def columns(rows: Sequence[dict]) -> dict[str, np.ndarray]:
 
 
 def accepted_mask(cols: dict[str, np.ndarray], rule: Rule) -> np.ndarray:
-    """(N,) bool: the rows ``rule`` accepts (:func:`regtr_core.acceptance.geometric_rejection`, vectorised)."""
-    min_fitness, min_conditioning = relaxed_thresholds(
-        cols["seeds_agree"] > 0.5, rule["min_fitness"], rule["min_translation_conditioning"],
-        rule["agreed_min_fitness"], rule["agreed_min_translation_conditioning"])
-    free_space = cols["free_space_violation"] <= rule["max_free_space_violation"]
-    passes = (free_space & (cols["inlier_rms_ratio"] <= rule["max_inlier_rms"]) & (cols["fitness"] >= min_fitness)
-              & (cols["translation_conditioning"] >= min_conditioning))
-    confirmed_rms = min(rule["max_inlier_rms"], rule["confirmed_max_inlier_rms"])
-    return passes | (free_space & (cols["inlier_rms_ratio"] <= confirmed_rms) & (cols["reverse_agrees"] > 0.5))
+    """(N,) bool: the rows the node's pair-mode decision accepts with ``rule`` (:func:`regtr_core.acceptance.decide`
+    on the rows' evidence as arrays)."""
+    evidence = Evidence(cols["fitness"], cols["inlier_rms_ratio"], cols["free_space_violation"],
+                        cols["translation_conditioning"], cols["seeds_agree"] > 0.5)
+    return decide(evidence, Thresholds(**rule), cols["reverse_agrees"] > 0.5)
 
 
 def rates(rows: Sequence[dict] | dict[str, np.ndarray], rule: Rule,

@@ -24,7 +24,9 @@ sys.path.insert(0, str(REPO))
 from msg_tools.real_sweeps import keyframe_sequences, lidar_keyframes  # noqa: E402
 from regtr_core.odometry import relative_motion  # noqa: E402
 from regtr_ros.cli.demo import SHARED  # noqa: E402
-from regtr_ros.pipeline import ACCEPTED, Cloud, Pipeline, PipelineConfig  # noqa: E402
+from regtr_core.pipeline import Pipeline  # noqa: E402
+from regtr_core.pipeline_config import PipelineConfig  # noqa: E402
+from regtr_core.records import ACCEPTED, Cloud  # noqa: E402
 
 SEC, PERIOD = 1_000_000_000, 100_000_000
 

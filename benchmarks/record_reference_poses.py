@@ -30,7 +30,9 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from regtr_ros.pipeline import Cloud, Pipeline, PipelineConfig, cloud_from_msg  # noqa: E402
+from regtr_core.pipeline import Pipeline  # noqa: E402
+from regtr_core.pipeline_config import PipelineConfig  # noqa: E402
+from regtr_core.records import Cloud  # noqa: E402
 
 OUT = REPO / "test" / "data" / "reference_poses.json"
 BAGS = ("3dmatch_demo", "synthetic_pairs")
@@ -51,6 +53,7 @@ THREADS = 2
 def _pairs(shared: Path) -> Iterator[tuple[str, Cloud, Cloud]]:
     """(name, source, target) of every pair input, in a fixed order."""
     from msg_tools.bags import read_messages
+    from msg_tools.pointcloud2 import read_xyz
     from msg_tools.real_sweeps import kitti00_pairs
     from regtr_core.datasets.scene_fragments import SceneFragments
 
@@ -62,7 +65,7 @@ def _pairs(shared: Path) -> Iterator[tuple[str, Cloud, Cloud]]:
     for bag in BAGS:
         clouds: dict[str, list[Cloud]] = {"/source/points": [], "/target/points": []}
         for topic, _, msg in read_messages(REPO / "bags" / bag, list(clouds)):
-            clouds[topic].append(cloud_from_msg(msg))
+            clouds[topic].append(Cloud(read_xyz(msg, skip_nans=True), 0, msg.header.frame_id))
         for k, (source, target) in enumerate(zip(clouds["/source/points"], clouds["/target/points"])):
             yield f"{bag}_{k}", source, target
     for name, (target, source), _ in kitti00_pairs(shared):

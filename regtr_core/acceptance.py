@@ -13,7 +13,8 @@ registration of the same pair the other way round (:func:`reverse_agreement`), w
 """
 from __future__ import annotations
 
-from typing import Any, Mapping
+from dataclasses import dataclass
+from typing import Any, Mapping, Optional
 
 import numpy as np
 
@@ -21,7 +22,8 @@ from regtr_core.confidence import CONFIDENT_OVERLAP, Confidence
 from regtr_core.metrics import (invert_poses, relative_rotation_error, relative_translation_error,
                                 rotation_angle_deg)
 
-__all__ = ["pair_evidence", "geometric_rejection", "relaxed_thresholds", "rule_thresholds", "reverse_agreement",
+__all__ = ["pair_evidence", "Thresholds", "Evidence", "accepts", "rejection", "needs_confirmation", "decide",
+           "reverse_agreement",
            "MIN_FITNESS", "MAX_INLIER_RMS", "MAX_FREE_SPACE_VIOLATION", "MIN_TRANSLATION_CONDITIONING",
            "CONFIRMED_MAX_INLIER_RMS", "RULE_KEYS", "RULE_OFF", "REVERSE_AGREE_DEG", "REVERSE_AGREE_GATES"]
 
@@ -36,7 +38,7 @@ MAX_FREE_SPACE_VIOLATION = 1.0
 MIN_TRANSLATION_CONDITIONING = 0.0
 #: 0.0 = no pose is confirmed by the reverse registration, which then never runs (a checkpoint's calibration sets it)
 CONFIRMED_MAX_INLIER_RMS = 0.0
-#: the thresholds of the rule, in the order of :func:`rule_thresholds` and :func:`geometric_rejection`; the
+#: the thresholds of the rule, in the order of :class:`Thresholds`' fields; the
 #: ``agreed_*`` two relax ``min_fitness`` / ``min_translation_conditioning`` for poses the polish's seeds
 #: converged to (``RegistrationResult.seeds_agree``); ``confirmed_max_inlier_rms``: the inlier RMS at most which a
 #: pose the reverse registration confirms needs neither test
@@ -88,26 +90,128 @@ def pair_evidence(result: Any, confidence: Confidence) -> dict[str, float]:
     }
 
 
-def rule_thresholds(model_values: Mapping[str, float], *given: float) -> tuple[float, ...]:
-    """The thresholds in force, in RULE_KEYS order: each ``given`` value, or where it is negative (the node's
-    "the model's own") the model's calibrated ``model_values`` entry, else the library default (for an
-    ``agreed_*`` key: the base threshold in force that it relaxes)."""
-    if len(given) != len(RULE_KEYS):
-        raise TypeError(f"rule_thresholds needs {len(RULE_KEYS)} values ({', '.join(RULE_KEYS)}), got {len(given)}")
-    values: dict[str, float] = {}
-    for key, value in zip(RULE_KEYS, given):
-        default = values[_RELAXES[key]] if key in _RELAXES else _DEFAULTS[key]
-        values[key] = value if value >= 0 else float(model_values.get(key, default))
-    return tuple(values[key] for key in RULE_KEYS)
+@dataclass(frozen=True)
+class Thresholds:
+    """The geometric rule's thresholds (:data:`RULE_KEYS`; fractions of the polish's last gate or of a cloud,
+    unitless). ``agreed_*`` relax ``min_fitness`` / ``min_translation_conditioning`` for poses the polish's seeds
+    converged to (the smaller of each pair applies); ``confirmed_max_inlier_rms`` > 0: the RMS a pose the reverse
+    registration confirms needs at most, which then waives the fitness and conditioning tests (0 = no
+    confirmation)."""
+
+    min_fitness: float = MIN_FITNESS
+    max_inlier_rms: float = MAX_INLIER_RMS
+    max_free_space_violation: float = MAX_FREE_SPACE_VIOLATION
+    min_translation_conditioning: float = MIN_TRANSLATION_CONDITIONING
+    agreed_min_fitness: float = MIN_FITNESS
+    agreed_min_translation_conditioning: float = MIN_TRANSLATION_CONDITIONING
+    confirmed_max_inlier_rms: float = CONFIRMED_MAX_INLIER_RMS
+
+    @classmethod
+    def in_force(cls, model_values: Mapping[str, float], given: Mapping[str, float]) -> "Thresholds":
+        """Each ``given`` value (RULE_KEYS -> float), or where it is negative or missing (the model's own) the
+        model's calibrated ``model_values`` entry, else the library default (for an ``agreed_*`` key: the base
+        threshold in force that it relaxes)."""
+        values: dict[str, float] = {}
+        for key in RULE_KEYS:
+            default = values[_RELAXES[key]] if key in _RELAXES else _DEFAULTS[key]
+            value = float(given.get(key, -1.0))
+            values[key] = value if value >= 0 else float(model_values.get(key, default))
+        return cls(**values)
 
 
-def relaxed_thresholds(seeds_agree: Any, min_fitness: float, min_translation_conditioning: float,
-                       agreed_min_fitness: float, agreed_min_translation_conditioning: float) -> tuple[Any, Any]:
-    """(fitness threshold, conditioning threshold) in force: the base ones, or where ``seeds_agree`` (a bool, or
-    an (N,) bool array for N poses) the smaller of each base threshold and its ``agreed_*`` one."""
-    return (np.where(seeds_agree, min(min_fitness, agreed_min_fitness), min_fitness),
-            np.where(seeds_agree, min(min_translation_conditioning, agreed_min_translation_conditioning),
-                     min_translation_conditioning))
+@dataclass(frozen=True)
+class Evidence:
+    """What the ICP polish measured of its pose: floats for one pose or (N,) arrays for N poses (fractions,
+    unitless; :class:`~regtr_core.registrar.RegistrationResult` fields of the same names). NaN evidence is
+    refused by every test; a result without a polish has no Evidence (:meth:`of` gives None)."""
+
+    fitness: Any
+    inlier_rms_ratio: Any
+    free_space_violation: Any
+    translation_conditioning: Any
+    seeds_agree: Any = False
+
+    @classmethod
+    def of(cls, result: Any) -> Optional["Evidence"]:
+        """The evidence of one registration result, or None when its polish did not run (fitness nan / absent:
+        the geometric rule does not apply)."""
+        fitness = float(getattr(result, "fitness", float("nan")))
+        if not np.isfinite(fitness):
+            return None
+        return cls(fitness, *(float(getattr(result, key, float("nan"))) for key in (
+            "inlier_rms_ratio", "free_space_violation", "translation_conditioning")),
+                   bool(getattr(result, "seeds_agree", False)))
+
+
+def _tests(evidence: Evidence, rule: Thresholds, reverse_confirmed: Any) -> list[tuple[Any, str]]:
+    """(passes: bool or (N,) bool array, reason when it fails: one pose only) for each test of the rule in order."""
+    agreed = np.asarray(evidence.seeds_agree, dtype=bool)
+    waived = np.logical_and(reverse_confirmed, rule.confirmed_max_inlier_rms > 0.0)  # 0: confirmations do nothing
+    min_fitness = np.where(waived, 0.0, np.where(agreed, min(rule.min_fitness, rule.agreed_min_fitness),
+                                                 rule.min_fitness))
+    min_conditioning = np.where(waived, 0.0, np.where(
+        agreed, min(rule.min_translation_conditioning, rule.agreed_min_translation_conditioning),
+        rule.min_translation_conditioning))
+    max_rms = np.where(waived, min(rule.max_inlier_rms, rule.confirmed_max_inlier_rms), rule.max_inlier_rms)
+    fitness, rms, free_space, conditioning = (evidence.fitness, evidence.inlier_rms_ratio,
+                                              evidence.free_space_violation, evidence.translation_conditioning)
+    with np.errstate(invalid="ignore"):
+        passes = (fitness >= min_fitness, rms <= max_rms, free_space <= rule.max_free_space_violation,
+                  conditioning >= min_conditioning)
+    if any(np.ndim(value) for value in (fitness, rms, free_space, conditioning, min_fitness, max_rms)):
+        return [(ok, "") for ok in passes]  # several poses: no reasons
+    seeds = " (seeds agree)" if agreed else ""
+    confirmed = " (confirmed by the reverse registration)" if waived else ""
+    reasons = (f"ICP inlier fraction {fitness:.3f} < min_fitness {float(min_fitness):.3f}{seeds}",
+               f"inlier RMS {rms:.3f} of the ICP gate > max_inlier_rms {float(max_rms):.3f}{confirmed}",
+               f"free-space violation {free_space:.3f} > max_free_space_violation {rule.max_free_space_violation:.3f}",
+               f"translation conditioning {conditioning:.3f} < min_translation_conditioning "
+               f"{float(min_conditioning):.3f}{seeds} (the matched surfaces let the clouds slide)")
+    return list(zip(passes, reasons))
+
+
+def accepts(evidence: Evidence, rule: Thresholds, reverse_confirmed: Any = False) -> Any:
+    """Whether the geometric rule accepts the pose(s) of ``evidence``: a bool, or an (N,) bool array for array
+    evidence (``reverse_confirmed`` a bool or an (N,) bool array too).
+
+    Accepted when at least ``min_fitness`` of the source lands within the polish's last gate of the target,
+    those inliers sit tightly (RMS distance at most ``max_inlier_rms`` of that gate), at most
+    ``max_free_space_violation`` of either cloud lies in the other sensor's observed free space
+    (:mod:`regtr_core.free_space`) and the matched surfaces fix the translation in every direction
+    (``translation_conditioning`` at least ``min_translation_conditioning``). A wrong pose can still lay some
+    planes onto each other (indoor floors and walls); its inliers then spread over the gate, the rest of the
+    cloud ends up where the other sensor saw nothing, or the planes leave it free to slide.
+    When ``seeds_agree`` (the polish converged to this pose from more than one start, so it is pinned down
+    where a sliding pose is not), the fitness and conditioning tests use the smaller of each base threshold
+    and its ``agreed_*`` one. When ``reverse_confirmed`` (the registration the other way round reached the same
+    pose, :func:`reverse_agreement`) and ``confirmed_max_inlier_rms`` is positive, they are not applied, and the
+    RMS test uses the smaller of ``max_inlier_rms`` and ``confirmed_max_inlier_rms``; the free-space test is never
+    relaxed. NaN evidence fails its test.
+    """
+    passes = [ok for ok, _ in _tests(evidence, rule, reverse_confirmed)]
+    out = np.logical_and.reduce(np.broadcast_arrays(*passes))
+    return bool(out) if out.ndim == 0 else out
+
+
+def rejection(evidence: Optional[Evidence], rule: Thresholds, reverse_confirmed: bool = False) -> str:
+    """Why the rule (:func:`accepts`) refuses the one pose of ``evidence``, or "" when it accepts it or when
+    there is no evidence (None: no polish ran)."""
+    if evidence is None:
+        return ""
+    return next((reason for ok, reason in _tests(evidence, rule, reverse_confirmed) if not ok), "")
+
+
+def needs_confirmation(evidence: Evidence, rule: Thresholds) -> Any:
+    """Whether the pose(s) are refused, and a confirmation by the reverse registration would make them pass
+    (refused for their fitness or conditioning alone, RMS within ``confirmed_max_inlier_rms``)."""
+    return np.logical_and(np.logical_not(accepts(evidence, rule)), accepts(evidence, rule, True))
+
+
+def decide(evidence: Evidence, rule: Thresholds, reverse_agrees: Any) -> Any:
+    """The pair-mode decision: accepted by the rule alone, or confirmed by the reverse registration
+    (``reverse_agrees``: whether it agrees, :func:`reverse_agreement`; only consulted where
+    :func:`needs_confirmation`). Bool or (N,) bool array like :func:`accepts`."""
+    return np.logical_or(accepts(evidence, rule), np.logical_and(reverse_agrees, accepts(evidence, rule, reverse_agrees)))
 
 
 def reverse_agreement(pose: np.ndarray, reverse_pose: np.ndarray, gate: float) -> tuple[bool, float, float]:
@@ -121,47 +225,3 @@ def reverse_agreement(pose: np.ndarray, reverse_pose: np.ndarray, gate: float) -
     back = invert_poses(reverse_pose)
     degrees, translation = float(relative_rotation_error(pose, back)), float(relative_translation_error(pose, back))
     return bool(degrees < REVERSE_AGREE_DEG and translation < REVERSE_AGREE_GATES * gate), degrees, translation
-
-
-def geometric_rejection(fitness: float, inlier_rms_ratio: float, free_space: float, conditioning: float,
-                        seeds_agree: bool, min_fitness: float, max_inlier_rms: float, max_free_space_violation: float,
-                        min_translation_conditioning: float, agreed_min_fitness: float,
-                        agreed_min_translation_conditioning: float, confirmed_max_inlier_rms: float,
-                        reverse_confirmed: bool = False) -> str:
-    """Why the polished pose fails the geometric rule, or "" when it passes (or was not measured: nan).
-
-    Accepted when at least ``min_fitness`` of the source lands within the polish's last gate of the target,
-    those inliers sit tightly (RMS distance at most ``max_inlier_rms`` of that gate), at most
-    ``max_free_space_violation`` of either cloud lies in the other sensor's observed free space
-    (``free_space``, :mod:`regtr_core.free_space`) and the matched surfaces fix the translation in every
-    direction (``conditioning`` at least ``min_translation_conditioning``). A wrong pose can still lay some
-    planes onto each other (indoor floors and walls); its inliers then spread over the gate, the rest of the
-    cloud ends up where the other sensor saw nothing, or the planes leave it free to slide.
-    When ``seeds_agree`` (the polish converged to this pose from more than one start, so it is pinned down
-    where a sliding pose is not), the fitness and conditioning tests use the smaller of each base threshold
-    and its ``agreed_*`` one. When ``reverse_confirmed`` (the registration the other way round reached the same
-    pose, :func:`reverse_agreement`) and ``confirmed_max_inlier_rms`` is positive, they are not applied, and the
-    RMS test uses the smaller of ``max_inlier_rms`` and ``confirmed_max_inlier_rms``; the free-space test is never
-    relaxed.
-    """
-    if not np.isfinite(fitness):
-        return ""
-    agreed = " (seeds agree)" if seeds_agree else ""
-    min_fitness, min_translation_conditioning = map(float, relaxed_thresholds(
-        seeds_agree, min_fitness, min_translation_conditioning, agreed_min_fitness, agreed_min_translation_conditioning))
-    waived = reverse_confirmed and confirmed_max_inlier_rms > 0.0  # 0: confirmations count for nothing
-    confirmed = " (confirmed by the reverse registration)" if waived else ""
-    if waived:
-        min_fitness, min_translation_conditioning = 0.0, 0.0
-        max_inlier_rms = min(max_inlier_rms, confirmed_max_inlier_rms)
-    if fitness < min_fitness:
-        return f"ICP inlier fraction {fitness:.3f} < min_fitness {min_fitness:.3f}{agreed}"
-    if np.isfinite(inlier_rms_ratio) and inlier_rms_ratio > max_inlier_rms:
-        return f"inlier RMS {inlier_rms_ratio:.3f} of the ICP gate > max_inlier_rms {max_inlier_rms:.3f}{confirmed}"
-    if np.isfinite(free_space) and free_space > max_free_space_violation:
-        return (f"free-space violation {free_space:.3f} > max_free_space_violation "
-                f"{max_free_space_violation:.3f}")
-    if np.isfinite(conditioning) and conditioning < min_translation_conditioning:
-        return (f"translation conditioning {conditioning:.3f} < min_translation_conditioning "
-                f"{min_translation_conditioning:.3f}{agreed} (the matched surfaces let the clouds slide)")
-    return ""

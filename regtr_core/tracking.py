@@ -1,7 +1,7 @@
 """Scan-to-local-map tracking: robust point-to-plane ICP of each scan against a :class:`VoxelMap`.
 
 This is the precise, fast half of the odometry (``odometry_method: local_map``); the network carries the
-steps it cannot (the first motion, sudden large motions, lost track), see ``regtr_ros.pipeline``.
+steps it cannot (the first motion, sudden large motions, lost track), see :mod:`regtr_core.local_map_odometry`.
 
 Per scan (all lengths in the scan's units, ``voxel`` = :attr:`LocalMapTracker.voxel`):
 

@@ -1,4 +1,5 @@
-"""RegistrationRecord -> rclpy messages (the node's outputs; also written by ``regtr-replay --offline``).
+"""Message conversion: PointCloud2 -> :class:`regtr_core.records.Cloud` (the node's inputs, :func:`cloud_from_msg`)
+and RegistrationRecord -> rclpy messages (the node's outputs; also written by ``regtr-replay --offline``).
 
 Topic layouts (docs/NODE.md):
 
@@ -21,9 +22,10 @@ from typing import Any, Iterable, Optional, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from msg_tools.pointcloud2 import FLOAT32, UINT8, create_cloud, point_fields
+from msg_tools.pointcloud2 import FLOAT32, UINT8, create_cloud, point_fields, read_xyz
+from regtr_core.errors import RegistrationInputError
 from regtr_core.odometry import in_base_frame
-from regtr_ros.pipeline import RegistrationRecord
+from regtr_core.records import Cloud, RegistrationRecord
 
 UNKNOWN_VARIANCE = 1e6
 CORRESPONDENCE_FIELDS = [("x", FLOAT32), ("y", FLOAT32), ("z", FLOAT32), ("corr_x", FLOAT32),
@@ -35,6 +37,21 @@ SOURCE_TO_TARGET, TARGET_TO_SOURCE = 0, 1
 def stamp_to_ns(stamp: Any) -> int:
     """builtin_interfaces/Time (rclpy or rosbags) -> integer nanoseconds."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def cloud_from_msg(msg: Any, min_points: int = 1, received_ns: Optional[int] = None) -> Cloud:
+    """A PointCloud2 (rclpy or rosbags message) -> :class:`Cloud` of its finite points (N, 3) float32, in the
+    message's header frame.
+
+    Raises ValueError (``msg_tools.errors.PointCloudFormatError`` for malformed messages,
+    RegistrationInputError for fewer than ``min_points`` finite points or a missing header)."""
+    xyz = read_xyz(msg, skip_nans=True)
+    if xyz.shape[0] < min_points:
+        raise RegistrationInputError(f"{xyz.shape[0]} finite points (< min_points {min_points})")
+    try:
+        return Cloud(xyz, stamp_to_ns(msg.header.stamp), str(msg.header.frame_id), received_ns)
+    except AttributeError as err:
+        raise RegistrationInputError(f"message has no header stamp / frame: {err}") from err
 
 
 def record_stamp_ns(msg: Any) -> int:

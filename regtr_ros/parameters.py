@@ -13,7 +13,7 @@ from typing import Any, Mapping, Optional
 from regtr_core.acceptance import RULE_KEYS
 from regtr_core.profiles import AUTO, PROFILE_CHOICES, PROFILES
 from regtr_core.refine import REFINE_MODES
-from regtr_ros.pipeline import PipelineConfig
+from regtr_core.pipeline_config import PipelineConfig
 
 INT_MAX = 2 ** 31 - 1
 

@@ -1,4 +1,4 @@
-"""The ``registrar`` node: a thin rclpy adapter over :mod:`regtr_ros.pipeline`.
+"""The ``registrar`` node: a thin rclpy adapter over :mod:`regtr_core.pipeline`.
 
 Run: ``ros2 run regtr_ros registrar`` or ``python -m regtr_ros.registrar_node [--ros-args ...]``.
 Topics, parameters, frames and the confidence rule: docs/NODE.md.
@@ -33,7 +33,9 @@ from regtr_ros import messages
 from regtr_ros.diagnostics import Stats
 from regtr_ros.parameters import (ParameterValueError, declare, load_registrar, pipeline_config, pose_matrix,
                                   validate)
-from regtr_ros.pipeline import INVALID, REJECTED, Cloud, Pipeline, cloud_from_msg
+from regtr_core.pipeline import Pipeline
+from regtr_core.records import INVALID, REJECTED, Cloud
+from regtr_ros.messages import cloud_from_msg
 from regtr_ros.tf_output import TfOutput
 
 LOG_THROTTLE_S = 2.0

@@ -9,9 +9,25 @@ from scipy.spatial import cKDTree
 
 from regtr_core.acceptance import (CONFIRMED_MAX_INLIER_RMS, MAX_FREE_SPACE_VIOLATION, MAX_INLIER_RMS, MIN_FITNESS,
                                    MIN_TRANSLATION_CONDITIONING, REVERSE_AGREE_DEG, REVERSE_AGREE_GATES, RULE_KEYS,
-                                   geometric_rejection, reverse_agreement, rule_thresholds)
+                                   Evidence, Thresholds, accepts, decide, needs_confirmation, rejection,
+                                   reverse_agreement)
+from regtr_core.pipeline import Pipeline
+from regtr_core.pipeline_config import PipelineConfig
+from regtr_core.records import ACCEPTED, REJECTED, Cloud
 from regtr_core.refine import inlier_stats
-from regtr_ros.pipeline import ACCEPTED, REJECTED, Cloud, Pipeline, PipelineConfig
+
+
+def geometric_rejection(fitness: float, rms: float, free_space: float, conditioning: float, seeds_agree: bool,
+                        *rule: float, reverse_confirmed: bool = False) -> str:
+    """:func:`rejection` of one pose's evidence with the thresholds ``rule`` in RULE_KEYS order."""
+    return rejection(Evidence(fitness, rms, free_space, conditioning, seeds_agree), Thresholds(*rule),
+                     reverse_confirmed)
+
+
+def rule_thresholds(model: dict, *given: float) -> tuple:
+    """:meth:`Thresholds.in_force` with ``given`` in RULE_KEYS order, as a tuple in that order."""
+    in_force = Thresholds.in_force(model, dict(zip(RULE_KEYS, given)))
+    return tuple(getattr(in_force, key) for key in RULE_KEYS)
 
 
 def test_geometric_rule_reasons():
@@ -19,7 +35,7 @@ def test_geometric_rule_reasons():
     # min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning, the agreed_* two and
     # confirmed_max_inlier_rms
     rule = (0.3, 0.5, 0.1, 0.05, 0.3, 0.05, 0.0)
-    assert geometric_rejection(nan, nan, nan, nan, False, *rule) == ""  # no polish: not measured
+    assert rejection(None, Thresholds(*rule)) == ""  # no polish: no evidence, the rule does not apply
     assert geometric_rejection(0.8, 0.4, 0.05, 0.2, False, *rule) == ""
     assert "min_fitness" in geometric_rejection(0.2, 0.1, 0.0, 0.2, False, *rule)
     assert "max_inlier_rms" in geometric_rejection(0.8, 0.6, 0.0, 0.2, False, *rule)
@@ -56,6 +72,44 @@ def test_a_reverse_confirmation_waives_fitness_and_conditioning_only():
     assert "max_inlier_rms 0.450" in loose and "confirmed by the reverse registration" in loose
     assert "max_free_space_violation" in geometric_rejection(0.8, 0.4, 0.3, 0.2, True, *rule, reverse_confirmed=True)
     assert "max_inlier_rms" in geometric_rejection(0.8, 0.6, 0.0, 0.2, True, *rule[:6], 0.9, reverse_confirmed=True)
+
+
+def test_nan_evidence_is_refused_by_its_test():
+    """One NaN behaviour for one pose and for arrays: a NaN piece of evidence fails its test."""
+    rule = Thresholds(0.3, 0.5, 0.1, 0.05, 0.3, 0.05, 0.45)
+    good = (0.8, 0.4, 0.05, 0.2)
+    for k, name in enumerate(("min_fitness", "max_inlier_rms", "max_free_space_violation",
+                              "min_translation_conditioning")):
+        evidence = list(good)
+        evidence[k] = float("nan")
+        assert name in rejection(Evidence(*evidence), rule) and "nan" in rejection(Evidence(*evidence), rule)
+        assert not accepts(Evidence(*evidence), rule) and not accepts(Evidence(*evidence), rule, True)
+        assert not decide(Evidence(*evidence), rule, True)
+        column = np.array([good, evidence]).T
+        np.testing.assert_array_equal(accepts(Evidence(*column), rule), [True, False])
+        np.testing.assert_array_equal(decide(Evidence(*column), rule, np.array([True, True])), [True, False])
+
+
+def test_one_rule_for_one_pose_and_for_arrays():
+    """accepts / decide / needs_confirmation on (N,) arrays (the calibration script's use) equal the one-pose
+    answers, which are "" from rejection exactly when accepted; decide equals the node's order: the rule alone,
+    else (where a confirmation could help) the reverse confirmation."""
+    rng = np.random.default_rng(0)
+    n = 400
+    columns = (rng.uniform(0.0, 0.6, n), rng.uniform(0.3, 0.7, n), rng.uniform(0.0, 0.2, n),
+               rng.uniform(0.0, 0.2, n), rng.random(n) < 0.5)
+    agrees = rng.random(n) < 0.5
+    for rule in (Thresholds(0.3, 0.5, 0.1, 0.1, 0.2, 0.04, 0.45), Thresholds(0.25, 0.6, 0.06, 0.1, 0.1, 0.05, 0.0)):
+        table = Evidence(*columns)
+        plain, confirmed, chosen = accepts(table, rule), accepts(table, rule, agrees), decide(table, rule, agrees)
+        needs = needs_confirmation(table, rule)
+        for k in range(n):
+            one = Evidence(*(float(c[k]) for c in columns[:4]), bool(columns[4][k]))
+            assert plain[k] == accepts(one, rule) == (rejection(one, rule) == "")
+            assert confirmed[k] == accepts(one, rule, bool(agrees[k]))
+            assert needs[k] == needs_confirmation(one, rule)
+            assert chosen[k] == (accepts(one, rule) or (needs_confirmation(one, rule) and bool(agrees[k])))
+        assert 0 < plain.sum() < chosen.sum() < n or rule.confirmed_max_inlier_rms == 0.0
 
 
 def make_pose(degrees_about_z: float, translation: tuple[float, float, float]) -> np.ndarray:
@@ -97,8 +151,6 @@ def test_thresholds_come_from_the_model_unless_given():
     assert rule_thresholds({}, -1.0, 0.6, -1.0, -1.0, -1.0, -1.0, -1.0) == (
         MIN_FITNESS, 0.6, MAX_FREE_SPACE_VIOLATION, MIN_TRANSLATION_CONDITIONING, MIN_FITNESS,
         MIN_TRANSLATION_CONDITIONING, CONFIRMED_MAX_INLIER_RMS)
-    with pytest.raises(TypeError, match=f"needs {len(RULE_KEYS)} values"):
-        rule_thresholds(model, -1.0)
     for name in ("max_inlier_rms", "max_free_space_violation", "min_translation_conditioning", "agreed_min_fitness",
                  "agreed_min_translation_conditioning", "confirmed_max_inlier_rms"):
         with pytest.raises(ValueError, match=name):

@@ -7,7 +7,9 @@ from scipy.spatial.transform import Rotation
 from regtr_core.local_map import VoxelMap, cell_labels
 from regtr_core.odometry import OdometryState, in_base_frame, relative_motion
 from regtr_core.tracking import LocalMapTracker, auto_voxel
-from regtr_ros.pipeline import ACCEPTED, INITIAL, INVALID, REJECTED, Cloud, Pipeline, PipelineConfig
+from regtr_core.pipeline import Pipeline
+from regtr_core.pipeline_config import PipelineConfig
+from regtr_core.records import ACCEPTED, INITIAL, INVALID, REJECTED, Cloud
 
 SEC = 1_000_000_000
 PERIOD = 100_000_000

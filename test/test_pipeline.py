@@ -1,4 +1,4 @@
-"""regtr_ros.pipeline with a real Registrar (ModelNet conformance weights): validation, subsampling,
+"""regtr_core.pipeline with a real Registrar (ModelNet conformance weights): validation, subsampling,
 acceptance rule, record contents, odometry chaining and message conversion."""
 import time
 
@@ -7,8 +7,11 @@ import pytest
 
 from regtr_core.acceptance import RULE_OFF
 from regtr_core.errors import RegistrationInputError
-from regtr_ros.pipeline import (ACCEPTED, INITIAL, INVALID, REJECTED, Cloud, Pipeline, PipelineConfig,
-                                cloud_from_msg, subsample)
+from regtr_core.pipeline import Pipeline
+from regtr_core.pipeline_config import PipelineConfig
+from regtr_core.records import ACCEPTED, INITIAL, INVALID, REJECTED, Cloud
+from regtr_core.subsample import subsample
+from regtr_ros.messages import cloud_from_msg
 
 SEC = 1_000_000_000
 OPEN = PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0)

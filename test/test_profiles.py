@@ -14,7 +14,7 @@ from regtr_core import Registrar, RegistrationInputError
 from regtr_core.profiles import PROFILE_CHOICES, PROFILES, bundled_weights, check_profile, choose_profile
 from regtr_core.registrar import ProfileRegistrar
 from regtr_ros import parameters
-from regtr_ros.pipeline import subsample
+from regtr_core.subsample import subsample
 
 # (scene, fragment ids): the smallest (0.82 m, 2051 points) and the largest sparse (2.96 m, 3343 points)
 # fragment of all 7 scenes, the one densest before and sparsest after the node's subsampling (49k points)

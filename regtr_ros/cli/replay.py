@@ -5,7 +5,7 @@
                  [-p NAME=VALUE ...]
                  [--rate R] [--node-name registrar]
 
-``--offline`` (default) runs the node's processing code (:mod:`regtr_ros.pipeline` + the node's
+``--offline`` (default) runs the node's processing code (:mod:`regtr_core.pipeline` + the node's
 message builders) directly over the bag: fast, no DDS. ``--live`` starts the ``registrar`` node,
 publishes the bag's clouds on its input topics with their original header stamps and records what it
 publishes. ``--rate R`` paces the live publication at R x the bag's record-time speed; ``--rate 0``
@@ -31,7 +31,9 @@ from regtr_core.profiles import add_profile_argument
 from regtr_ros import messages
 from regtr_ros.diagnostics import Stats
 from regtr_ros.parameters import DEFAULTS, SPECS, ParameterValueError, load_registrar, pipeline_config, validate
-from regtr_ros.pipeline import Pipeline, RegistrationRecord, cloud_from_msg
+from regtr_core.pipeline import Pipeline
+from regtr_core.records import RegistrationRecord
+from regtr_ros.messages import cloud_from_msg
 
 STEP_TIMEOUT_S = 300.0
 

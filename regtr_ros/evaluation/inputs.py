@@ -1,6 +1,6 @@
 """Evaluation inputs from a bag: clouds (pairs or scans), ground truth, and recorded node outputs.
 
-Clouds become :class:`regtr_ros.pipeline.Cloud` (header stamp, frame, xyz (N, 3) float32 in the
+Clouds become :class:`regtr_core.records.Cloud` (header stamp, frame, xyz (N, 3) float32 in the
 cloud's frame); pairs are formed exactly as the node / ``regtr-replay`` forms them.
 
 Ground truth (one of three sources):
@@ -29,7 +29,7 @@ from msg_tools.errors import BagError, GroundTruthError
 from msg_tools.ground_truth import TransformBuffer, Trajectory, read_kitti, read_tum, trajectory_from_topic
 from msg_tools.transforms import invert
 from regtr_ros.messages import pose_from_msg, stamp_to_ns
-from regtr_ros.pipeline import Cloud
+from regtr_core.records import Cloud
 
 GT_SOURCES = ("tf", "topic", "file")
 

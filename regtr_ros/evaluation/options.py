@@ -15,7 +15,8 @@ from regtr_ros.evaluation.inputs import (EvaluationInputError, GroundTruth, Grou
                                          iter_jobs)
 from regtr_ros.evaluation.scoring import DEFAULT_THRESHOLDS, parse_thresholds
 from regtr_ros import parameters
-from regtr_ros.pipeline import Cloud, PipelineConfig
+from regtr_core.pipeline_config import PipelineConfig
+from regtr_core.records import Cloud
 
 MODES = ("pair", "odometry")
 

@@ -1,7 +1,7 @@
-"""Run a method over evaluation inputs: REGTR through :class:`regtr_ros.pipeline.Pipeline` (the node's
+"""Run a method over evaluation inputs: REGTR through :class:`regtr_core.pipeline.Pipeline` (the node's
 processing), or a baseline of :mod:`regtr_core.baselines` on the same prepared clouds.
 
-Every method sees exactly the same clouds: a baseline runner prepares them with a Pipeline of the
+Every method sees exactly the same clouds: a baseline runner prepares them with a PairRegistration of the
 same :class:`PipelineConfig` (finite rows, seeded subsampling to ``max_points``) in the same call
 order as the REGTR pipeline (pair: source then target; odometry: each scan once).
 """
@@ -17,7 +17,10 @@ from regtr_core import metrics
 from regtr_core.arrays import finite_row_mask
 from regtr_core.baselines import OdometryMethod, PairMethod
 from regtr_core.errors import RegistrationInputError
-from regtr_ros.pipeline import ACCEPTED, INITIAL, INVALID, Cloud, Pipeline, PipelineConfig
+from regtr_core.pair_registration import PairRegistration
+from regtr_core.pipeline import Pipeline
+from regtr_core.pipeline_config import PipelineConfig
+from regtr_core.records import ACCEPTED, INITIAL, INVALID, Cloud
 
 # overlap radius = OVERLAP_FACTOR x first_subsampling_dl (3DMatch: 1.5 x 0.025 = 0.0375 m, spec §11)
 OVERLAP_FACTOR = 1.5
@@ -128,7 +131,7 @@ class BaselineRunner:
         self.name = name
         self.config = config
         self.pair_method, self.odometry_method = pair, odometry
-        self._prep = Pipeline(None, config)
+        self._prep = PairRegistration(None, config)
 
     def reset(self) -> None:
         """Start a new sequence."""
