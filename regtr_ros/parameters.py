@@ -102,6 +102,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("odometry_fallback", "constant_velocity", "odometry: pose reported for a rejected scan: "
               "constant_velocity (the motion model's prediction) or hold (last pose); either way with an inflated "
               "covariance", choices=("hold", "constant_velocity"), static=True),
+    ParamSpec("odometry_prior", "constant_velocity", "odometry: also refine the constant-velocity prediction of "
+              "each scan's motion and keep the better-fitting pose (none = the network's pose only)",
+              choices=("constant_velocity", "none"), static=True),
     ParamSpec("odometry_method", "local_map", "odometry: local_map (each scan tracked on a local map, the network "
               "where tracking fails) or scan_to_scan (the network on every scan)",
               choices=("local_map", "scan_to_scan"), static=True),
@@ -113,9 +116,6 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "fitness of the last 20 accepted steps", 0.0, 1.0),
     ParamSpec("relocalize_after", 5, "odometry local_map: after this many rejected scans in a row the local map "
               "restarts at the predicted pose (0 = never)", 0, INT_MAX),
-    ParamSpec("odometry_prior", "constant_velocity", "odometry: also refine the constant-velocity prediction of "
-              "each scan's motion and keep the better-fitting pose (none = the network's pose only)",
-              choices=("constant_velocity", "none"), static=True),
 )
 SPECS = {p.name: p for p in PARAMETERS}
 DEFAULTS = {p.name: p.default for p in PARAMETERS}

@@ -32,6 +32,17 @@ def test_yaml_lists_every_parameter_with_defaults():
     assert all(type(params[p.name]) is type(p.default) for p in PARAMETERS)
 
 
+def test_yaml_and_node_md_table_are_generated_from_the_table():
+    """config/registrar.yaml and the parameter table of docs/NODE.md equal what the parameter table generates
+    (regenerate with ``python -m regtr_ros.parameter_files``)."""
+    from regtr_ros.parameter_files import NODE_MD, YAML_PATH, markdown_table, node_md_with_table, yaml_text
+
+    assert YAML_PATH.read_text() == yaml_text()
+    node_md = NODE_MD.read_text()
+    assert node_md_with_table(node_md) == node_md and markdown_table() in node_md
+    assert all(f"| `{p.name}` |" in markdown_table() for p in PARAMETERS)
+
+
 def test_launch_file_compiles(tmp_path):
     py_compile.compile(str(ROOT / "regtr_ros" / "launch" / "registrar.launch.py"),
                        cfile=str(tmp_path / "launch.pyc"), doraise=True)
