@@ -57,7 +57,8 @@ def main() -> int:
     src, tgt = z["src_xyz"], z["tgt_xyz"]
     registrar = Registrar.from_checkpoint(checkpoint, config=args.config)
     params = {"checkpoint": checkpoint, "config": args.config, "device": "cpu", "num_threads": 2,
-              "min_confidence": 0.0, "min_inlier_keypoints": 0, "qos_reliability": "reliable"}
+              "acceptance.min_confidence": 0.0, "acceptance.min_inlier_keypoints": 0,
+              "input.qos_reliability": "reliable"}
     per_round = args.hostile // args.rounds
     rng = np.random.default_rng(0)
     kinds_total: dict[str, int] = {}

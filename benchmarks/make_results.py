@@ -100,7 +100,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         if not path.exists():
             print(f"skipping missing bag {path}", file=sys.stderr)
             continue
-        common = [str(path), "--mode", mode, *gt, "-p", f"max_points={args.max_points}"]
+        common = [str(path), "--mode", mode, *gt, "-p", f"input.max_points={args.max_points}"]
         run_tool("regtr_ros.cli.compare", [*common, *model, "--methods", ODOM_METHODS if mode == "odometry"
                                            else PAIR_METHODS, "--out", str(work / "compare" / bag)], env)
         cmp = work / "compare" / bag
@@ -117,7 +117,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         methods = ODOM_METHODS if mode == "odometry" else PAIR_METHODS
         sections.append(f"## Bag `bags/{bag}` ({mode} mode)\n\n"
                         f"Command: `regtr-compare bags/{bag} --mode {mode} {' '.join(gt)} "
-                        f"-p max_points={args.max_points} --methods {methods} --out DIR`. Its `DIR/regtr/` report "
+                        f"-p input.max_points={args.max_points} --methods {methods} --out DIR`. Its `DIR/regtr/` report "
                         "is what `regtr-eval` writes for the same options (same runner, scoring and files).\n\n### REGTR (regtr-eval report)\n\n"
                         + strip_title((ev / "summary.md").read_text())
                         + "\n### regtr-compare\n\n" + strip_title((cmp / "comparison.md").read_text())

@@ -67,7 +67,7 @@ def main() -> int:
 
     sweeps = kitti360_sweeps(SHARED)
     msgs = [cloud_msg(x, 0, "velodyne") for x in sweeps]
-    params = {"mode": "odometry", "device": "cpu", "num_threads": args.threads, "qos_reliability": "reliable"}
+    params = {"mode": "odometry", "device": "cpu", "num_threads": args.threads, "input.qos_reliability": "reliable"}
     topic = f"/{NODE}/odometry"
     with NodeProcess(params, NODE) as proc, ClientSession("soak_odometry") as s:
         s.wait_for_node(proc)

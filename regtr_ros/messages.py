@@ -267,8 +267,8 @@ def output_builder(values: dict[str, Any]) -> "OutputBuilder":
     marker_min_overlap)."""
     from regtr_ros.parameters import pose_matrix
 
-    base_to_sensor = pose_matrix(values["base_to_sensor"]) if values["base_frame"] else None
-    return OutputBuilder(values["odom_frame"], values["base_frame"], values["marker_min_overlap"],
+    base_to_sensor = pose_matrix(values["frames.base_to_sensor"]) if values["frames.base"] else None
+    return OutputBuilder(values["frames.odom"], values["frames.base"], values["output.marker_min_overlap"],
                          base_to_sensor=base_to_sensor)
 
 

@@ -41,14 +41,21 @@ def _allowed(spec: ParamSpec, separator: str, open_above: bool = False) -> str:
 
 
 def yaml_text() -> str:
-    """``config/registrar.yaml``: every parameter with its default, under ``registrar: ros__parameters:``."""
+    """``config/registrar.yaml``: every parameter with its default, under ``registrar: ros__parameters:``, the
+    dotted names as nested groups (``acceptance: min_fitness:`` is ``acceptance.min_fitness``)."""
     lines = ["# Parameters of the regtr_ros `registrar` node, with their defaults (docs/NODE.md).",
              "# Use: ros2 run regtr_ros registrar --ros-args --params-file config/registrar.yaml",
              "registrar:", "  ros__parameters:"]
+    group = ""
     for spec in PARAMETERS:
+        prefix, _, key = spec.name.rpartition(".")
+        if prefix != group:
+            lines.append(f"    {prefix}:")
+            group = prefix
+        indent = "      " if prefix else "    "
         allowed = _allowed(spec, " .. ")
         comment = spec.description + (f" [{allowed}]" if allowed else "") + (" (static)" if spec.static else "")
-        lines += [f"    # {comment}", f"    {spec.name}: {_yaml_value(spec.default)}"]
+        lines += [f"{indent}# {comment}", f"{indent}{key}: {_yaml_value(spec.default)}"]
     return "\n".join(lines) + "\n"
 
 

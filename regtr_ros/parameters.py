@@ -1,19 +1,28 @@
-"""The ``registrar`` node's parameters: one table (name, default, range / choices, description) used to
-declare them with descriptors, to validate new values, and by the tests against
-``config/registrar.yaml``. ROS-free except :func:`declare`, which takes an rclpy node.
+"""The ``registrar`` node's parameters: one table (:data:`PARAMETERS`: name, default, range / choices,
+description, the pipeline option it sets) from which the node declares them with descriptors and validates new
+values, and :mod:`regtr_ros.parameter_files` writes ``config/registrar.yaml`` and the table of docs/NODE.md.
+ROS-free except :func:`declare`, which takes an rclpy node.
+
+Names: what a newcomer sets is at the top level (``checkpoint``, ``profile``, ``config``, ``device``,
+``num_threads``, ``mode``, ``refine``); the rest is grouped: ``input.*`` (pairing, QoS, subsampling),
+``acceptance.*`` (the pair-mode rule, docs/ACCEPTANCE.md), ``output.*``, ``frames.*``, ``odometry.*``. One
+convention for every parameter: -1 = the model's calibrated value, 0 = off / never (for a size: automatic). The
+flat names of the previous release (:data:`DEPRECATED`) are still accepted, with a deprecation warning logged once.
 
 "Static" parameters are read once at start (read-only afterwards); the others can be changed at run
 time with ``ros2 param set`` and take effect for the next pair / scan.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
-from typing import Any, Mapping, Optional
+from typing import Any, Callable, Mapping, Optional
 
-from regtr_core.acceptance import RULE_KEYS
+from regtr_core.odometry import FALLBACKS
+from regtr_core.pipeline_config import ODOMETRY_METHODS, ODOMETRY_PRIORS, PipelineConfig
 from regtr_core.profiles import AUTO, PROFILE_CHOICES, PROFILES
 from regtr_core.refine import REFINE_MODES
-from regtr_core.pipeline_config import PipelineConfig
+from regtr_core.subsample import SUBSAMPLE_METHODS
 
 INT_MAX = 2 ** 31 - 1
 
@@ -21,7 +30,10 @@ INT_MAX = 2 ** 31 - 1
 @dataclass(frozen=True)
 class ParamSpec:
     """One parameter: ``default`` fixes the type; ``low``/``high`` bound numbers (inclusive);
-    ``choices`` restrict strings; ``static`` = read-only after start."""
+    ``choices`` restrict strings; ``static`` = read-only after start; ``field``: the
+    :class:`~regtr_core.pipeline_config.PipelineConfig` field it sets ("" = none); ``off``: the pipeline's value
+    for 0 (= off) where that is not 0 itself (a maximum: the bound every fraction passes); ``deprecated``: the flat
+    name of the previous release, still accepted with a warning."""
 
     name: str
     default: Any
@@ -30,6 +42,30 @@ class ParamSpec:
     high: Optional[float] = None
     choices: tuple = ()
     static: bool = False
+    field: str = ""
+    off: Optional[float] = None
+    deprecated: str = ""
+
+
+def _pipeline(name: str, description: str, low: Optional[float] = None, high: Optional[float] = None,
+              choices: tuple = (), static: bool = False, off: Optional[float] = None, field: str = "") -> ParamSpec:
+    """A parameter of the pipeline: its default is the :class:`PipelineConfig` field's (``field``, else the last part
+    of ``name``); its deprecated flat name is that field's name."""
+    field = field or name.rpartition(".")[2]
+    return ParamSpec(name, _CONFIG_DEFAULTS[field], description, low, high, choices, static, field, off,
+                     field if field != name else "")
+
+
+_CONFIG_DEFAULTS = {f.name: f.default for f in dataclasses.fields(PipelineConfig)}
+#: the conventions of every parameter: -1 = the model's calibrated value, 0 = off / never (a size: automatic)
+MODEL_VALUE, OFF = -1.0, 0.0
+#: a previous release's flat max_inlier_rms / max_free_space_violation of 0 (refuse anything above 0) as a dotted value
+_STRICTEST = 1e-9
+
+
+def _rule(key: str, description: str, off: Optional[float] = None) -> ParamSpec:
+    return _pipeline(f"acceptance.{key}", f"{description}; -1 = the model's calibrated value, 0 = off "
+                     "(docs/ACCEPTANCE.md)", -1.0, 1.0, off=off)
 
 
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -44,85 +80,109 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("num_threads", 0, "torch CPU threads (0 = torch default)", 0, 256, static=True),
     ParamSpec("mode", "pair", "pair: register source/points -> target/points; odometry: chain scans of points",
               choices=("pair", "odometry"), static=True),
-    ParamSpec("sync_slop", 0.05, "pair mode: max stamp difference (s) of a source/target pair", 0.0, 3600.0,
-              static=True),
-    ParamSpec("sync_queue_size", 10, "pair mode: unmatched messages kept per input", 1, 10000, static=True),
-    ParamSpec("qos_reliability", "auto", "input QoS: auto (reliable while every publisher of the topic is reliable, "
-              "else best effort, as ros2 bag record adapts; docs/NODE.md, Large clouds over DDS), best_effort "
-              "(SensorDataQoS) or reliable (depth 10)", choices=("auto", "best_effort", "reliable"), static=True),
-    ParamSpec("input_silence_warning", 5.0, "warn (log and /diagnostics) when an input topic has publishers but no "
-              "message arrived for this many seconds (0 = never)", 0.0, 3600.0, static=True),
-    ParamSpec("max_points", 20000, "subsample clouds with more points to this many (0 = never)", 0, INT_MAX),
-    ParamSpec("subsample", "random", "subsampling above max_points", choices=("random", "voxel")),
-    ParamSpec("voxel_size", 0.0, "input voxel size given to the registrar (0 = its own choice)", 0.0, 1e6),
-    ParamSpec("refine", "auto", "ICP refinement of the network's pose: auto (as the checkpoint says; on for the "
-              "bundled model), on or off", choices=REFINE_MODES),
-    ParamSpec("sensor_frames", True, "each cloud is in its sensor's frame, sensor at the origin, so the ICP polish "
+    _pipeline("refine", "ICP refinement of the network's pose: auto (as the checkpoint says; on for the bundled "
+              "model), on or off", choices=REFINE_MODES),
+    ParamSpec("input.sync_slop", 0.05, "pair mode: max stamp difference (s) of a source/target pair", 0.0, 3600.0,
+              static=True, deprecated="sync_slop"),
+    ParamSpec("input.sync_queue_size", 10, "pair mode: unmatched messages kept per input", 1, 10000, static=True,
+              deprecated="sync_queue_size"),
+    ParamSpec("input.qos_reliability", "auto", "input QoS: auto (reliable while every publisher of the topic is "
+              "reliable, else best effort, as ros2 bag record adapts; docs/NODE.md, Large clouds over DDS), "
+              "best_effort (SensorDataQoS) or reliable (depth 10)", choices=("auto", "best_effort", "reliable"),
+              static=True, deprecated="qos_reliability"),
+    ParamSpec("input.silence_warning", 5.0, "warn (log and /diagnostics) when an input topic has publishers but no "
+              "message arrived for this many seconds (0 = never)", 0.0, 3600.0, static=True,
+              deprecated="input_silence_warning"),
+    _pipeline("input.max_points", "subsample clouds with more points to this many (0 = never)", 0, INT_MAX),
+    _pipeline("input.subsample", "subsampling above input.max_points", choices=SUBSAMPLE_METHODS),
+    _pipeline("input.voxel_size", "input voxel size given to the registrar (0 = automatic: its own choice)", 0.0,
+              1e6),
+    _pipeline("input.sensor_frames", "each cloud is in its sensor's frame, sensor at the origin, so the ICP polish "
               "may use the free space each sensor saw (false for clouds in a map frame; then also set "
-              "max_free_space_violation to 1)"),
-    ParamSpec("min_points", 16, "clouds with fewer finite points are rejected as invalid", 1, INT_MAX),
-    ParamSpec("min_fitness", -1.0, "reject results whose ICP polish lands a smaller fraction of the source "
-              "within its last gate of the target; -1 = the model's calibrated value (docs/ACCEPTANCE.md)", -1.0, 1.0),
-    ParamSpec("max_inlier_rms", -1.0, "reject results whose ICP inliers' RMS distance exceeds this fraction of "
-              "the gate; -1 = the model's calibrated value (docs/ACCEPTANCE.md)", -1.0, 1.0),
-    ParamSpec("max_free_space_violation", -1.0, "reject results that put a larger fraction of either cloud into "
-              "the other sensor's observed free space (clouds in their sensor frames); -1 = the model's "
-              "calibrated value, 1 = off (clouds not in their sensor frames; set sensor_frames false too; "
-              "docs/ACCEPTANCE.md)", -1.0, 1.0),
-    ParamSpec("min_translation_conditioning", -1.0, "reject results whose matched surfaces leave a direction the "
-              "clouds can slide along (smallest / largest eigenvalue of the inliers' normal scatter below this); "
-              "-1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md)", -1.0, 1.0),
-    ParamSpec("agreed_min_fitness", -1.0, "min_fitness for results the ICP polish converged to from both of its "
-              "per-direction seeds (the smaller of the two applies); -1 = the model's calibrated value "
-              "(docs/ACCEPTANCE.md)", -1.0, 1.0),
-    ParamSpec("agreed_min_translation_conditioning", -1.0, "min_translation_conditioning for results the ICP "
-              "polish converged to from both of its per-direction seeds (the smaller of the two applies); -1 = the "
-              "model's calibrated value (docs/ACCEPTANCE.md)", -1.0, 1.0),
-    ParamSpec("confirmed_max_inlier_rms", -1.0, "pair mode: a result refused for its fitness or conditioning alone, "
-              "whose ICP inliers' RMS is at most this fraction of the gate, is registered the other way round too and "
-              "published when that registration confirms the pose; -1 = the model's calibrated value, 0 = off "
-              "(docs/ACCEPTANCE.md)", -1.0, 1.0),
-    ParamSpec("min_confidence", 0.0, "reject results with a lower network confidence (docs/COVARIANCE.md; "
+              "acceptance.max_free_space_violation to 0 = off)"),
+    _pipeline("input.min_points", "clouds with fewer finite points are rejected as invalid", 1, INT_MAX),
+    _rule("min_fitness", "reject results whose ICP polish lands a smaller fraction of the source within its last "
+          "gate of the target"),
+    _rule("max_inlier_rms", "reject results whose ICP inliers' RMS distance exceeds this fraction of the gate",
+          off=1.0),
+    _rule("max_free_space_violation", "reject results that put a larger fraction of either cloud into the other "
+          "sensor's observed free space (clouds in their sensor frames; off for clouds that are not, with "
+          "input.sensor_frames false)", off=1.0),
+    _rule("min_translation_conditioning", "reject results whose matched surfaces leave a direction the clouds can "
+          "slide along (smallest / largest eigenvalue of the inliers' normal scatter below this)"),
+    _rule("agreed_min_fitness", "acceptance.min_fitness for results the ICP polish converged to from both of its "
+          "per-direction seeds (the smaller of the two applies)"),
+    _rule("agreed_min_translation_conditioning", "acceptance.min_translation_conditioning for results the ICP "
+          "polish converged to from both of its per-direction seeds (the smaller of the two applies)"),
+    _rule("confirmed_max_inlier_rms", "pair mode: a result refused for its fitness or conditioning alone, whose ICP "
+          "inliers' RMS is at most this fraction of the gate, is registered the other way round too and published "
+          "when that registration confirms the pose"),
+    _pipeline("acceptance.min_confidence", "reject results with a lower network confidence (docs/COVARIANCE.md; "
               "0 = off)", 0.0, 1.0),
-    ParamSpec("min_inlier_keypoints", 0, "reject results with fewer confident keypoints (0 = off)", 0, INT_MAX),
-    ParamSpec("marker_min_overlap", 0.5, "draw correspondence lines of keypoints with a higher overlap", 0.0, 1.0),
-    ParamSpec("odom_frame", "odom", "odometry mode: fixed frame of ~/odometry, ~/path and tf", static=True),
-    ParamSpec("base_frame", "", "odometry mode: child frame of ~/odometry and tf, the robot base (REP 105: "
-              "base_link); empty = the sensor frame", static=True),
-    ParamSpec("sensor_frame", "", "odometry mode: frame of the clouds (empty = the first cloud's header frame); with "
-              "base_frame set, base_frame -> sensor_frame (base_to_sensor) is broadcast on /tf_static", static=True),
-    ParamSpec("base_to_sensor", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], "odometry mode: static pose of the sensor in "
-              "base_frame as [x, y, z, qx, qy, qz, qw] (T_base_sensor); the odometry published is of the base",
-              static=True),
-    ParamSpec("publish_tf", True, "odometry mode: broadcast odom -> base on /tf (needs tf2_ros)", static=True),
-    ParamSpec("keyframe_min_translation", 0.0, "odometry: new keyframe after this translation (0 with the "
+    _pipeline("acceptance.min_inlier_keypoints", "reject results with fewer confident keypoints (0 = off)", 0,
+              INT_MAX),
+    ParamSpec("output.marker_min_overlap", 0.5, "draw correspondence lines of keypoints with a higher overlap", 0.0,
+              1.0, deprecated="marker_min_overlap"),
+    ParamSpec("frames.odom", "odom", "odometry mode: fixed frame of ~/odometry, ~/path and tf", static=True,
+              deprecated="odom_frame"),
+    ParamSpec("frames.base", "", "odometry mode: child frame of ~/odometry and tf, the robot base (REP 105: "
+              "base_link); empty = the sensor frame", static=True, deprecated="base_frame"),
+    ParamSpec("frames.sensor", "", "odometry mode: frame of the clouds (empty = the first cloud's header frame); "
+              "with frames.base set, frames.base -> frames.sensor (frames.base_to_sensor) is broadcast on "
+              "/tf_static", static=True, deprecated="sensor_frame"),
+    ParamSpec("frames.base_to_sensor", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], "odometry mode: static pose of the "
+              "sensor in frames.base as [x, y, z, qx, qy, qz, qw] (T_base_sensor); the odometry published is of the "
+              "base", static=True, deprecated="base_to_sensor"),
+    ParamSpec("frames.publish_tf", True, "odometry mode: broadcast odom -> base on /tf (needs tf2_ros)", static=True,
+              deprecated="publish_tf"),
+    _pipeline("odometry.keyframe_min_translation", "odometry: new keyframe after this translation (0 with the "
               "rotation threshold 0 = every scan)", 0.0, 1e6, static=True),
-    ParamSpec("keyframe_min_rotation_deg", 0.0, "odometry: new keyframe after this rotation (degrees)", 0.0, 180.0,
-              static=True),
-    ParamSpec("odometry_fallback", "constant_velocity", "odometry: pose reported for a rejected scan: "
-              "constant_velocity (the motion model's prediction) or hold (last pose); either way with an inflated "
-              "covariance", choices=("hold", "constant_velocity"), static=True),
-    ParamSpec("odometry_prior", "constant_velocity", "odometry: also refine the constant-velocity prediction of "
-              "each scan's motion and keep the better-fitting pose (none = the network's pose only)",
-              choices=("constant_velocity", "none"), static=True),
-    ParamSpec("odometry_method", "local_map", "odometry: local_map (each scan tracked on a local map, the network "
-              "where tracking fails) or scan_to_scan (the network on every scan)",
-              choices=("local_map", "scan_to_scan"), static=True),
-    ParamSpec("tracking_voxel_size", 0.0, "odometry local_map: registration voxel (0 = the first scan's "
-              "99th-percentile range / 50)", 0.0, 1e6, static=True),
-    ParamSpec("min_tracking_fitness", 0.5, "odometry local_map: accept a step only when at least this fraction of "
-              "the scan's registration points lies within one voxel of the map (docs/ODOMETRY.md)", 0.0, 1.0),
-    ParamSpec("tracking_fitness_ratio", 0.85, "odometry local_map: ... and at least this fraction of the median "
+    _pipeline("odometry.keyframe_min_rotation_deg", "odometry: new keyframe after this rotation (degrees)", 0.0,
+              180.0, static=True),
+    _pipeline("odometry.fallback", "odometry: pose reported for a rejected scan: constant_velocity (the motion "
+              "model's prediction) or hold (last pose); either way with an inflated covariance", choices=FALLBACKS,
+              static=True, field="odometry_fallback"),
+    _pipeline("odometry.prior", "odometry: also refine the constant-velocity prediction of each scan's motion and "
+              "keep the better-fitting pose (none = the network's pose only)", choices=ODOMETRY_PRIORS, static=True,
+              field="odometry_prior"),
+    _pipeline("odometry.method", "odometry: local_map (each scan tracked on a local map, the network where "
+              "tracking fails) or scan_to_scan (the network on every scan)", choices=ODOMETRY_METHODS, static=True,
+              field="odometry_method"),
+    _pipeline("odometry.tracking_voxel_size", "odometry local_map: registration voxel (0 = automatic: the first "
+              "scan's 99th-percentile range / 50)", 0.0, 1e6, static=True),
+    _pipeline("odometry.min_tracking_fitness", "odometry local_map: accept a step only when at least this fraction "
+              "of the scan's registration points lies within one voxel of the map (docs/ODOMETRY.md)", 0.0, 1.0),
+    _pipeline("odometry.tracking_fitness_ratio", "odometry local_map: ... and at least this fraction of the median "
               "fitness of the last 20 accepted steps", 0.0, 1.0),
-    ParamSpec("relocalize_after", 5, "odometry local_map: after this many rejected scans in a row the local map "
-              "restarts at the predicted pose (0 = never)", 0, INT_MAX),
+    _pipeline("odometry.relocalize_after", "odometry local_map: after this many rejected scans in a row the local "
+              "map restarts at the predicted pose (0 = never)", 0, INT_MAX),
 )
 SPECS = {p.name: p for p in PARAMETERS}
 DEFAULTS = {p.name: p.default for p in PARAMETERS}
+#: every acceptance test off (0), e.g. to see the poses of untrained weights
+ACCEPTANCE_OFF = {p.name: type(p.default)(OFF) for p in PARAMETERS if p.name.startswith("acceptance.")}
+#: previous release's flat name -> dotted name (accepted for one release, with a deprecation warning)
+DEPRECATED = {p.deprecated: p.name for p in PARAMETERS if p.deprecated}
+_warned: set[str] = set()
 
 
 class ParameterValueError(ValueError):
     """A parameter value has the wrong type or lies outside its range / choices."""
+
+
+def from_deprecated(old: str, value: Any, warn: Callable[[str], None]) -> tuple[str, Any]:
+    """(dotted name, value in its convention) of a deprecated flat parameter ``old``; ``warn`` is called with the
+    deprecation message the first time ``old`` is seen in this process. A flat maximum's 1 (off) becomes 0 (off),
+    its 0 the strictest positive bound."""
+    name = DEPRECATED[old]
+    if old not in _warned:
+        _warned.add(old)
+        warn(f"parameter {old!r} is deprecated and will be removed in the next release: use {name!r}"
+             + (" (0 = off, where the old name's 1 was off)" if SPECS[name].off is not None else ""))
+    off = SPECS[name].off
+    if off is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = OFF if value == off else (_STRICTEST if value == 0 else value)
+    return name, value
 
 
 def validate(name: str, value: Any) -> Any:
@@ -130,7 +190,8 @@ def validate(name: str, value: Any) -> Any:
     Raises ParameterValueError with a message naming the parameter, the value and what is allowed."""
     spec = SPECS.get(name)
     if spec is None:
-        raise ParameterValueError(f"unknown parameter {name!r}")
+        hint = f" (deprecated: use {DEPRECATED[name]!r})" if name in DEPRECATED else ""
+        raise ParameterValueError(f"unknown parameter {name!r}{hint}")
     kind = type(spec.default)
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
@@ -170,11 +231,13 @@ def pose_matrix(pose: list[float]) -> Any:
 
 
 def pipeline_config(values: Mapping[str, Any]) -> PipelineConfig:
-    """The :class:`PipelineConfig` of a full parameter mapping."""
-    keys = ("max_points", "subsample", "voxel_size", "refine", "sensor_frames", "min_points", *RULE_KEYS,
-            "min_confidence", "min_inlier_keypoints", "keyframe_min_translation", "keyframe_min_rotation_deg", "odometry_fallback", "odometry_prior",
-            "odometry_method", "tracking_voxel_size", "min_tracking_fitness", "tracking_fitness_ratio", "relocalize_after")
-    return PipelineConfig(**{k: values[k] for k in keys})
+    """The :class:`PipelineConfig` of a full parameter mapping (dotted names; 0 = off mapped to the pipeline's
+    bound where that differs)."""
+    def config_value(spec: ParamSpec) -> Any:
+        value = values[spec.name]
+        return spec.off if spec.off is not None and value == OFF else value
+
+    return PipelineConfig(**{spec.field: config_value(spec) for spec in PARAMETERS if spec.field})
 
 
 def registrar_profile(values: Mapping[str, Any]) -> str:
@@ -207,11 +270,14 @@ def load_registrar(values: dict[str, Any]) -> tuple[Any, str]:
     return registrar, f"bundled profile {profile}: " + ", ".join(f"{n} {PROFILES[n]}" for n in names)
 
 
-def _descriptor(spec: ParamSpec) -> Any:
+def _descriptor(spec: ParamSpec, deprecated: str = "") -> Any:
+    """The descriptor of ``spec``, or of its ``deprecated`` flat name (read-only, pointing to the dotted name)."""
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
     text = spec.description + (f" (one of {', '.join(spec.choices)})" if spec.choices else "")
-    desc = ParameterDescriptor(name=spec.name, description=text, read_only=spec.static)
+    if deprecated:
+        text = f"deprecated: use {spec.name}"
+    desc = ParameterDescriptor(name=deprecated or spec.name, description=text, read_only=spec.static or bool(deprecated))
     if isinstance(spec.default, list):
         pass  # 7 numbers; checked by validate()
     elif isinstance(spec.default, float):
@@ -224,16 +290,23 @@ def _descriptor(spec: ParamSpec) -> Any:
 
 
 def declare(node: Any) -> dict[str, Any]:
-    """Declare every parameter on ``node`` (rclpy) and return the validated values.
+    """Declare every parameter on ``node`` (rclpy) and return the validated values (dotted names). An override of a
+    deprecated flat name (``-p min_fitness:=0.3``, a params file) is declared too, logged once as deprecated and
+    is the value of its dotted parameter unless that one is overridden as well.
 
     Raises ParameterValueError for an invalid override (wrong type, out of range, unknown choice)."""
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
+    overrides = getattr(node, "_parameter_overrides", {})
     values = {}
     for spec in PARAMETERS:
         try:
-            param = node.declare_parameter(spec.name, spec.default, _descriptor(spec))
+            default = spec.default
+            if spec.deprecated in overrides and spec.name not in overrides:  # the dotted one starts at its value
+                old = node.declare_parameter(spec.deprecated, spec.default, _descriptor(spec, spec.deprecated))
+                default = validate(*from_deprecated(spec.deprecated, old.value, node.get_logger().warning))
+            param = node.declare_parameter(spec.name, default, _descriptor(spec))
+            values[spec.name] = validate(spec.name, param.value)
         except (InvalidParameterTypeException, InvalidParameterValueException) as err:
             raise ParameterValueError(f"parameter {spec.name!r}: {err}") from err
-        values[spec.name] = validate(spec.name, param.value)
     return values

@@ -109,7 +109,7 @@ class RegistrarNode(Node):
         self.outputs = messages.output_builder(self.values)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        qos_in = (qos_profile_sensor_data if self.values["qos_reliability"] == "best_effort"
+        qos_in = (qos_profile_sensor_data if self.values["input.qos_reliability"] == "best_effort"
                   else QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self._outputs_pubs = {name: self.create_publisher(cls, f"~/{name}", 10)
                               for name, cls in messages.output_types(self.mode).items()}
@@ -121,7 +121,7 @@ class RegistrarNode(Node):
             self.create_subscription(PointCloud2, "target/points", lambda m: self._on_pair_cloud(1, m), qos_in)
         else:
             self.create_subscription(PointCloud2, "points", self._on_scan, qos_in)
-            if self.values["publish_tf"]:
+            if self.values["frames.publish_tf"]:
                 self.tf_output = TfOutput(self)
                 if self.tf_output.backend == "none":
                     self.get_logger().warning("neither tf2_ros nor tf2_msgs is importable: odom -> base is not "
@@ -136,7 +136,7 @@ class RegistrarNode(Node):
 
     # ------------------------------------------------------------------ set-up helpers
     def _new_sync(self) -> ApproximateTimeSynchronizer:
-        return ApproximateTimeSynchronizer(self.values["sync_queue_size"], self.values["sync_slop"])
+        return ApproximateTimeSynchronizer(self.values["input.sync_queue_size"], self.values["input.sync_slop"])
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         updates = {}
@@ -152,7 +152,7 @@ class RegistrarNode(Node):
             return SetParametersResult(successful=False, reason=str(err))
         self.values = merged
         self.pipeline.config = config  # read by the worker at its next job
-        self.outputs.marker_min_overlap = merged["marker_min_overlap"]
+        self.outputs.marker_min_overlap = merged["output.marker_min_overlap"]
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ executor thread
@@ -161,7 +161,7 @@ class RegistrarNode(Node):
         received = time.monotonic_ns()
         self.stats.count(f"received_{what}")
         try:
-            return cloud_from_msg(msg, self.values["min_points"], received)
+            return cloud_from_msg(msg, self.values["input.min_points"], received)
         except Exception as err:  # noqa: BLE001 - any bad message is counted and skipped
             self._bad_message(f"bad {what} message: {err}")
             return None
@@ -255,12 +255,12 @@ class RegistrarNode(Node):
 
     def _send_static_sensor_tf(self, cloud_frame: str) -> None:
         """Once: base_frame -> sensor_frame (base_to_sensor) on /tf_static when base_frame is set."""
-        base = self.values["base_frame"]
-        sensor = self.values["sensor_frame"] or cloud_frame
+        base = self.values["frames.base"]
+        sensor = self.values["frames.sensor"] or cloud_frame
         if self._static_sent or not base or base == sensor:
             return
         self.tf_output.send_static(messages.static_transform_msg(
-            self.get_clock().now().nanoseconds, base, sensor, pose_matrix(self.values["base_to_sensor"])))
+            self.get_clock().now().nanoseconds, base, sensor, pose_matrix(self.values["frames.base_to_sensor"])))
         self._static_sent = True
 
     def shutdown(self) -> None:

@@ -30,7 +30,7 @@ def pair_bag(tmp_path_factory, shared_dir: Path) -> Path:
 def test_pair_bag_table_and_plots(pair_bag, conformance_weights, tmp_path):
     pytest.importorskip("regtr_core.registrar")
     out = tmp_path / "cmp"
-    rc = run([pair_bag, "--gt-topic", "/ground_truth", "--methods", "regtr,icp,gicp,kiss_icp", "-p", "max_points=400",
+    rc = run([pair_bag, "--gt-topic", "/ground_truth", "--methods", "regtr,icp,gicp,kiss_icp", "-p", "input.max_points=400",
               "--checkpoint", conformance_weights("modelnet"), "--config", "modelnet", "--device", "cpu",
               "--out", out])
     assert rc == 0
@@ -55,7 +55,7 @@ def test_odometry_bag_with_kiss_icp(tmp_path):
     bag = tmp_path / "seq"
     write_sequence_bag(bag, [m.transform_points(m.invert_poses(p), world).astype(np.float32) for p in poses], poses)
     out = tmp_path / "cmp"
-    assert run([bag, "--mode", "odometry", "--gt-tf", "--methods", "kiss_icp,gicp", "-p", "voxel_size=0.3",
+    assert run([bag, "--mode", "odometry", "--gt-tf", "--methods", "kiss_icp,gicp", "-p", "input.voxel_size=0.3",
                 "--out", out]) == 0
     table = {r["method"]: r for r in json.loads((out / "comparison.json").read_text())["methods"]}
     assert table["kiss_icp"]["ate_m"] < 0.2 and table["gicp"]["scans"] == 6

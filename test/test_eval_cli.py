@@ -45,7 +45,7 @@ def test_pair_mode_outputs(pair_bag, weights, tmp_path):
     out = tmp_path / "ev"
     info = identity_info(tmp_path / "gt.info", 2)
     assert run([bag, "--gt-topic", "/ground_truth", "--gt-info", info, "--recall-thresholds", "15:0.3,5:0.1",
-                "-p", "max_points=400", "--out", out, *weights]) == 0
+                "-p", "input.max_points=400", "--out", out, *weights]) == 0
     for name in ("pairs.csv", "summary.json", "summary.md", "error_cdf.png", "correspondence_errors.png",
                  "latency.png"):
         assert (out / name).is_file(), name
@@ -101,8 +101,8 @@ def test_odometry_mode_trajectories(tmp_path, weights, modelnet_cloud):
     bag = tmp_path / "seq"
     write_sequence_bag(bag, scans, poses)
     out = tmp_path / "ev"
-    assert run([bag, "--mode", "odometry", "--gt-tf", "-p", "min_confidence=0.0", "-p", "min_inlier_keypoints=0",
-                "-p", "max_points=400", "--out", out, *weights]) == 0
+    assert run([bag, "--mode", "odometry", "--gt-tf", "-p", "acceptance.min_confidence=0.0", "-p", "acceptance.min_inlier_keypoints=0",
+                "-p", "input.max_points=400", "--out", out, *weights]) == 0
     for name in ("estimate_tum.txt", "groundtruth_tum.txt", "estimate_kitti.txt", "groundtruth_kitti.txt",
                  "frames.csv", "trajectory.png", "error_cdf.png", "latency.png", "summary.md"):
         assert (out / name).is_file(), name

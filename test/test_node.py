@@ -22,7 +22,7 @@ ANSWER_TIMEOUT = 90.0
 
 def _params(weights, **extra):
     return {"checkpoint": str(weights), "config": "modelnet", "device": "cpu", "num_threads": 1,
-            "min_confidence": 0.0, "min_inlier_keypoints": 0, **extra}
+            "acceptance.min_confidence": 0.0, "acceptance.min_inlier_keypoints": 0, **extra}
 
 
 @pytest.fixture(scope="module")
@@ -135,11 +135,11 @@ def _set_param(session, name, value):
 def test_rejection_and_runtime_parameters(pair_node, clouds):
     proc, session, rec, pubs = pair_node
     src, tgt = clouds
-    bad = _set_param(session, "min_confidence", 2.0)
-    assert not bad.successful and "min_confidence" in bad.reason
+    bad = _set_param(session, "acceptance.min_confidence", 2.0)
+    assert not bad.successful and "acceptance.min_confidence" in bad.reason
     static = _set_param(session, "mode", "odometry")
     assert not static.successful
-    assert _set_param(session, "min_confidence", 1.0).successful
+    assert _set_param(session, "acceptance.min_confidence", 1.0).successful
     try:
         before = rec.count("rejected")
         stamp = 20 * SEC
@@ -149,7 +149,7 @@ def test_rejection_and_runtime_parameters(pair_node, clouds):
         session.spin_until(lambda: False, 1.0)
         assert not _transform_at(rec, stamp)
     finally:
-        assert _set_param(session, "min_confidence", 0.0).successful
+        assert _set_param(session, "acceptance.min_confidence", 0.0).successful
 
 
 def test_reset_service(pair_node, clouds):
@@ -191,8 +191,8 @@ def test_odometry_mode(conformance_weights, registrar, shared_dir, tmp_path):
     # the network on every scan (the default local-map odometry over DDS: test_odometry_stream_dds.py)
     # reliable input: one lost scan (a best-effort sample sent before the node's reader matched) would leave
     # this lock-step test waiting for an answer that never comes
-    proc = NodeProcess(_params(conformance_weights("modelnet"), mode="odometry", odom_frame="map_odom",
-                               odometry_method="scan_to_scan", qos_reliability="reliable"),
+    proc = NodeProcess(_params(conformance_weights("modelnet"), mode="odometry", **{
+        "frames.odom": "map_odom", "odometry.method": "scan_to_scan", "input.qos_reliability": "reliable"}),
                        node_name="registrar_odom", log_path=tmp_path / "odom.log")
     with proc, ClientSession("test_odom_client") as session:
         session.wait_for_node(proc)

@@ -35,7 +35,8 @@ def clouds(shared_dir):
 @pytest.fixture(scope="module")
 def node(conformance_weights, tmp_path_factory):
     params = {"checkpoint": str(conformance_weights("modelnet")), "config": "modelnet", "device": "cpu",
-              "num_threads": 1, "min_confidence": 0.0, "min_inlier_keypoints": 0, "qos_reliability": "reliable"}
+              "num_threads": 1, "acceptance.min_confidence": 0.0, "acceptance.min_inlier_keypoints": 0,
+              "input.qos_reliability": "reliable"}
     proc = NodeProcess(params, node_name="registrar_fuzz", log_path=tmp_path_factory.mktemp("fuzz") / "node.log")
     with proc, ClientSession("fuzz_client") as session:
         session.wait_for_node(proc)

@@ -39,7 +39,7 @@ def real_pair(shared_dir):
 def test_node_defaults_publish_a_correct_real_pair_and_refuse_a_wrong_one(real_pair, tmp_path):
     pair, other = real_pair
     # reliable QoS: these fragments are up to 46k points and best-effort loopback may drop one
-    proc = NodeProcess({"device": "cpu", "num_threads": 2, "qos_reliability": "reliable"}, log_path=tmp_path / "node.log")
+    proc = NodeProcess({"device": "cpu", "num_threads": 2, "input.qos_reliability": "reliable"}, log_path=tmp_path / "node.log")
     with proc, ClientSession("test_pair_real_client") as session:
         session.wait_for_node(proc)
         rec = Recorder(session.node, output_topics("pair"))

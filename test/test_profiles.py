@@ -26,7 +26,7 @@ QUICK_SHACK_SCANS = (132, 197)
 
 def node_input(xyz: np.ndarray) -> np.ndarray:
     """What the node's pipeline gives the registrar: at most max_points (20 000) random rows."""
-    return subsample(xyz, parameters.DEFAULTS["max_points"], "random", np.random.default_rng(0))
+    return subsample(xyz, parameters.DEFAULTS["input.max_points"], "random", np.random.default_rng(0))
 
 
 @pytest.fixture(scope="module")

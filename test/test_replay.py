@@ -22,8 +22,8 @@ def pair_bag(shared_dir, tmp_path_factory):
 
 def _args(weights, bag, out, *extra):
     return [str(bag), "--out", str(out), "--checkpoint", str(weights), "--config", "modelnet",
-            "-p", "device=cpu", "-p", "num_threads=1", "-p", "min_confidence=0.0",
-            "-p", "min_inlier_keypoints=0", *extra]
+            "-p", "device=cpu", "-p", "num_threads=1", "-p", "acceptance.min_confidence=0.0",
+            "-p", "acceptance.min_inlier_keypoints=0", *extra]
 
 
 def _transforms(bag):

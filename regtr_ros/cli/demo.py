@@ -24,14 +24,13 @@ from typing import Optional, Sequence
 
 
 from msg_tools.bags import bag_info, read_messages
-from regtr_core.acceptance import RULE_OFF
 from regtr_core.allocator import reuse_freed_memory
 from regtr_core.metrics import relative_rotation_error, relative_translation_error
 from regtr_core.profiles import AUTO, PROFILES, add_profile_argument
 from regtr_ros.cli.replay import run_live
 from regtr_ros.diagnostics import parse_values
 from regtr_ros.messages import pose_from_msg, stamp_to_ns
-from regtr_ros.parameters import DEFAULTS
+from regtr_ros.parameters import ACCEPTANCE_OFF, DEFAULTS
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_BAGS = (REPO / "bags" / "3dmatch_demo", REPO / "bags" / "synthetic_pairs")
@@ -136,8 +135,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     out_root = args.out or Path(tempfile.mkdtemp(prefix="regtr_demo_"))
     values = dict(DEFAULTS, checkpoint=checkpoint, config=config, profile=args.profile, device=args.device)
     if "UNTRAINED" in sentence:  # untrained weights never pass the acceptance rule: show the poses anyway
-        values.update(RULE_OFF, min_confidence=0.0, min_inlier_keypoints=0)
-        sentence += "; acceptance rule disabled (" + ", ".join(f"{k} {v:g}" for k, v in RULE_OFF.items()) + ")"
+        values.update(ACCEPTANCE_OFF)
+        sentence += "; acceptance rule disabled (acceptance.* 0 = off)"
     report, answered = [sentence], True
     for bag in bags:
         out = out_root / f"{bag.name}_outputs"

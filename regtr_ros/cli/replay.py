@@ -30,7 +30,8 @@ from regtr_core.allocator import reuse_freed_memory
 from regtr_core.profiles import add_profile_argument
 from regtr_ros import messages
 from regtr_ros.diagnostics import Stats
-from regtr_ros.parameters import DEFAULTS, SPECS, ParameterValueError, load_registrar, pipeline_config, validate
+from regtr_ros.parameters import (DEFAULTS, DEPRECATED, SPECS, ParameterValueError, from_deprecated, load_registrar,
+                                  pipeline_config, validate)
 from regtr_core.pipeline import Pipeline
 from regtr_core.records import RegistrationRecord
 from regtr_ros.messages import cloud_from_msg
@@ -41,6 +42,9 @@ STEP_TIMEOUT_S = 300.0
 def parse_param(text: str) -> tuple[str, Any]:
     """'name=value' -> (name, typed value) using the parameter table (bool: true/false)."""
     name, sep, raw = text.partition("=")
+    deprecated = name in DEPRECATED
+    if deprecated:
+        name = DEPRECATED[name]
     if not sep or name not in SPECS:
         raise ParameterValueError(f"-p expects NAME=VALUE with NAME one of {sorted(SPECS)}, got {text!r}")
     kind = type(SPECS[name].default)
@@ -51,6 +55,8 @@ def parse_param(text: str) -> tuple[str, Any]:
             value = (raw.lower() in ("1", "true", "yes")) if kind is bool else kind(raw)
     except ValueError as err:
         raise ParameterValueError(f"parameter {name!r}: {err}") from err
+    if deprecated:
+        name, value = from_deprecated(text.partition("=")[0], value, lambda message: print(message, file=sys.stderr))
     return name, validate(name, value)
 
 
@@ -91,10 +97,10 @@ def input_topics(args: argparse.Namespace) -> list[str]:
 def jobs_of(events: Iterator[tuple[int, Any]], values: dict[str, Any]) -> Iterator[tuple[int, list]]:
     """For each (input index, message): the jobs it triggers, exactly as the node forms them:
     ``[(source Cloud, target Cloud | None)]`` (empty for a bad or unmatched message)."""
-    sync = ApproximateTimeSynchronizer(values["sync_queue_size"], values["sync_slop"])
+    sync = ApproximateTimeSynchronizer(values["input.sync_queue_size"], values["input.sync_slop"])
     for index, msg in events:
         try:
-            cloud = cloud_from_msg(msg, values["min_points"])
+            cloud = cloud_from_msg(msg, values["input.min_points"])
         except ValueError:
             yield index, []
             continue
@@ -154,7 +160,7 @@ def run_live(bag: Path, out: Path, values: dict[str, Any], topics: list[str], ra
     from regtr_ros.live import ClientSession, NodeProcess, Recorder, output_topics
 
     node_inputs = ["/source/points", "/target/points"] if values["mode"] == "pair" else ["/points"]
-    params = _changed(dict(values, qos_reliability="reliable"))
+    params = _changed({**values, "input.qos_reliability": "reliable"})
     proc = NodeProcess(params, node_name, remaps=dict(zip(node_inputs, topics)), log_path=log_path)
     raw_events = list(_bag_events(bag, topics, raw=True))
     msgs = [deserialize_message(m.data, PointCloud2) for _, m, _ in raw_events]

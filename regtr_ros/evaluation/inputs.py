@@ -72,7 +72,7 @@ def count_messages(bag: Path, topic: str) -> int:
 
 def iter_jobs(bag: Path, topics: Sequence[str], values: dict) -> Iterator[tuple[Cloud, Optional[Cloud]]]:
     """The node's jobs over the bag, formed by ``regtr-replay``'s code (``jobs_of``: the node's message
-    conversion and approximate-time pairing with ``values['sync_slop']`` / ``['sync_queue_size']``):
+    conversion and approximate-time pairing with ``values['input.sync_slop']`` / ``['input.sync_queue_size']``):
     (source, target) in pair mode (``topics`` = [source, target]), (scan, None) in odometry mode
     (``topics`` = [scans]). Messages the node would drop (too few points, malformed) are skipped."""
     from regtr_ros.cli.replay import jobs_of

@@ -44,8 +44,9 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scan-stride", type=int, default=1, metavar="K",
                         help="odometry mode: keep every K-th scan (K x the motion per step)")
     parser.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUE",
-                        help="any node parameter (docs/NODE.md), repeatable: max_points, voxel_size, sync_slop, "
-                             "min_confidence, keyframe_min_translation, ... (voxel_size also goes to the baselines)")
+                        help="any node parameter (docs/NODE.md), repeatable: input.max_points, input.voxel_size, "
+                             "acceptance.min_confidence, odometry.keyframe_min_translation, ... (input.voxel_size also "
+                             "goes to the baselines; the previous release's flat names still work, deprecated)")
     parser.add_argument("--checkpoint", help="REGTR checkpoint (default: the bundled weights)")
     parser.add_argument("--config", help="preset name / yaml for official-layout checkpoints")
     add_profile_argument(parser)
@@ -74,7 +75,7 @@ def pipeline_config(args: argparse.Namespace) -> PipelineConfig:
 
 def baseline_voxel(args: argparse.Namespace) -> Optional[float]:
     """The ``voxel_size`` parameter for the baselines (None = their automatic choice)."""
-    voxel = float(node_values(args)["voxel_size"])
+    voxel = float(node_values(args)["input.voxel_size"])
     return voxel if voxel > 0 else None
 
 
@@ -108,7 +109,7 @@ def load_pairs(args: argparse.Namespace) -> PairInputs:
     if args.limit:
         pairs = pairs[:args.limit]
     if not pairs:
-        raise EvaluationInputError(f"{args.bag}: no source/target pair within sync_slop {values['sync_slop']} s on "
+        raise EvaluationInputError(f"{args.bag}: no source/target pair within input.sync_slop {values['input.sync_slop']} s on "
                                    f"{args.source_topic} / {args.target_topic}")
     spec = ground_truth_spec(args)
     gt = GroundTruth(args.bag, spec).pair_poses(pairs) if spec.source else None
