@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from regtr_core.registrar import Registrar
+from regtr_core.inference.registrar import Registrar
 from regtr_core.training.synthetic_mix import SyntheticMix
 
 TEST_SEED_OFFSET = 2_000_000

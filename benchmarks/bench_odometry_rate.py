@@ -8,7 +8,7 @@ Input: the 50 consecutive raw KITTI-360 HDL-64E sweeps of ../shared/data/kitti36
 
 1. **in-process, per sweep** (no DDS): REGTR's odometry step (the node's own ``Pipeline.odometry_step``,
    bundled weights, defaults: local-map tracking, the network on the first motion and where tracking fails)
-   next to the KISS-ICP and small_gicp odometry baselines (regtr_core.baselines) fed the same finite
+   next to the KISS-ICP and small_gicp odometry baselines (regtr_core.evaluation.baselines) fed the same finite
    points; median / p95 / max ms and the implied rate.
 2. **node over DDS, end to end**: the real ``registrar`` node (mode odometry, reliable QoS, 2 torch
    threads) gets every sweep as a PointCloud2 and this process waits for its ``~/odometry`` before sending
@@ -33,7 +33,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from msg_tools.real_sweeps import kitti360_sweeps  # noqa: E402
-from regtr_ros.cli.demo import SHARED  # noqa: E402
+from regtr_ros.shared_data import SHARED  # noqa: E402
 
 SEC = 1_000_000_000
 PERIOD_NS = 100_000_000
@@ -49,10 +49,10 @@ def percentiles(times_ms: list[float]) -> tuple[float, float, float]:
 def in_process(sweeps: list[np.ndarray]) -> list[tuple[str, list[float], str]]:
     """(method, per-step ms after the first sweep, note) for REGTR's pipeline, KISS-ICP and small_gicp."""
     from regtr_core import Registrar
-    from regtr_core.baselines import make_odometry_method
-    from regtr_core.pipeline import Pipeline
-    from regtr_core.pipeline_config import PipelineConfig
-    from regtr_core.records import Cloud
+    from regtr_core.evaluation.baselines import make_odometry_method
+    from regtr_core.inference.pipeline import Pipeline
+    from regtr_core.inference.pipeline_config import PipelineConfig
+    from regtr_core.inference.records import Cloud
 
     rows = []
     pipe = Pipeline(Registrar.default(profile="lidar"), PipelineConfig())  # the node: lidar in odometry mode

@@ -21,8 +21,8 @@ import torch
 from tqdm import tqdm
 
 from regtr_core.allocator import reuse_freed_memory
-from regtr_core.cli.benchmark import BENCHMARKS, BenchmarkDataError, locate_3dmatch
-from regtr_core.registrar import Registrar
+from regtr_core.evaluation.protocols import BENCHMARKS, BenchmarkDataError, locate_3dmatch
+from regtr_core.inference.registrar import Registrar
 
 REPO = Path(__file__).resolve().parents[1]
 STAGES = ("preprocess", "backbone", "transformer", "decode", "pose", "refine", "total")

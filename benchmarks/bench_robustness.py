@@ -25,7 +25,7 @@ from tqdm import tqdm
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from regtr_ros.cli.demo import SHARED, conformance_weights  # noqa: E402
+from regtr_ros.shared_data import SHARED, conformance_weights  # noqa: E402
 from regtr_ros.fuzz import publish_hostile  # noqa: E402
 from regtr_ros.live import ClientSession, NodeProcess, Recorder, cloud_msg, output_topics  # noqa: E402
 from regtr_ros.messages import pose_from_msg, stamp_to_ns  # noqa: E402

@@ -20,11 +20,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from regtr_core.datasets.synthetic import SyntheticPairs  # noqa: E402
-from regtr_core.datasets.transforms import apply_pose  # noqa: E402
-from regtr_core.synthetic.pairs import PairGenerator, make_pair, make_sequence  # noqa: E402
-from regtr_core.synthetic.scenes import make_indoor_scene, make_outdoor_scene  # noqa: E402
-from regtr_core.synthetic.trajectories import StreetDrive, room_viewpoint  # noqa: E402
+from regtr_core.training.datasets.synthetic import SyntheticPairs  # noqa: E402
+from regtr_core.training.datasets.transforms import apply_pose  # noqa: E402
+from regtr_core.training.synthetic.pairs import PairGenerator, make_pair, make_sequence  # noqa: E402
+from regtr_core.training.synthetic.scenes import make_indoor_scene, make_outdoor_scene  # noqa: E402
+from regtr_core.training.synthetic.trajectories import StreetDrive, room_viewpoint  # noqa: E402
 
 SEED0 = 5_000_000  # benchmark seeds, disjoint from train/val/test and fixtures
 

@@ -3,18 +3,18 @@
     python benchmarks/calibrate_pair_acceptance.py [--test] [--write] [--rgbd-checkpoint P] [--out docs/figures]
                                                    [--cache runs/accept] [--unseen-rate P]
 
-The rule (:func:`regtr_core.acceptance.accepts`, the pair decision :func:`regtr_core.acceptance.decide`): accept when ``fitness >= min_fitness`` (the
+The rule (:func:`regtr_core.inference.acceptance.accepts`, the pair decision :func:`regtr_core.inference.acceptance.decide`): accept when ``fitness >= min_fitness`` (the
 fraction of the source the ICP polish lands within its last gate of the target), ``inlier_rms_ratio <=
 max_inlier_rms`` (how tightly those inliers sit, RMS over the gate), ``free_space_violation <=
 max_free_space_violation`` (the share of either cloud the pose puts into the other sensor's observed free
-space, :mod:`regtr_core.free_space`) and ``translation_conditioning >= min_translation_conditioning`` (whether
-the matched surfaces fix the translation in every direction, :func:`regtr_core.refine.translation_conditioning`);
+space, :mod:`regtr_core.inference.free_space`) and ``translation_conditioning >= min_translation_conditioning`` (whether
+the matched surfaces fix the translation in every direction, :func:`regtr_core.inference.refine.translation_conditioning`);
 for a pose the ICP polish converged to from both of its seeds (``seeds_agree``) the fitness and conditioning
 tests use ``agreed_min_fitness`` / ``agreed_min_translation_conditioning`` where they are smaller; a pose the
-registration the other way round confirms (``reverse_agrees``, :func:`regtr_core.acceptance.reverse_agreement`)
+registration the other way round confirms (``reverse_agrees``, :func:`regtr_core.inference.acceptance.reverse_agreement`)
 needs only the free-space test and an RMS within ``confirmed_max_inlier_rms`` as well. Every pair goes through
-``regtr_core.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, so the evidence is the
-node's own (:func:`regtr_core.acceptance.pair_evidence`); RGB-D pairs are also registered the other way round, on the
+``regtr_core.inference.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, so the evidence is the
+node's own (:func:`regtr_core.inference.acceptance.pair_evidence`); RGB-D pairs are also registered the other way round, on the
 same subsampled clouds, as the node does.
 
 Choice (:func:`choose_rule`, per model, on its calibration pairs only): every combination of FITNESS_GRID,
@@ -58,15 +58,15 @@ from tqdm import tqdm
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from regtr_core import metrics  # noqa: E402
-from regtr_core.acceptance import (RULE_KEYS, RULE_OFF, Evidence, Thresholds, decide, pair_evidence,  # noqa: E402
+from regtr_core.evaluation import metrics# noqa: E402
+from regtr_core.inference.acceptance import (RULE_KEYS, RULE_OFF, Evidence, Thresholds, decide, pair_evidence,  # noqa: E402
                                    reverse_agreement)
-from regtr_core.cli.benchmark import RealLayout  # noqa: E402
-from regtr_core.datasets.threedmatch_real import TRAIN_SCENES, VAL_SCENES  # noqa: E402
-from regtr_core.profiles import PROFILES  # noqa: E402
-from regtr_core.pipeline import Pipeline  # noqa: E402
-from regtr_core.pipeline_config import PipelineConfig  # noqa: E402
-from regtr_core.records import Cloud  # noqa: E402
+from regtr_core.evaluation.protocols import RealLayout  # noqa: E402
+from regtr_core.training.datasets.threedmatch_real import TRAIN_SCENES, VAL_SCENES  # noqa: E402
+from regtr_core.inference.profiles import PROFILES  # noqa: E402
+from regtr_core.inference.pipeline import Pipeline  # noqa: E402
+from regtr_core.inference.pipeline_config import PipelineConfig  # noqa: E402
+from regtr_core.inference.records import Cloud  # noqa: E402
 
 BENCHMARKS = ("3DMatch", "3DLoMatch")
 LIDAR_RRE_DEG, LIDAR_RTE_M = 5.0, 2.0
@@ -118,7 +118,7 @@ def lidar_pairs(shared: Path) -> Iterable[tuple[dict, np.ndarray, np.ndarray, Ca
     """Keyframe pairs (k, k + 2) with both steps verified (source = k + 2, target = k), then the
     synthetic pair bag."""
     from msg_tools.real_sweeps import keyframe_sequences, lidar_keyframes
-    from regtr_core.datasets import build_dataset
+    from regtr_core.training.datasets import build_dataset
 
     for name in keyframe_sequences(shared):
         scans, verified, poses = lidar_keyframes(shared, name)
@@ -206,7 +206,7 @@ def columns(rows: Sequence[dict]) -> dict[str, np.ndarray]:
 
 
 def accepted_mask(cols: dict[str, np.ndarray], rule: Rule) -> np.ndarray:
-    """(N,) bool: the rows the node's pair-mode decision accepts with ``rule`` (:func:`regtr_core.acceptance.decide`
+    """(N,) bool: the rows the node's pair-mode decision accepts with ``rule`` (:func:`regtr_core.inference.acceptance.decide`
     on the rows' evidence as arrays)."""
     evidence = Evidence(cols["fitness"], cols["inlier_rms_ratio"], cols["free_space_violation"],
                         cols["translation_conditioning"], cols["seeds_agree"] > 0.5)

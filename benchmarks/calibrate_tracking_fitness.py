@@ -4,7 +4,7 @@ on real and synthetic LiDAR data.
     python benchmarks/calibrate_tracking_fitness.py [--pairs-per-sequence 40] [--out docs/figures]
 
 For every consecutive pair (target = the map of one scan, source = the next scan) the tracker of
-``regtr_core.tracking`` is run
+``regtr_core.inference.tracking`` is run
 
 * from the reference pose (``correct`` when it ends within 0.3 m / 2 deg of it), and
 * from guesses off by 2-6 voxels and 5-30 deg of yaw (``wrong`` when it ends more than 0.3 m or 2 deg away
@@ -31,9 +31,9 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from msg_tools.real_sweeps import kitti00_pairs, kitti360_sweeps, keyframe_sequences, lidar_keyframes  # noqa: E402
-from regtr_core.odometry import relative_motion  # noqa: E402
-from regtr_core.tracking import LocalMapTracker  # noqa: E402
-from regtr_ros.cli.demo import SHARED  # noqa: E402
+from regtr_core.inference.odometry import relative_motion  # noqa: E402
+from regtr_core.inference.tracking import LocalMapTracker  # noqa: E402
+from regtr_ros.shared_data import SHARED  # noqa: E402
 
 CORRECT_M, CORRECT_DEG = 0.3, 2.0
 THRESHOLDS = (0.4, 0.5, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9)
@@ -103,7 +103,7 @@ def rule_tables(by_source: dict[str, dict[str, list[float]]], title: str
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Print the absolute and relative rule tables of ``by_source``; returns (correct, wrong) fitness and
     their relative values (over the median correct fitness of the same source: in operation the running
-    median of the last accepted steps, regtr_core.tracking.FitnessGate)."""
+    median of the last accepted steps, regtr_core.inference.tracking.FitnessGate)."""
     correct = np.concatenate([s["correct"] for s in by_source.values()])
     wrong = np.concatenate([s["wrong"] for s in by_source.values()])
     rel_c = np.concatenate([np.array(s["correct"]) / np.median(s["correct"]) for s in by_source.values()])

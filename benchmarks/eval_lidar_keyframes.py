@@ -22,11 +22,11 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from msg_tools.real_sweeps import keyframe_sequences, lidar_keyframes  # noqa: E402
-from regtr_core.odometry import relative_motion  # noqa: E402
-from regtr_ros.cli.demo import SHARED  # noqa: E402
-from regtr_core.pipeline import Pipeline  # noqa: E402
-from regtr_core.pipeline_config import PipelineConfig  # noqa: E402
-from regtr_core.records import ACCEPTED, Cloud  # noqa: E402
+from regtr_core.inference.odometry import relative_motion  # noqa: E402
+from regtr_ros.shared_data import SHARED  # noqa: E402
+from regtr_core.inference.pipeline import Pipeline  # noqa: E402
+from regtr_core.inference.pipeline_config import PipelineConfig  # noqa: E402
+from regtr_core.inference.records import ACCEPTED, Cloud  # noqa: E402
 
 SEC, PERIOD = 1_000_000_000, 100_000_000
 

@@ -10,9 +10,9 @@ scale and training input voxel (``metadata["input_scaling"]``). Latency = regist
 Rows: ``regtr`` = ``register()`` as shipped (Kabsch pose + the checkpoint's ICP refinement),
 ``regtr_coarse`` = the network's Kabsch pose alone (``refine=False``; same call, so its latency is the
 register time without the refine stage).
-FPFH + RANSAC: ``regtr_core.baselines.fpfh_ransac.FpfhRansac`` defaults (voxel = auto_voxel_size,
+FPFH + RANSAC: ``regtr_core.evaluation.baselines.fpfh_ransac.FpfhRansac`` defaults (voxel = auto_voxel_size,
 normals 2v, FPFH 5v, mutual filter, inlier 1.5v, 100k iterations, confidence 0.999); ``fpfh_ransac+icp``
-adds the point-to-plane ICP baseline (``regtr_core.baselines.icp.PointToPlaneIcp`` defaults) from its pose,
+adds the point-to-plane ICP baseline (``regtr_core.evaluation.baselines.icp.PointToPlaneIcp`` defaults) from its pose,
 so both pipelines get a local refinement.
 
 Success (registration recall): indoor RRE < 15 deg and RTE < 0.3 m (3DMatch/DGR style);
@@ -33,8 +33,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from regtr_core.metrics import relative_rotation_error, relative_translation_error
-from regtr_core.registrar import Registrar
+from regtr_core.evaluation.metrics import relative_rotation_error, relative_translation_error
+from regtr_core.inference.registrar import Registrar
 from regtr_core.training.synthetic_mix import SyntheticMix
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,8 +54,8 @@ def evaluate(checkpoint: Optional[str], n_pairs: int, baseline: bool) -> list[di
     reg = Registrar.from_checkpoint(checkpoint) if checkpoint else Registrar.default(profile="lidar")
     fpfh = icp = None
     if baseline:
-        from regtr_core.baselines.fpfh_ransac import FpfhRansac
-        from regtr_core.baselines.icp import PointToPlaneIcp
+        from regtr_core.evaluation.baselines.fpfh_ransac import FpfhRansac
+        from regtr_core.evaluation.baselines.icp import PointToPlaneIcp
 
         fpfh, icp = FpfhRansac(), PointToPlaneIcp()
     pairs = SyntheticMix(n_pairs, seed_offset=TEST_SEED_OFFSET)

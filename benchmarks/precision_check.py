@@ -28,8 +28,8 @@ import torch
 from bench_inference import DATA, make_weights  # same folder: the conformance-weights helper
 
 from regtr_core.pointcloud_io import load_points
-from regtr_core.preprocess import build_pyramid
-from regtr_core.registrar import Registrar
+from regtr_core.inference.preprocess import build_pyramid
+from regtr_core.inference.registrar import Registrar
 
 FRAGMENTS = DATA / "indoor" / "test"
 PAIRS = [("hotel3 8->15", "sun3d-hotel_umd-maryland_hotel3", 8, 15),

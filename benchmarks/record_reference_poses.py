@@ -30,9 +30,9 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from regtr_core.pipeline import Pipeline  # noqa: E402
-from regtr_core.pipeline_config import PipelineConfig  # noqa: E402
-from regtr_core.records import Cloud  # noqa: E402
+from regtr_core.inference.pipeline import Pipeline  # noqa: E402
+from regtr_core.inference.pipeline_config import PipelineConfig  # noqa: E402
+from regtr_core.inference.records import Cloud  # noqa: E402
 
 OUT = REPO / "test" / "data" / "reference_poses.json"
 BAGS = ("3dmatch_demo", "synthetic_pairs")
@@ -55,7 +55,7 @@ def _pairs(shared: Path) -> Iterator[tuple[str, Cloud, Cloud]]:
     from msg_tools.bags import read_messages
     from msg_tools.pointcloud2 import read_xyz
     from msg_tools.real_sweeps import kitti00_pairs
-    from regtr_core.datasets.scene_fragments import SceneFragments
+    from regtr_core.training.datasets.scene_fragments import SceneFragments
 
     root = shared / "data" / "3dmatch_real"
     scenes = {name: SceneFragments.load(root, name) for name in (HOTEL3, LAB_HJ)}

@@ -6,7 +6,7 @@ validation scene (never the test scenes).
 
 Each checkpoint (our format, ``regtr-train RUN --export CKPT OUT``) registers every scored pair of the 3DMatch
 and 3DLoMatch lists of the held-back train scene (``--scenes val``; a pair in both lists once, under 3DMatch)
-through ``regtr_core.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, exactly
+through ``regtr_core.inference.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, exactly
 as ``calibrate_pair_acceptance.py`` does; per-pair rows are cached as ``<cache>/<checkpoint stem>/rgbd_val.csv``.
 Prints one row per checkpoint: pairs registered under the 3DMatch criterion, per list and in all.
 """
@@ -22,9 +22,9 @@ sys.path.insert(0, str(REPO.parent))
 sys.path.insert(0, str(REPO))
 
 from calibrate_pair_acceptance import BENCHMARKS, cached, evidence_rows, rgbd_pairs  # noqa: E402
-from regtr_core.acceptance import RULE_OFF  # noqa: E402
-from regtr_core.pipeline import Pipeline  # noqa: E402
-from regtr_core.pipeline_config import PipelineConfig  # noqa: E402
+from regtr_core.inference.acceptance import RULE_OFF  # noqa: E402
+from regtr_core.inference.pipeline import Pipeline  # noqa: E402
+from regtr_core.inference.pipeline_config import PipelineConfig  # noqa: E402
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -35,7 +35,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from msg_tools.real_sweeps import kitti360_sweeps  # noqa: E402
-from regtr_ros.cli.demo import SHARED  # noqa: E402
+from regtr_ros.shared_data import SHARED  # noqa: E402
 
 SEC = 1_000_000_000
 NODE = "registrar_soak"

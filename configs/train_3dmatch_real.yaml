@@ -1,5 +1,5 @@
 # REGTR at the paper's 3DMatch geometry, trained on REAL RGB-D fragments: dataset `3dmatch_real`
-# (regtr_core/datasets/threedmatch_real.py) on ../shared/data/3dmatch_real.
+# (regtr_core/training/datasets/threedmatch_real.py) on ../shared/data/3dmatch_real.
 #   train: the 4 train scenes left after holding back sun3d-hotel_umd-maryland_hotel1 (1954 fragment pairs
 #          with ground-truth overlap > 10 % at 3.75 cm; paper augmentation);
 #   val:   100 pairs of the held-back train scene sun3d-hotel_umd-maryland_hotel1 (no augmentation);

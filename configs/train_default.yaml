@@ -1,9 +1,9 @@
 # Bundled default model (regtr_core/weights/default.pth): a small REGTR trained on procedural
-# indoor depth fragments + outdoor LiDAR sweeps (regtr_core.synthetic), at ONE fixed scale.
-# Every pair is rescaled with regtr_core.scale.estimate_scale(src, tgt, coarse_voxel=0.2,
+# indoor depth fragments + outdoor LiDAR sweeps (regtr_core.training.synthetic), at ONE fixed scale.
+# Every pair is rescaled with regtr_core.inference.scale.estimate_scale(src, tgt, coarse_voxel=0.2,
 # target_coarse_points=256) -- the rule the Registrar applies at inference (export.metadata) --
 # then voxel-downsampled at 0.07 training units. Run from the repository root:
-#   python -m regtr_core.datasets.cache configs/train_default.yaml   # builds the pair caches
+#   python -m regtr_core.training.datasets.cache configs/train_default.yaml   # builds the pair caches
 #   regtr-train configs/train_default.yaml
 model:
   first_subsampling_dl: 0.05      # level voxels 0.1 -> 0.2 (coarsest level: 0.2 training units)
@@ -56,4 +56,4 @@ export:
     input_scaling: {mode: auto, coarse_voxel: 0.2, target_coarse_points: 256, input_voxel: 0.07}
     # Registrar polishes the Kabsch pose with point-to-plane ICP on the level-0 clouds (network units)
     refinement: {method: point_to_plane, max_distance: 0.4, min_distance: 0.07, iterations: 15}
-    training_data: "procedural synthetic pairs (regtr_core.synthetic), configs/train_default.yaml"
+    training_data: "procedural synthetic pairs (regtr_core.training.synthetic), configs/train_default.yaml"

@@ -1,14 +1,14 @@
 # RGB-D profile model (regtr_core/weights/rgbd.pth): the bundled default model fine-tuned on REAL
 # RGB-D fragments (dataset `3dmatch_real`, ../shared/data/3dmatch_real) at the default model's own
 # input scale, so CPU inference costs the same. Pairs are cached once at that scale
-# (regtr_core.datasets.cache, the rule the Registrar applies: estimate_scale(coarse_voxel 0.2,
+# (regtr_core.training.datasets.cache, the rule the Registrar applies: estimate_scale(coarse_voxel 0.2,
 # 256 coarse points), voxel 0.07 training units), then augmented on the fly.
 #   train: the 4 train scenes left after holding back sun3d-hotel_umd-maryland_hotel1 (every pair with
 #          ground-truth overlap > 10 % at 3.75 cm);
 #   val:   100 pairs of the held-back train scene sun3d-hotel_umd-maryland_hotel1 (model selection);
 #   the 2 test scenes (hotel3, mit_lab_hj) never enter: the dataset refuses them.
 # Commands (repository root, docs/TRAINING.md section 6):
-#   python -m regtr_core.datasets.cache configs/train_rgbd.yaml
+#   python -m regtr_core.training.datasets.cache configs/train_rgbd.yaml
 #   regtr-train configs/train_rgbd.yaml          # best validation step -> runs/rgbd/export.pth
 model:
   first_subsampling_dl: 0.05

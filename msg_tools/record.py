@@ -58,7 +58,7 @@ class DemoPair(NamedTuple):
 
 
 # Only pairs no model was trained on: redkitchen is no 3dmatch_real scene, hotel3 and mit_lab_hj are its two
-# test scenes (test_bags checks the scenes against regtr_core.datasets.threedmatch_real.TRAIN_SCENES). The
+# test scenes (test_bags checks the scenes against regtr_core.training.datasets.threedmatch_real.TRAIN_SCENES). The
 # mit_lab_hj pairs are, in each list, the first gt.log pair the 3DMatch protocol scores (j - i > 1, not the
 # first stored pair) that the other list does not also hold.
 DEMO_PAIRS = (
@@ -184,8 +184,8 @@ def _conformance_pair(data: Path, pair: DemoPair, infos: dict) -> tuple[np.ndarr
 def _real_pair(root: Path, pair: DemoPair, scenes: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A pair of the ``3dmatch_real`` layout: fragments from ``<scene>.npz``; ground truth = the inverse of
     its ``gt.log`` pose (fragment tgt into src), which must agree with the npz fragment poses."""
-    from regtr_core.datasets.scene_fragments import SceneFragments  # numpy only, like regtr_core.metrics
-    from regtr_core.metrics import invert_poses, read_gt_log
+    from regtr_core.training.datasets.scene_fragments import SceneFragments  # numpy only, like regtr_core.evaluation.metrics
+    from regtr_core.evaluation.metrics import invert_poses, read_gt_log
 
     npz = root / f"{pair.scene}.npz"
     log_path = root / "benchmarks" / pair.benchmark / pair.scene / "gt.log"

@@ -17,7 +17,7 @@ __all__ = [
     "reuse_freed_memory",
 ]
 
-_LAZY = {"Registrar": "regtr_core.registrar", "RegistrationResult": "regtr_core.registrar",
+_LAZY = {"Registrar": "regtr_core.inference.registrar", "RegistrationResult": "regtr_core.inference.registrar",
          "reuse_freed_memory": "regtr_core.allocator"}
 
 

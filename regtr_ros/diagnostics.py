@@ -71,7 +71,7 @@ class Stats:
                 self.mean_timings[k] = v if old is None else 0.9 * old + 0.1 * v
 
     def record(self, record: Any) -> None:
-        """Account one processed :class:`regtr_core.records.RegistrationRecord`."""
+        """Account one processed :class:`regtr_core.inference.records.RegistrationRecord`."""
         self.count("processed")
         if record.status in ("accepted", "rejected", "invalid"):
             self.count(record.status)

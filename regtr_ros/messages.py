@@ -1,4 +1,4 @@
-"""Message conversion: PointCloud2 -> :class:`regtr_core.records.Cloud` (the node's inputs, :func:`cloud_from_msg`)
+"""Message conversion: PointCloud2 -> :class:`regtr_core.inference.records.Cloud` (the node's inputs, :func:`cloud_from_msg`)
 and RegistrationRecord -> rclpy messages (the node's outputs; also written by ``regtr-replay --offline``).
 
 Topic layouts (docs/NODE.md):
@@ -24,8 +24,8 @@ from scipy.spatial.transform import Rotation
 
 from msg_tools.pointcloud2 import FLOAT32, UINT8, create_cloud, point_fields, read_xyz
 from regtr_core.errors import RegistrationInputError
-from regtr_core.odometry import in_base_frame
-from regtr_core.records import Cloud, RegistrationRecord
+from regtr_core.inference.odometry import in_base_frame
+from regtr_core.inference.records import Cloud, RegistrationRecord
 
 UNKNOWN_VARIANCE = 1e6
 CORRESPONDENCE_FIELDS = [("x", FLOAT32), ("y", FLOAT32), ("z", FLOAT32), ("corr_x", FLOAT32),
@@ -279,7 +279,7 @@ class OutputBuilder:
     "path", "tf" (odometry records). Holds the Path (last ``path_max_poses`` poses) and the base
     frame (``base_frame`` or, when empty, the frame of the first scan after a reset). With
     ``base_to_sensor`` (4, 4) ``T_base_sensor`` the odometry outputs are of the base
-    (:func:`regtr_core.odometry.in_base_frame`); the pair outputs stay in the sensor frames."""
+    (:func:`regtr_core.inference.odometry.in_base_frame`); the pair outputs stay in the sensor frames."""
 
     def __init__(self, odom_frame: str = "odom", base_frame: str = "", marker_min_overlap: float = 0.5,
                  path_max_poses: int = 10000, base_to_sensor: Optional[np.ndarray] = None) -> None:

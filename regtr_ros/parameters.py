@@ -15,14 +15,15 @@ time with ``ros2 param set`` and take effect for the next pair / scan.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Optional
 
-from regtr_core.odometry import FALLBACKS
-from regtr_core.pipeline_config import ODOMETRY_METHODS, ODOMETRY_PRIORS, PipelineConfig
-from regtr_core.profiles import AUTO, PROFILE_CHOICES, PROFILES
-from regtr_core.refine import REFINE_MODES
-from regtr_core.subsample import SUBSAMPLE_METHODS
+from regtr_core.inference.odometry import FALLBACKS
+from regtr_core.inference.pipeline_config import ODOMETRY_METHODS, ODOMETRY_PRIORS, PipelineConfig
+from regtr_core.inference.profiles import AUTO, PROFILE_CHOICES, PROFILES
+from regtr_core.inference.refine import REFINE_MODES
+from regtr_core.inference.subsample import SUBSAMPLE_METHODS
 
 INT_MAX = 2 ** 31 - 1
 
@@ -31,7 +32,7 @@ INT_MAX = 2 ** 31 - 1
 class ParamSpec:
     """One parameter: ``default`` fixes the type; ``low``/``high`` bound numbers (inclusive);
     ``choices`` restrict strings; ``static`` = read-only after start; ``field``: the
-    :class:`~regtr_core.pipeline_config.PipelineConfig` field it sets ("" = none); ``off``: the pipeline's value
+    :class:`~regtr_core.inference.pipeline_config.PipelineConfig` field it sets ("" = none); ``off``: the pipeline's value
     for 0 (= off) where that is not 0 itself (a maximum: the bound every fraction passes); ``deprecated``: the flat
     name of the previous release, still accepted with a warning."""
 
@@ -206,6 +207,27 @@ def validate(name: str, value: Any) -> Any:
     return value
 
 
+def parse_param(text: str) -> tuple[str, Any]:
+    """'name=value' -> (name, typed value) using the parameter table (bool: true/false)."""
+    name, sep, raw = text.partition("=")
+    deprecated = name in DEPRECATED
+    if deprecated:
+        name = DEPRECATED[name]
+    if not sep or name not in SPECS:
+        raise ParameterValueError(f"-p expects NAME=VALUE with NAME one of {sorted(SPECS)}, got {text!r}")
+    kind = type(SPECS[name].default)
+    try:
+        if kind is list:  # x,y,z,qx,qy,qz,qw (brackets optional)
+            value = [float(v) for v in raw.strip("[] ").split(",")]
+        else:
+            value = (raw.lower() in ("1", "true", "yes")) if kind is bool else kind(raw)
+    except ValueError as err:
+        raise ParameterValueError(f"parameter {name!r}: {err}") from err
+    if deprecated:
+        name, value = from_deprecated(text.partition("=")[0], value, lambda message: print(message, file=sys.stderr))
+    return name, validate(name, value)
+
+
 def _validate_pose(name: str, value: Any) -> list[float]:
     """[x, y, z, qx, qy, qz, qw] with a unit quaternion (normalised when within 1e-3 of unit length)."""
     try:
@@ -252,7 +274,7 @@ def load_registrar(values: dict[str, Any]) -> tuple[Any, str]:
     the weights used: the checkpoint path, else the bundled weights of the profile."""
     import torch
 
-    from regtr_core.registrar import Registrar
+    from regtr_core.inference.registrar import Registrar
 
     if values["num_threads"] > 0:
         torch.set_num_threads(values["num_threads"])

@@ -1,4 +1,4 @@
-"""The ``registrar`` node: a thin rclpy adapter over :mod:`regtr_core.pipeline`.
+"""The ``registrar`` node: a thin rclpy adapter over :mod:`regtr_core.inference.pipeline`.
 
 Run: ``ros2 run regtr_ros registrar`` or ``python -m regtr_ros.registrar_node [--ros-args ...]``.
 Topics, parameters, frames and the confidence rule: docs/NODE.md.
@@ -33,8 +33,8 @@ from regtr_ros import messages
 from regtr_ros.diagnostics import Stats
 from regtr_ros.parameters import (ParameterValueError, declare, load_registrar, pipeline_config, pose_matrix,
                                   validate)
-from regtr_core.pipeline import Pipeline
-from regtr_core.records import INVALID, REJECTED, Cloud
+from regtr_core.inference.pipeline import Pipeline
+from regtr_core.inference.records import INVALID, REJECTED, Cloud
 from regtr_ros.messages import cloud_from_msg
 from regtr_ros.tf_output import TfOutput
 

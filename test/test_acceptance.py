@@ -1,4 +1,4 @@
-"""Pair-mode acceptance (regtr_core.acceptance, docs/ACCEPTANCE.md): the geometric rule, the thresholds in
+"""Pair-mode acceptance (regtr_core.inference.acceptance, docs/ACCEPTANCE.md): the geometric rule, the thresholds in
 force (node value or the model's calibrated one), the inlier statistics it reads, and the rule on the
 bundled pair bag with the bundled models (the wrong LiDAR pair 4 of bags/synthetic_pairs is refused)."""
 from __future__ import annotations
@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from regtr_core.acceptance import (CONFIRMED_MAX_INLIER_RMS, MAX_FREE_SPACE_VIOLATION, MAX_INLIER_RMS, MIN_FITNESS,
+from regtr_core.inference.acceptance import (CONFIRMED_MAX_INLIER_RMS, MAX_FREE_SPACE_VIOLATION, MAX_INLIER_RMS, MIN_FITNESS,
                                    MIN_TRANSLATION_CONDITIONING, REVERSE_AGREE_DEG, REVERSE_AGREE_GATES, RULE_KEYS,
                                    Evidence, Thresholds, accepts, decide, needs_confirmation, rejection,
                                    reverse_agreement)
-from regtr_core.pipeline import Pipeline
-from regtr_core.pipeline_config import PipelineConfig
-from regtr_core.records import ACCEPTED, REJECTED, Cloud
-from regtr_core.refine import inlier_stats
+from regtr_core.inference.pipeline import Pipeline
+from regtr_core.inference.pipeline_config import PipelineConfig
+from regtr_core.inference.records import ACCEPTED, REJECTED, Cloud
+from regtr_core.inference.refine import inlier_stats
 
 
 def geometric_rejection(fitness: float, rms: float, free_space: float, conditioning: float, seeds_agree: bool,
@@ -160,7 +160,7 @@ def test_thresholds_come_from_the_model_unless_given():
 def test_translation_conditioning_sees_a_corridor():
     """Floor + one wall leave the clouds free to slide along the wall (conditioning 0); a corner of three
     planes fixes every direction."""
-    from regtr_core.refine import target_normals, translation_conditioning
+    from regtr_core.inference.refine import target_normals, translation_conditioning
 
     grid = np.stack(np.meshgrid(np.linspace(0, 2, 21), np.linspace(0, 2, 21)), -1).reshape(-1, 2)
     floor = np.c_[grid, np.zeros(len(grid))]
@@ -187,7 +187,7 @@ def test_inlier_stats_of_a_known_offset():
 
 @pytest.fixture(scope="module")
 def synthetic_pairs(repo_root):
-    from regtr_core.datasets import build_dataset
+    from regtr_core.training.datasets import build_dataset
 
     bag = build_dataset("bag", path=str(repo_root / "bags" / "synthetic_pairs"), src_topic="/source/points",
                         tgt_topic="/target/points", gt_topic="/ground_truth")
@@ -199,7 +199,8 @@ def test_bundled_rule_refuses_the_wrong_lidar_pair(synthetic_pairs):
     the node's defaults used to accept it (confidence 0.496). The calibrated rule refuses it and still
     accepts the correct outdoor pair 5 (bags/synthetic_pairs, docs/ACCEPTANCE.md). The accepted result
     carries all four pieces of evidence, each inside the model's calibrated thresholds."""
-    from regtr_core import Registrar, metrics
+    from regtr_core import Registrar
+    from regtr_core.evaluation import metrics
 
     pipe = Pipeline(Registrar.default(profile="lidar"), PipelineConfig())
     records = {k: pipe.register_pair(Cloud(p["src_xyz"], 0, "src"), Cloud(p["tgt_xyz"], 0, "tgt"))
@@ -221,9 +222,10 @@ def test_a_real_pair_refused_alone_is_published_once_the_reverse_registration_co
     bundled rgbd model's rule unsure (conditioning 0.08): with the node's defaults the pipeline registers it the
     other way round too, and publishes it because both registrations agree. With ``confirmed_max_inlier_rms: 0`` no
     second registration runs and the pair is refused, with the same pose."""
-    from regtr_core import Registrar, metrics
-    from regtr_core.datasets.scene_fragments import SceneFragments
-    from regtr_core.datasets.threedmatch_real import VAL_SCENES
+    from regtr_core import Registrar
+    from regtr_core.evaluation import metrics
+    from regtr_core.training.datasets.scene_fragments import SceneFragments
+    from regtr_core.training.datasets.threedmatch_real import VAL_SCENES
     from regtr_ros.diagnostics import Stats
 
     root = shared_dir / "data" / "3dmatch_real"

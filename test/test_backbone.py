@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from regtr_core.backbone import KPFEncoder, instance_norm, normalized_linear
-from regtr_core.config import PRESETS, RegTRConfig
-from regtr_core.kpconv import KPConv
-from regtr_core.preprocess import build_pyramid
+from regtr_core.inference.backbone import KPFEncoder, instance_norm, normalized_linear
+from regtr_core.inference.config import PRESETS, RegTRConfig
+from regtr_core.inference.kpconv import KPConv
+from regtr_core.inference.preprocess import build_pyramid
 
 
 @pytest.mark.parametrize("rows", [(900, 700), (20, 31)], ids=["folded", "short-segments"])

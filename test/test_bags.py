@@ -387,7 +387,7 @@ def test_3dmatch_demo_ground_truth_aligns_each_pair():
 def test_3dmatch_demo_holds_no_training_pair():
     """No pair of bags/3dmatch_demo comes from a scene a model was trained on (3dmatch_real train scenes).
     DEMO_PAIRS describes the bag: same pair count here, same content in the regeneration test."""
-    from regtr_core.datasets.threedmatch_real import TEST_SCENES, TRAIN_SCENES, scene_splits
+    from regtr_core.training.datasets.threedmatch_real import TEST_SCENES, TRAIN_SCENES, scene_splits
 
     bag = REPO / "bags" / "3dmatch_demo"
     assert len(list(read_messages(bag, ["/ground_truth"]))) == len(DEMO_PAIRS)
@@ -406,7 +406,7 @@ def test_3dmatch_demo_real_pairs_follow_the_selection_rule():
     real = SHARED / "data" / "3dmatch_real" / "benchmarks"
     if not real.is_dir():
         pytest.skip("shared 3dmatch_real data not available")
-    from regtr_core.metrics import protocol_pair_mask, read_gt_log
+    from regtr_core.evaluation.metrics import protocol_pair_mask, read_gt_log
 
     picked = [pair for pair in DEMO_PAIRS if pair.info_entry is None]
     assert {pair.benchmark for pair in picked} == {"3DMatch", "3DLoMatch"}
@@ -437,7 +437,7 @@ def test_3dmatch_demo_readers_need_no_torch():
     import subprocess
     import sys
 
-    code = ("import sys, msg_tools.record, regtr_core.datasets.scene_fragments, regtr_core.metrics; "
+    code = ("import sys, msg_tools.record, regtr_core.training.datasets.scene_fragments, regtr_core.evaluation.metrics; "
             "assert 'torch' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True)
 

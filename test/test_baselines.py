@@ -1,13 +1,13 @@
-"""Baseline methods (regtr_core.baselines) on small real inputs: the ModelNet demo cloud and a synthetic room."""
+"""Baseline methods (regtr_core.evaluation.baselines) on small real inputs: the ModelNet demo cloud and a synthetic room."""
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from regtr_core import metrics as m
-from regtr_core.baselines import (PairwiseOdometry, UnknownMethodError, make_odometry_method,
+from regtr_core.evaluation import metrics as m
+from regtr_core.evaluation.baselines import (PairwiseOdometry, UnknownMethodError, make_odometry_method,
                                   make_pair_method)
-from regtr_core.baselines.base import auto_voxel_size
+from regtr_core.evaluation.baselines.base import auto_voxel_size
 from regtr_core.errors import RegistrationInputError
 
 
@@ -84,7 +84,7 @@ def test_odometry_methods_follow_a_straight_path(name):
 
 
 def test_regtr_method_plumbing(conformance_weights, modelnet_cloud):
-    pytest.importorskip("regtr_core.registrar")
+    pytest.importorskip("regtr_core.inference.registrar")
     method = make_pair_method("regtr", checkpoint=str(conformance_weights("modelnet")), config="modelnet")
     pose, ms = method.register(modelnet_cloud, modelnet_cloud)
     assert pose.shape == (4, 4) and np.isfinite(pose).all() and ms > 0

@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from regtr_core import metrics
+from regtr_core.evaluation import metrics
 from regtr_core.cli import benchmark as bench
-from regtr_core.datasets.threedmatch_real import TEST_SCENES, TRAIN_SCENES
+from regtr_core.evaluation import protocols
+from regtr_core.training.datasets.threedmatch_real import TEST_SCENES, TRAIN_SCENES
 from threedmatch_real_layout import make_layout
 
 TRAIN_A, TRAIN_B = TRAIN_SCENES[:2]
@@ -47,9 +48,9 @@ def layout(tmp_path: Path) -> tuple[Path, dict]:
 
 def test_auto_detects_the_layout_and_scores_the_protocol_pairs(layout, tmp_path: Path):
     root, scenes = layout
-    found = bench.locate_3dmatch(root, "3DMatch")
-    assert isinstance(found, bench.RealLayout) and found.gt_dir == root / "benchmarks" / "3DMatch"
-    summary = bench.run_3dmatch(Oracle(scenes), found, tmp_path / "out", "3DMatch", show_progress=False)
+    found = protocols.locate_3dmatch(root, "3DMatch")
+    assert isinstance(found, protocols.RealLayout) and found.gt_dir == root / "benchmarks" / "3DMatch"
+    summary = protocols.run_3dmatch(Oracle(scenes), found, tmp_path / "out", "3DMatch", show_progress=False)
     assert summary["layout"] == "3dmatch_real" and not summary["partial"]
     assert list(summary["per_scene"]) == sorted(TEST_SCENES)          # default: the reporting scenes
     for scene in TEST_SCENES:
@@ -65,20 +66,20 @@ def test_auto_detects_the_layout_and_scores_the_protocol_pairs(layout, tmp_path:
 
 def test_failures_subsets_and_scene_sets(layout, tmp_path: Path):
     root, scenes = layout
-    found = bench.locate_3dmatch(root, "3DMatch", layout="3dmatch_real")
-    s = bench.run_3dmatch(Oracle(scenes, wrong=(4,)), found, tmp_path / "a", "3DMatch", scenes=["train"],
+    found = protocols.locate_3dmatch(root, "3DMatch", layout="3dmatch_real")
+    s = protocols.run_3dmatch(Oracle(scenes, wrong=(4,)), found, tmp_path / "a", "3DMatch", scenes=["train"],
                           show_progress=False)
     assert list(s["per_scene"]) == [TRAIN_A, TRAIN_B]
     assert all(v["successes"] == 1 and v["recall"] == pytest.approx(0.5) for v in s["per_scene"].values())
     assert s["all_pairs"]["recall"] == pytest.approx(0.5) and s["all_pairs"]["successes"] == 2
-    s = bench.run_3dmatch(Oracle(scenes), found, tmp_path / "b", "3DMatch", scenes=[TRAIN_A, "test"],
+    s = protocols.run_3dmatch(Oracle(scenes), found, tmp_path / "b", "3DMatch", scenes=[TRAIN_A, "test"],
                           pairs_per_scene=1, show_progress=False)
     assert s["partial"] and s["subset"] and s["pairs_evaluated"] == 3
     assert [v["pairs"] for v in s["per_scene"].values()] == [1, 1, 1] and s["registration_recall"] == 1.0
-    s = bench.run_3dmatch(Oracle(scenes), found, tmp_path / "c", "3DMatch", scenes=["all"], limit=3,
+    s = protocols.run_3dmatch(Oracle(scenes), found, tmp_path / "c", "3DMatch", scenes=["all"], limit=3,
                           show_progress=False)
-    assert s["pairs_evaluated"] == 3 and "**Partial**" in bench.format_3dmatch(s)
-    with pytest.raises(bench.BenchmarkDataError, match="no gt.log"):
+    assert s["pairs_evaluated"] == 3 and "**Partial**" in protocols.format_3dmatch(s)
+    with pytest.raises(protocols.BenchmarkDataError, match="no gt.log"):
         found.pairs(["val"])                                           # hotel1 is not in this layout
 
 

@@ -6,8 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from regtr_core import metrics as m
+from regtr_core.evaluation import metrics as m
 from regtr_core.cli import benchmark as bench
+from regtr_core.evaluation import protocols
 
 
 def test_3dmatch_demo_fragments_fpfh(shared_dir: Path, tmp_path: Path):
@@ -81,9 +82,9 @@ def make_layout(root: Path) -> dict[int, np.ndarray]:
 
 def test_3dmatch_protocol_on_hand_made_layout(tmp_path: Path):
     estimates = make_layout(tmp_path)
-    layout = bench.locate_3dmatch(tmp_path, "3DMatch")
+    layout = protocols.locate_3dmatch(tmp_path, "3DMatch")
     out = tmp_path / "out"
-    summary = bench.run_3dmatch(Oracle(estimates), layout, out, "3DMatch", show_progress=False)
+    summary = protocols.run_3dmatch(Oracle(estimates), layout, out, "3DMatch", show_progress=False)
     scene = summary["per_scene"]["scene_a"]
     # evaluated GT pairs: (0,3) and (1,4); (2,3)'s estimate is the (0,3) one for size 23 -> wrong pair anyway
     assert scene["pairs"] == 2 and scene["successes"] == 1
@@ -108,14 +109,14 @@ def test_several_methods_run_interleaved_pair_by_pair(tmp_path: Path):
     """Each pair goes to every method in turn, the first method alternating from pair to pair (so both are timed
     under the same conditions), and each method's results are those it gets alone, in its own folder."""
     estimates = make_layout(tmp_path)
-    layout = bench.locate_3dmatch(tmp_path, "3DMatch")
+    layout = protocols.locate_3dmatch(tmp_path, "3DMatch")
     calls: list[str] = []
     wrong = {size: _pose(3.0) for size in estimates}
     a, b = Logged("a", estimates, calls), Logged("b", wrong, calls)
-    together = bench.run_3dmatch_interleaved([a, b], layout, [tmp_path / "a", tmp_path / "b"], "3DMatch",
+    together = protocols.run_3dmatch_interleaved([a, b], layout, [tmp_path / "a", tmp_path / "b"], "3DMatch",
                                              show_progress=False)
     assert calls == ["a", "b", "b", "a", "a", "b", "b", "a"]  # four pairs, the order rotating
-    alone = bench.run_3dmatch(Oracle(estimates), layout, tmp_path / "alone", "3DMatch", show_progress=False)
+    alone = protocols.run_3dmatch(Oracle(estimates), layout, tmp_path / "alone", "3DMatch", show_progress=False)
     assert together[0]["per_scene"] == alone["per_scene"] and together[1]["registration_recall"] == 0.0
     assert [s["method"] for s in together] == ["a", "b"]
     assert (tmp_path / "a" / "pairs.csv").is_file() and (tmp_path / "b" / "scene_a" / "est.log").is_file()
@@ -144,12 +145,12 @@ def test_info_pkl_refuses_code(tmp_path: Path):
 
     with open(tmp_path / "3dmatch_info" / "test_3DMatch_info.pkl", "wb") as f:
         pickle.dump({"src": [Evil()]}, f)
-    with pytest.raises(bench.BenchmarkDataError, match="not allowed"):
-        bench.load_info_pairs(bench.locate_3dmatch(tmp_path, "3DMatch"))
+    with pytest.raises(protocols.BenchmarkDataError, match="not allowed"):
+        protocols.load_info_pairs(protocols.locate_3dmatch(tmp_path, "3DMatch"))
 
 
 def test_modelnet_regtr_plumbing(shared_dir: Path, conformance_weights, tmp_path: Path):
-    pytest.importorskip("regtr_core.registrar")
+    pytest.importorskip("regtr_core.inference.registrar")
     data = shared_dir / "data" / "modelnet_airplane_2048.npz"
     if not data.is_file():
         pytest.skip("shared/data/modelnet_airplane_2048.npz not present")

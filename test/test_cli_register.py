@@ -159,7 +159,7 @@ def test_usage_errors_exit_2(pair):
 
 def test_bundled_model(pair, capsys):
     """Without --checkpoint the bundled weights are used (or a clear error when not installed)."""
-    from regtr_core.profiles import PROFILES
+    from regtr_core.inference.profiles import PROFILES
 
     if all(path.is_file() for path in PROFILES.values()):
         assert main(pair) == 0

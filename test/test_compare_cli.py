@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from msg_tools.record import write_pair_bag, write_sequence_bag
-from regtr_core import metrics as m
+from regtr_core.evaluation import metrics as m
 from regtr_ros.cli import compare
 
 from test_baselines import make_pose, room  # shared pose helper and synthetic room (same test folder)
@@ -28,7 +28,7 @@ def pair_bag(tmp_path_factory, shared_dir: Path) -> Path:
 
 
 def test_pair_bag_table_and_plots(pair_bag, conformance_weights, tmp_path):
-    pytest.importorskip("regtr_core.registrar")
+    pytest.importorskip("regtr_core.inference.registrar")
     out = tmp_path / "cmp"
     rc = run([pair_bag, "--gt-topic", "/ground_truth", "--methods", "regtr,icp,gicp,kiss_icp", "-p", "input.max_points=400",
               "--checkpoint", conformance_weights("modelnet"), "--config", "modelnet", "--device", "cpu",

@@ -1,9 +1,9 @@
-"""Confidence score and covariance (regtr_core.confidence) on synthetic correspondences with known noise."""
+"""Confidence score and covariance (regtr_core.inference.confidence) on synthetic correspondences with known noise."""
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from regtr_core.confidence import compute_confidence, keypoint_spacing, stack_correspondences
+from regtr_core.inference.confidence import compute_confidence, keypoint_spacing, stack_correspondences
 from regtr_core.errors import RegistrationInputError
 
 

@@ -3,8 +3,8 @@ from pathlib import Path
 
 import pytest
 
-from regtr_core.config import RegTRConfig, load_yaml, preset, resolve_config
-from regtr_core.model import RegTR
+from regtr_core.inference.config import RegTRConfig, load_yaml, preset, resolve_config
+from regtr_core.inference.model import RegTR
 
 
 def test_presets_match_spec():

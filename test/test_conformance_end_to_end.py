@@ -14,7 +14,7 @@ import pytest
 import torch
 from scipy.spatial import cKDTree
 
-from regtr_core.registrar import Registrar
+from regtr_core.inference.registrar import Registrar
 
 CASES = {"3dmatch": "3dmatch_pair0_seed1234", "modelnet": "modelnet_pair0_seed1234"}
 STRICT = {"kp": 1e-5, "kp_warped": 5e-5, "overlap": 2e-5, "feats_cond": 3e-4, "rot_deg": 5e-3, "trans": 5e-5}

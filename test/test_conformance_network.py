@@ -10,8 +10,8 @@ import pytest
 import torch
 from scipy.spatial import cKDTree
 
-from regtr_core.checkpoint import load_checkpoint
-from regtr_core.preprocess import Pyramid
+from regtr_core.inference.checkpoint import load_checkpoint
+from regtr_core.inference.preprocess import Pyramid
 
 CASES = {"3dmatch": "3dmatch_pair0_seed1234", "modelnet": "modelnet_pair0_seed1234"}
 HEAD_ROWS = 128
@@ -112,9 +112,9 @@ def test_level0_block_heads(run, block):
 @pytest.mark.parametrize("direct", [True, False])
 def test_batched_forward_equals_single(direct):
     """B = 2 with padding masks gives each item exactly what B = 1 gives (spec §5)."""
-    from regtr_core.config import RegTRConfig
-    from regtr_core.model import RegTR
-    from regtr_core.preprocess import build_pyramid
+    from regtr_core.inference.config import RegTRConfig
+    from regtr_core.inference.model import RegTR
+    from regtr_core.inference.preprocess import build_pyramid
 
     cfg = RegTRConfig.from_dict(dict(first_subsampling_dl=0.05, conv_radius=2.5, num_layers=2,
                                      neighborhood_limits=[12, 12], first_feats_dim=16, d_embed=24, nhead=2,
@@ -145,9 +145,9 @@ def test_batched_forward_equals_single(direct):
 
 def test_backward_pass_reaches_all_trainable_weights():
     """Training needs gradients through every block (in-place inference tricks must not break it)."""
-    from regtr_core.config import RegTRConfig
-    from regtr_core.model import RegTR
-    from regtr_core.preprocess import build_pyramid
+    from regtr_core.inference.config import RegTRConfig
+    from regtr_core.inference.model import RegTR
+    from regtr_core.inference.preprocess import build_pyramid
 
     cfg = RegTRConfig.from_dict(dict(first_subsampling_dl=0.05, conv_radius=2.5, num_layers=2,
                                      neighborhood_limits=[12, 12], first_feats_dim=16, d_embed=24, nhead=2,

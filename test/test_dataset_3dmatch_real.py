@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from regtr_core import metrics
-from regtr_core.datasets import available_datasets, build_dataset
-from regtr_core.datasets import threedmatch_real as real
-from regtr_core.datasets.transforms import apply_pose
+from regtr_core.evaluation import metrics
+from regtr_core.training.datasets import available_datasets, build_dataset
+from regtr_core.training.datasets import threedmatch_real as real
+from regtr_core.training.datasets.transforms import apply_pose
 from threedmatch_real_layout import ROWS, TEST_OFFSET, expected_overlap, make_layout
 
 REPO = Path(__file__).resolve().parents[1]

@@ -5,11 +5,11 @@ import torch
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from regtr_core.config import RegTRConfig
-from regtr_core.datasets import DATASETS, available_datasets, build_dataset, register_dataset
-from regtr_core.datasets.collate import PairBatch, PairCollate
-from regtr_core.datasets.transforms import apply_pose, invert_pose, overlap_masks, paper_augment
-from regtr_core.metrics import rotation_angle_deg
+from regtr_core.inference.config import RegTRConfig
+from regtr_core.training.datasets import DATASETS, available_datasets, build_dataset, register_dataset
+from regtr_core.training.datasets.collate import PairBatch, PairCollate
+from regtr_core.training.datasets.transforms import apply_pose, invert_pose, overlap_masks, paper_augment
+from regtr_core.evaluation.metrics import rotation_angle_deg
 
 SMALL = RegTRConfig.from_dict(dict(first_subsampling_dl=0.06, conv_radius=2.75, num_layers=2,
                                    neighborhood_limits=[20, 20], first_feats_dim=16, d_embed=12, nhead=2,
@@ -88,7 +88,7 @@ def test_modelnet_deterministic_mode_reseeds_per_index(modelnet_npz):
 
 
 def test_modelnet_p_half_crops_through_the_centroid(modelnet_npz):
-    from regtr_core.datasets.modelnet import crop_half_space
+    from regtr_core.training.datasets.modelnet import crop_half_space
 
     raw = _shapes(1)[0]
     keep = crop_half_space(raw, 0.5, np.random.RandomState(3))
@@ -197,7 +197,7 @@ def test_collate_builds_pyramid_and_overlap_in_workers(modelnet_npz):
 @pytest.fixture
 def modelnet_cache(modelnet_npz, tmp_path):
     """A two-pair ``cached_pairs`` file of the ModelNet fixture at an automatic scale (64 coarse points)."""
-    from regtr_core.datasets.cache import build_cache
+    from regtr_core.training.datasets.cache import build_cache
 
     return build_cache({"name": "modelnet", "root": str(modelnet_npz), "split": "test"}, tmp_path / "c.npz", 2,
                        scaling={"coarse_voxel": 0.2, "target_coarse_points": 64}, voxel=0.05,

@@ -7,12 +7,12 @@ import pytest
 
 from msg_tools.bags import BagWriter
 from msg_tools.record import DEFAULT_START_NS, transform_stamped, write_pair_bag, write_sequence_bag
-from regtr_core import metrics as m
+from regtr_core.evaluation import metrics as m
 from regtr_ros.cli import evaluate
 
 from test_baselines import make_pose  # shared pose helper (same test folder)
 
-pytest.importorskip("regtr_core.registrar")
+pytest.importorskip("regtr_core.inference.registrar")
 
 
 @pytest.fixture(scope="module")

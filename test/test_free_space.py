@@ -1,11 +1,11 @@
-"""Free-space consistency (regtr_core.free_space): the cube-map range image, and the violation of a correct
+"""Free-space consistency (regtr_core.inference.free_space): the cube-map range image, and the violation of a correct
 and of a wrong pose on clouds seen from their sensors."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from regtr_core.free_space import RangeImage, direction_cells, free_space_violation
+from regtr_core.inference.free_space import RangeImage, direction_cells, free_space_violation
 
 
 def room_view(pose_world_sensor: np.ndarray, rng: np.random.Generator, n: int = 6000) -> np.ndarray:
@@ -82,7 +82,7 @@ def test_bad_input_is_a_clear_error(src, pose, needle):
 
 def test_free_space_test_scores_many_poses_like_the_function():
     """The class keeps both range images for a pair and gives each pose the function's value."""
-    from regtr_core.free_space import FreeSpaceTest
+    from regtr_core.inference.free_space import FreeSpaceTest
 
     rng = np.random.default_rng(3)
     src, tgt = room_view(np.eye(4), rng), room_view(np.eye(4), rng)

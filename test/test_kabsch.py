@@ -4,7 +4,7 @@ import math
 import numpy as np
 import torch
 
-from regtr_core.kabsch import pose_from_correspondences, weighted_kabsch
+from regtr_core.inference.kabsch import pose_from_correspondences, weighted_kabsch
 
 
 def _random_pose(rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
@@ -76,7 +76,7 @@ def test_robust_kabsch_ignores_a_scattered_minority():
     reweighted one recovers the inliers' transform (within the noise) and stays finite with no weight."""
     from scipy.spatial.transform import Rotation
 
-    from regtr_core.kabsch import robust_kabsch, weighted_kabsch
+    from regtr_core.inference.kabsch import robust_kabsch, weighted_kabsch
 
     rng = np.random.default_rng(5)
     a = torch.from_numpy(rng.uniform(-1, 1, (300, 3)))
@@ -99,7 +99,7 @@ def test_robust_kabsch_solves_a_batch_like_each_fit_alone():
     poses each gives alone."""
     from scipy.spatial.transform import Rotation
 
-    from regtr_core.kabsch import robust_kabsch
+    from regtr_core.inference.kabsch import robust_kabsch
 
     rng = np.random.default_rng(6)
     a = torch.from_numpy(rng.uniform(-1, 1, (2, 200, 3)))
@@ -120,7 +120,7 @@ def test_consensus_weights_follow_an_outnumbered_consistent_group():
     fewer than 3 weighted correspondences give no weight."""
     from scipy.spatial.transform import Rotation
 
-    from regtr_core.kabsch import consensus_weights, robust_kabsch
+    from regtr_core.inference.kabsch import consensus_weights, robust_kabsch
 
     rng = np.random.default_rng(7)
     a = torch.from_numpy(rng.uniform(-1, 1, (400, 3)))
@@ -143,7 +143,7 @@ def test_consensus_weights_follow_an_outnumbered_consistent_group():
 
 
 def test_squared_residuals_match_the_moved_points():
-    from regtr_core.kabsch import squared_residuals
+    from regtr_core.inference.kabsch import squared_residuals
 
     rng = np.random.default_rng(8)
     a = torch.from_numpy(rng.uniform(-2, 2, (50, 3)))
@@ -157,7 +157,7 @@ def test_squared_residuals_match_the_moved_points():
 def test_triangle_kabsch_is_the_kabsch_fit_of_three_correspondences():
     """Closed form of 3-point sets: the SVD solution up to rounding, for matching, mirrored and unrelated
     triangles alike; sets that repeat a corner or are collinear are flagged."""
-    from regtr_core.kabsch import triangle_kabsch
+    from regtr_core.inference.kabsch import triangle_kabsch
 
     rng = np.random.default_rng(9)
     a = torch.from_numpy(rng.uniform(-2, 2, (300, 3, 3)))

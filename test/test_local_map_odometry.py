@@ -1,15 +1,15 @@
-"""Local-map odometry (regtr_core.local_map, regtr_core.tracking, Pipeline with odometry_method local_map):
+"""Local-map odometry (regtr_core.inference.local_map, regtr_core.inference.tracking, Pipeline with odometry_method local_map):
 the voxel map, accuracy on the real KITTI pairs, the acceptance rule, rejected steps and the base frame."""
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from regtr_core.local_map import VoxelMap, cell_labels
-from regtr_core.odometry import OdometryState, in_base_frame, relative_motion
-from regtr_core.tracking import LocalMapTracker, auto_voxel
-from regtr_core.pipeline import Pipeline
-from regtr_core.pipeline_config import PipelineConfig
-from regtr_core.records import ACCEPTED, INITIAL, INVALID, REJECTED, Cloud
+from regtr_core.inference.local_map import VoxelMap, cell_labels
+from regtr_core.inference.odometry import OdometryState, in_base_frame, relative_motion
+from regtr_core.inference.tracking import LocalMapTracker, auto_voxel
+from regtr_core.inference.pipeline import Pipeline
+from regtr_core.inference.pipeline_config import PipelineConfig
+from regtr_core.inference.records import ACCEPTED, INITIAL, INVALID, REJECTED, Cloud
 
 SEC = 1_000_000_000
 PERIOD = 100_000_000
@@ -137,7 +137,7 @@ def test_in_base_frame_moves_pose_twist_and_covariance():
 
 
 def test_fitness_gate_is_relative_to_recent_steps_with_a_floor():
-    from regtr_core.tracking import FitnessGate
+    from regtr_core.inference.tracking import FitnessGate
 
     gate = FitnessGate(floor=0.5, ratio=0.85, window=3, min_history=2)
     assert gate.threshold == 0.5 and gate.accepts(0.55) and not gate.accepts(0.45)

@@ -4,10 +4,10 @@ import math
 import pytest
 import torch
 
-from regtr_core.config import RegTRConfig
-from regtr_core.losses import (InfoNCELoss, LossWeights, correspondence_loss, info_nce_loss, overlap_loss,
+from regtr_core.inference.config import RegTRConfig
+from regtr_core.training.losses import (InfoNCELoss, LossWeights, correspondence_loss, info_nce_loss, overlap_loss,
                                overlap_pyramid, regtr_loss, symmetric_w)
-from regtr_core.model import RegTR
+from regtr_core.inference.model import RegTR
 
 
 def _pose(t=(0.0, 0.0, 0.0)) -> torch.Tensor:

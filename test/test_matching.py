@@ -1,9 +1,9 @@
-"""Mutual nearest neighbours of keypoint features (regtr_core.matching), the features seed of the ICP polish."""
+"""Mutual nearest neighbours of keypoint features (regtr_core.inference.matching), the features seed of the ICP polish."""
 import numpy as np
 import pytest
 import torch
 
-from regtr_core.matching import mutual_nearest
+from regtr_core.inference.matching import mutual_nearest
 
 
 def test_mutual_nearest_keeps_only_pairs_that_choose_each_other():

@@ -1,11 +1,11 @@
-"""Metric code against hand-computed values (regtr_core.metrics)."""
+"""Metric code against hand-computed values (regtr_core.evaluation.metrics)."""
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from regtr_core import metrics as m
+from regtr_core.evaluation import metrics as m
 
 
 def rot_z(deg: float) -> np.ndarray:

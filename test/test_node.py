@@ -12,9 +12,9 @@ from sensor_msgs.msg import PointCloud2  # noqa: E402
 from msg_tools.pointcloud2 import read_points  # noqa: E402
 from regtr_ros.live import ClientSession, NodeProcess, Recorder, cloud_msg, output_topics  # noqa: E402
 from regtr_ros.messages import pose_from_msg, stamp_to_ns  # noqa: E402
-from regtr_core.pipeline import Pipeline  # noqa: E402
-from regtr_core.pipeline_config import PipelineConfig  # noqa: E402
-from regtr_core.records import Cloud  # noqa: E402
+from regtr_core.inference.pipeline import Pipeline  # noqa: E402
+from regtr_core.inference.pipeline_config import PipelineConfig  # noqa: E402
+from regtr_core.inference.records import Cloud  # noqa: E402
 
 SEC = 1_000_000_000
 ANSWER_TIMEOUT = 90.0

@@ -1,9 +1,9 @@
-"""Scan chaining, keyframes and the rejection fallbacks of regtr_core.odometry."""
+"""Scan chaining, keyframes and the rejection fallbacks of regtr_core.inference.odometry."""
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from regtr_core.odometry import ScanOdometry, apply_twist, relative_motion, twist_between
+from regtr_core.inference.odometry import ScanOdometry, apply_twist, relative_motion, twist_between
 
 SEC = 1_000_000_000
 
@@ -110,7 +110,7 @@ def test_invalid_use():
 
 
 def test_covariance_accumulates_with_lever_arm():
-    from regtr_core.odometry import chain_covariance
+    from regtr_core.inference.odometry import chain_covariance
     odo = ScanOdometry()
     odo.initialize(0, None)
     rel_cov = np.diag([1e-4, 1e-4, 1e-4, 1e-6, 1e-6, 1e-6])

@@ -36,9 +36,9 @@ def sweeps(shared_dir):
 def reference(sweeps):
     """Sensor poses of the clean stream from the node's own processing, in-process."""
     from regtr_core import Registrar
-    from regtr_core.pipeline import Pipeline
-    from regtr_core.pipeline_config import PipelineConfig
-    from regtr_core.records import Cloud
+    from regtr_core.inference.pipeline import Pipeline
+    from regtr_core.inference.pipeline_config import PipelineConfig
+    from regtr_core.inference.records import Cloud
 
     pipe = Pipeline(Registrar.default(profile="lidar"), PipelineConfig())  # the node: lidar in odometry mode
     return {k: pipe.odometry_step(Cloud(sweeps[k], SEC + t * PERIOD, "velodyne")).odometry.pose for k, t in STREAM}

@@ -14,7 +14,7 @@ pytestmark = pytest.mark.timeout(600)
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 
-from regtr_core import metrics  # noqa: E402
+from regtr_core.evaluation import metrics  # noqa: E402
 from regtr_ros.live import ClientSession, NodeProcess, Recorder, cloud_msg, output_topics  # noqa: E402
 from regtr_ros.messages import pose_from_msg, stamp_to_ns  # noqa: E402
 
@@ -25,7 +25,7 @@ OTHER_SCENE, OTHER_FRAGMENT = "sun3d-hotel_umd-maryland_hotel3", 8
 
 @pytest.fixture(scope="module")
 def real_pair(shared_dir):
-    from regtr_core.datasets.scene_fragments import SceneFragments
+    from regtr_core.training.datasets.scene_fragments import SceneFragments
 
     root = shared_dir / "data" / "3dmatch_real"
     if not (root / f"{SCENE}.npz").is_file():

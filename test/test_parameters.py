@@ -109,8 +109,8 @@ def test_names_are_grouped_with_one_convention_for_off_and_the_models_value():
     rule = [p for p in PARAMETERS if p.name.startswith("acceptance.") and p.default == -1.0]
     assert len(rule) == 7 and all(p.low == -1.0 and "-1 = the model's calibrated value, 0 = off" in p.description
                                   for p in rule)
-    from regtr_core.acceptance import RULE_OFF
-    from regtr_core.pipeline_config import PipelineConfig
+    from regtr_core.inference.acceptance import RULE_OFF
+    from regtr_core.inference.pipeline_config import PipelineConfig
 
     off = pipeline_config({**DEFAULTS, **ACCEPTANCE_OFF})
     assert off == PipelineConfig(**RULE_OFF, min_confidence=0.0, min_inlier_keypoints=0)
@@ -136,7 +136,7 @@ def test_deprecated_flat_names_map_to_the_dotted_ones_with_one_warning():
 
 
 def test_cli_param_accepts_a_deprecated_name(capsys):
-    from regtr_ros.cli.replay import parse_param
+    from regtr_ros.parameters import parse_param
 
     assert parse_param("input.max_points=500") == ("input.max_points", 500)
     assert parse_param("tracking_fitness_ratio=0.7") == ("odometry.tracking_fitness_ratio", 0.7)

@@ -1,16 +1,16 @@
-"""regtr_core.pipeline with a real Registrar (ModelNet conformance weights): validation, subsampling,
+"""regtr_core.inference.pipeline with a real Registrar (ModelNet conformance weights): validation, subsampling,
 acceptance rule, record contents, odometry chaining and message conversion."""
 import time
 
 import numpy as np
 import pytest
 
-from regtr_core.acceptance import RULE_OFF
+from regtr_core.inference.acceptance import RULE_OFF
 from regtr_core.errors import RegistrationInputError
-from regtr_core.pipeline import Pipeline
-from regtr_core.pipeline_config import PipelineConfig
-from regtr_core.records import ACCEPTED, INITIAL, INVALID, REJECTED, Cloud
-from regtr_core.subsample import subsample
+from regtr_core.inference.pipeline import Pipeline
+from regtr_core.inference.pipeline_config import PipelineConfig
+from regtr_core.inference.records import ACCEPTED, INITIAL, INVALID, REJECTED, Cloud
+from regtr_core.inference.subsample import subsample
 from regtr_ros.messages import cloud_from_msg
 
 SEC = 1_000_000_000
@@ -225,7 +225,7 @@ def test_sensor_frames_false_keeps_free_space_out_of_the_polish(registrar, cloud
     """``sensor_frames: false`` (clouds in a map frame) reaches the registrar: the free-space test then runs once
     per pair (the reported evidence) instead of once per ICP run and once more. The rule's own switch-off
     (``max_free_space_violation: 1.0``, as the calibration runs) leaves the polish as it is."""
-    import regtr_core.registrar as registrar_module
+    import regtr_core.inference.registrar as registrar_module
 
     calls = []
     real = registrar_module.FreeSpaceTest.__call__

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import torch
 
-from regtr_core.position_embedding import PositionEmbeddingCoordsSine
+from regtr_core.inference.position_embedding import PositionEmbeddingCoordsSine
 
 
 def _formula(xyz: np.ndarray, d_model: int) -> np.ndarray:

@@ -11,9 +11,9 @@ import pytest
 import torch
 from scipy.spatial import cKDTree
 
-from regtr_core.config import preset
+from regtr_core.inference.config import preset
 from regtr_core.errors import RegistrationInputError
-from regtr_core.preprocess import Pyramid, build_pyramid, grid_subsample, radius_neighbors
+from regtr_core.inference.preprocess import Pyramid, build_pyramid, grid_subsample, radius_neighbors
 
 CASES = {"3dmatch": "3dmatch_pair0_seed1234", "modelnet": "modelnet_pair0_seed1234"}
 MATCH_TOL = 1e-5  # m, README §5
@@ -306,7 +306,7 @@ def test_device_agnostic(device):
 
 def test_open3d_candidates_are_the_kd_tree_nearest():
     """The hybrid-search candidates (k nearest within the radius, k-th distance) match cKDTree's."""
-    from regtr_core.preprocess import _SupportIndex
+    from regtr_core.inference.preprocess import _SupportIndex
 
     rng = np.random.default_rng(3)
     pts = (rng.uniform(size=(3000, 3)) * [2.0, 2.0, 0.3]).astype(np.float32)

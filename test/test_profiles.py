@@ -1,4 +1,4 @@
-"""Model profiles (regtr_core.profiles): the auto rule on real RGB-D fragments and LiDAR sweeps, the
+"""Model profiles (regtr_core.inference.profiles): the auto rule on real RGB-D fragments and LiDAR sweeps, the
 bundled models per profile, ``result.profile``, and the override through ``Registrar.default``, the node's
 ``profile`` parameter and the CLIs' ``--profile``."""
 from __future__ import annotations
@@ -11,10 +11,10 @@ import pytest
 from msg_tools.bags import read_messages
 from msg_tools.pointcloud2 import read_xyz
 from regtr_core import Registrar, RegistrationInputError
-from regtr_core.profiles import PROFILE_CHOICES, PROFILES, bundled_weights, check_profile, choose_profile
-from regtr_core.registrar import ProfileRegistrar
+from regtr_core.inference.profiles import PROFILE_CHOICES, PROFILES, bundled_weights, check_profile, choose_profile
+from regtr_core.inference.registrar import ProfileRegistrar
 from regtr_ros import parameters
-from regtr_core.subsample import subsample
+from regtr_core.inference.subsample import subsample
 
 # (scene, fragment ids): the smallest (0.82 m, 2051 points) and the largest sparse (2.96 m, 3343 points)
 # fragment of all 7 scenes, the one densest before and sparsest after the node's subsampling (49k points)
@@ -31,7 +31,7 @@ def node_input(xyz: np.ndarray) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def rgbd_pairs(shared_dir: Path) -> list[tuple[np.ndarray, np.ndarray]]:
-    from regtr_core.datasets.scene_fragments import SceneFragments
+    from regtr_core.training.datasets.scene_fragments import SceneFragments
 
     root = shared_dir / "data" / "3dmatch_real"
     if not root.is_dir():

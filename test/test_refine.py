@@ -1,4 +1,4 @@
-"""ICP refinement of REGTR poses (regtr_core.refine) and its use by Registrar.register."""
+"""ICP refinement of REGTR poses (regtr_core.inference.refine) and its use by Registrar.register."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,10 +6,10 @@ import pytest
 
 from scipy.spatial import cKDTree
 
-from regtr_core import metrics as m
-from regtr_core.refine import (NORMAL_NEIGHBOURS, inlier_fraction, pca_normals, point_to_plane_icp, polish_best,
+from regtr_core.evaluation import metrics as m
+from regtr_core.inference.refine import (NORMAL_NEIGHBOURS, inlier_fraction, pca_normals, point_to_plane_icp, polish_best,
                                refine_flag, target_normals)
-from regtr_core.registrar import Registrar
+from regtr_core.inference.registrar import Registrar
 
 from test_baselines import make_pose, room  # shared pose helper and synthetic room (same test folder)
 
@@ -147,7 +147,7 @@ def test_official_presets_do_not_refine_unless_asked(conformance_weights):
 
 
 def test_polish_best_runs_near_identical_seeds_once(monkeypatch):
-    import regtr_core.refine as refine
+    import regtr_core.inference.refine as refine
 
     tgt = room().astype(np.float32)
     src = moved_room(make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03)))
@@ -210,7 +210,7 @@ def test_target_index_answers_like_ckdtree(bounded_radius):
     ``bounded_radius`` (0.1 here) and by fixed-radius search for one within it."""
     from scipy.spatial import cKDTree
 
-    from regtr_core.refine import TargetIndex
+    from regtr_core.inference.refine import TargetIndex
 
     rng = np.random.default_rng(4)
     tgt = rng.uniform(-1, 1, (500, 3))
@@ -232,8 +232,8 @@ def test_clouds_outside_their_sensor_frames_keep_free_space_out_of_the_choice(de
     """``sensor_frames=False`` (maps, object-centred shapes): the polish chooses by fitness alone, so the free-space
     test runs once, for the reported evidence, instead of once per ICP run and once more; the benchmark tools
     pass it for ModelNet."""
-    import regtr_core.registrar as registrar_module
-    from regtr_core.cli.benchmark import build_method
+    import regtr_core.inference.registrar as registrar_module
+    from regtr_core.evaluation.protocols import build_method
 
     calls = []
     real = registrar_module.FreeSpaceTest.__call__
@@ -251,9 +251,9 @@ def test_clouds_outside_their_sensor_frames_keep_free_space_out_of_the_choice(de
 
 def test_polish_starts_from_four_seeds_and_two_witnesses(default_registrar, monkeypatch):
     """The registrar seeds the polish with the two per-direction robust fits, their consensus fit and the fit of the
-    mutual feature matches (regtr_core.matching); only the per-direction runs witness agreement. On a room the
+    mutual feature matches (regtr_core.inference.matching); only the per-direction runs witness agreement. On a room the
     network sees well, the feature matches alone already give the pose (0.2 deg, 0.08 m here)."""
-    import regtr_core.registrar as registrar_module
+    import regtr_core.inference.registrar as registrar_module
 
     seen: dict = {}
     real_seeds, real_polish = registrar_module.Registrar._seed_poses, registrar_module.polish_best
@@ -278,7 +278,7 @@ def test_polish_starts_from_four_seeds_and_two_witnesses(default_registrar, monk
 def test_icp_steps_of_several_poses_are_those_of_each_alone():
     """The lockstep runs share one nearest-neighbour query per gate; each pose's update is the one it gets alone,
     and a pose with fewer than 6 matches gets none."""
-    import regtr_core.refine as refine
+    import regtr_core.inference.refine as refine
 
     tgt = room().astype(np.float64)
     src = moved_room(make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03))).astype(np.float64)

@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 import torch
 
-from regtr_core import Registrar, RegistrationInputError, RegistrationResult, profiles
-from regtr_core.checkpoint import save_checkpoint
-from regtr_core.config import RegTRConfig
-from regtr_core.model import RegTR
+from regtr_core import Registrar, RegistrationInputError, RegistrationResult
+from regtr_core.inference import profiles
+from regtr_core.inference.checkpoint import save_checkpoint
+from regtr_core.inference.config import RegTRConfig
+from regtr_core.inference.model import RegTR
 
 TINY = dict(first_subsampling_dl=0.05, conv_radius=2.5, num_layers=2, neighborhood_limits=[12, 12],
             first_feats_dim=16, d_embed=24, nhead=2, d_feedforward=32, num_encoder_layers=2)

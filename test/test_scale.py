@@ -1,4 +1,4 @@
-"""Automatic input-scale estimation (regtr_core.scale): the documented rule, invariances, errors."""
+"""Automatic input-scale estimation (regtr_core.inference.scale): the documented rule, invariances, errors."""
 from __future__ import annotations
 
 import time
@@ -9,7 +9,7 @@ import torch
 
 from regtr_core.errors import RegistrationInputError
 from regtr_core.pointcloud_io import load_points
-from regtr_core.scale import estimate_scale, occupied_voxels
+from regtr_core.inference.scale import estimate_scale, occupied_voxels
 
 
 def occupied(points: np.ndarray, voxel: float) -> int:

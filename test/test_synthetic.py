@@ -6,13 +6,13 @@ import open3d as o3d
 import pytest
 
 from bag_compare import assert_bags_match  # decoded-content comparison (same test folder)
-from regtr_core.datasets import build_dataset
-from regtr_core.datasets.synthetic import FIXTURE_SEED_BASE, SEEDS_PER_SPLIT, SyntheticPairs
-from regtr_core.datasets.transforms import apply_pose, invert_pose, overlap_masks
-from regtr_core.synthetic.pairs import PairGenerator, SyntheticGenerationError, make_pair, make_sequence
-from regtr_core.synthetic.scenes import make_indoor_scene, make_outdoor_scene, make_scene
-from regtr_core.synthetic.sensors import DepthCamera, SpinningLidar
-from regtr_core.synthetic.trajectories import StreetDrive, room_viewpoint
+from regtr_core.training.datasets import build_dataset
+from regtr_core.training.datasets.synthetic import FIXTURE_SEED_BASE, SEEDS_PER_SPLIT, SyntheticPairs
+from regtr_core.training.datasets.transforms import apply_pose, invert_pose, overlap_masks
+from regtr_core.training.synthetic.pairs import PairGenerator, SyntheticGenerationError, make_pair, make_sequence
+from regtr_core.training.synthetic.scenes import make_indoor_scene, make_outdoor_scene, make_scene
+from regtr_core.training.synthetic.sensors import DepthCamera, SpinningLidar
+from regtr_core.training.synthetic.trajectories import StreetDrive, room_viewpoint
 
 REPO = Path(__file__).resolve().parents[1]
 # a light LiDAR keeps outdoor cases fast; geometry and code path are those of the default sensor
@@ -203,7 +203,7 @@ def test_fixture_bags_match_the_generator(tmp_path):
     exactly, the points and poses up to the CPU-dependent float rounding stated in bag_compare (the bytes
     differ between CPUs: ray casting and trigonometry run on SIMD kernels picked at run time)."""
     from msg_tools.bags import bag_info
-    from regtr_core.synthetic.make_fixtures import PAIR_SPECS, SEQUENCE_SCANS, main as make_fixtures
+    from regtr_core.training.synthetic.make_fixtures import PAIR_SPECS, SEQUENCE_SCANS, main as make_fixtures
 
     pairs_bag, seq_bag = REPO / "bags" / "synthetic_pairs", REPO / "bags" / "synthetic_sequence"
     if not (pairs_bag / "metadata.yaml").is_file() or not (seq_bag / "metadata.yaml").is_file():

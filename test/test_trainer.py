@@ -7,7 +7,7 @@ import pytest
 import torch
 import yaml
 
-from regtr_core.checkpoint import load_checkpoint
+from regtr_core.inference.checkpoint import load_checkpoint
 from regtr_core.cli.train import main as train_main
 from regtr_core.training.settings import load_run_config, parse_run_config
 from regtr_core.training.trainer import Trainer

@@ -1,4 +1,4 @@
-"""A small hand-made ``3dmatch_real`` layout (see regtr_core/datasets/threedmatch_real.py) for tests.
+"""A small hand-made ``3dmatch_real`` layout (see regtr_core/training/datasets/threedmatch_real.py) for tests.
 
 Each scene holds F fragments cut from one planar grid of spacing ``SPACING`` in the scene frame: fragment
 k covers the grid columns ``x = SPACING * c`` for c in ``[STEP * k, STEP * k + WIDTH + k)`` (so every
@@ -17,8 +17,8 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from regtr_core import metrics
-from regtr_core.datasets.threedmatch_real import TEST_SCENES, TRAIN_SCENES
+from regtr_core.evaluation import metrics
+from regtr_core.training.datasets.threedmatch_real import TEST_SCENES, TRAIN_SCENES
 
 SPACING, ROWS, STEP, WIDTH = 0.025, 6, 8, 16
 TEST_OFFSET = 5000.0

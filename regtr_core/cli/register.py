@@ -6,7 +6,7 @@
 
 SRC and TGT: .ply, .pcd, .npy, .npz or 3DMatch .pth fragments (``regtr_core.pointcloud_io``).
 Without ``--checkpoint`` the bundled model of ``--profile`` (``Registrar.default``; auto = picked from the
-clouds, :mod:`regtr_core.profiles`) is used; an official-layout checkpoint needs ``--config`` (preset name ``3dmatch`` / ``modelnet`` or a yaml file).
+clouds, :mod:`regtr_core.inference.profiles`) is used; an official-layout checkpoint needs ``--config`` (preset name ``3dmatch`` / ``modelnet`` or a yaml file).
 The printed pose maps SRC points into the TGT frame (``x_tgt = R x_src + t``), in the files'
 units.  Exit codes: 0 success, 2 unusable input (file, checkpoint, config, point cloud).
 """
@@ -24,8 +24,8 @@ import numpy as np
 from regtr_core.allocator import reuse_freed_memory
 from regtr_core.errors import PointCloudFileError
 from regtr_core.pointcloud_io import SUFFIXES, load_points
-from regtr_core.profiles import add_profile_argument
-from regtr_core.refine import REFINE_MODES, refine_flag
+from regtr_core.inference.profiles import add_profile_argument
+from regtr_core.inference.refine import REFINE_MODES, refine_flag
 
 EXIT_BAD_INPUT = 2
 
@@ -83,7 +83,7 @@ def read_pose(path: Path) -> np.ndarray:
 
 
 def _run(args: argparse.Namespace) -> dict[str, Any]:
-    from regtr_core.registrar import Registrar  # torch import only once the arguments are valid
+    from regtr_core.inference.registrar import Registrar  # torch import only once the arguments are valid
 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Union
 
-from regtr_core.checkpoint import load_checkpoint, save_checkpoint
+from regtr_core.inference.checkpoint import load_checkpoint, save_checkpoint
 from regtr_core.training.settings import RunConfig
 
 __all__ = ["export_step"]

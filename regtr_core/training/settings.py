@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 
-from regtr_core.config import PRESETS, RegTRConfig, read_yaml_mapping
+from regtr_core.inference.config import PRESETS, RegTRConfig, read_yaml_mapping
 
 __all__ = ["TrainSettings", "RunConfig", "parse_run_config", "load_run_config"]
 

@@ -1,5 +1,5 @@
 """``synthetic_mix``: the training mixture of the bundled model, drawn from
-:func:`regtr_core.synthetic.pairs.make_pair` by a fixed schedule over the item index.
+:func:`regtr_core.training.synthetic.pairs.make_pair` by a fixed schedule over the item index.
 
 Item i uses seed ``seed_offset + i``; its kind alternates indoor / outdoor (``kinds``) and its regime
 cycles through ``regimes`` (default: consecutive frames, low overlap 10-40 %, general 30-100 %), so
@@ -11,8 +11,8 @@ from typing import Any, Optional, Sequence
 
 import torch
 
-from regtr_core.datasets import register_dataset
-from regtr_core.synthetic.pairs import SyntheticGenerationError, make_pair
+from regtr_core.training.datasets import register_dataset
+from regtr_core.training.synthetic.pairs import SyntheticGenerationError, make_pair
 
 __all__ = ["SyntheticMix", "DEFAULT_REGIMES"]
 

@@ -28,12 +28,12 @@ from torch import nn
 from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 
-from regtr_core.checkpoint import load_checkpoint, save_checkpoint
-from regtr_core.datasets import build_dataset
-from regtr_core.datasets.collate import PairBatch, PairCollate
-from regtr_core.losses import LossWeights, regtr_loss
-from regtr_core.metrics import invert_poses, rotation_angle_deg
-from regtr_core.model import RegTR
+from regtr_core.inference.checkpoint import load_checkpoint, save_checkpoint
+from regtr_core.training.datasets import build_dataset
+from regtr_core.training.datasets.collate import PairBatch, PairCollate
+from regtr_core.training.losses import LossWeights, regtr_loss
+from regtr_core.evaluation.metrics import invert_poses, rotation_angle_deg
+from regtr_core.inference.model import RegTR
 from regtr_core.training.curves import plot_curves
 from regtr_core.training.distributed import DistInfo, all_reduce_mean, barrier, init_distributed
 from regtr_core.training.sampler import EpochSampler

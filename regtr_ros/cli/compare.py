@@ -23,8 +23,8 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from regtr_core.allocator import reuse_freed_memory
-from regtr_core.baselines import METHODS, ODOMETRY_METHODS, make_odometry_method, make_pair_method, method_list
-from regtr_core.cli import benchmark
+from regtr_core.evaluation.baselines import METHODS, ODOMETRY_METHODS, make_odometry_method, make_pair_method, method_list
+from regtr_core.evaluation import protocols as benchmark
 from regtr_ros.evaluation import options, plots, report
 from regtr_ros.evaluation.run import BaselineRunner, RegtrRunner, run_pairs, run_scans
 from regtr_ros.evaluation.scoring import recall_key, score_odometry, score_pairs

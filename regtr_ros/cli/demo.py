@@ -1,7 +1,7 @@
 """``make demo`` / ``regtr-demo``: the registrar node, live, on the bundled pair bags.
 
 Starts ``registrar`` with the bundled weights (``--profile``, default auto: each pair's model picked from
-its clouds, :mod:`regtr_core.profiles`) and live-replays each bag into it (lock-step, real DDS on
+its clouds, :mod:`regtr_core.inference.profiles`) and live-replays each bag into it (lock-step, real DDS on
 loopback): by default ``bags/3dmatch_demo`` (four real 3DMatch fragment pairs of scenes no bundled model
 was trained on) and ``bags/synthetic_pairs`` (held-out procedural depth fragments and LiDAR sweeps). It records everything
 the node publishes and prints, per bag, one row per pair: rotation error (deg) and translation error
@@ -25,28 +25,15 @@ from typing import Optional, Sequence
 
 from msg_tools.bags import bag_info, read_messages
 from regtr_core.allocator import reuse_freed_memory
-from regtr_core.metrics import relative_rotation_error, relative_translation_error
-from regtr_core.profiles import AUTO, PROFILES, add_profile_argument
-from regtr_ros.cli.replay import run_live
+from regtr_core.evaluation.metrics import relative_rotation_error, relative_translation_error
+from regtr_core.inference.profiles import AUTO, PROFILES, add_profile_argument
+from regtr_ros.bag_replay import run_live
 from regtr_ros.diagnostics import parse_values
 from regtr_ros.messages import pose_from_msg, stamp_to_ns
 from regtr_ros.parameters import ACCEPTANCE_OFF, DEFAULTS
+from regtr_ros.shared_data import REPO, SHARED, conformance_weights
 
-REPO = Path(__file__).resolve().parents[2]
 DEFAULT_BAGS = (REPO / "bags" / "3dmatch_demo", REPO / "bags" / "synthetic_pairs")
-SHARED = Path(os.environ.get("REGTR_SHARED", REPO.parent / "shared"))
-CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "regtr_ros"
-
-
-def conformance_weights(shared: Path, config: str = "3dmatch", seed: int = 1234) -> Path:
-    """Generate (once, cached) the untrained conformance weights of ``config``."""
-    out = CACHE / f"conformance_{config}_{seed}.pth"
-    if not out.is_file():
-        out.parent.mkdir(parents=True, exist_ok=True)
-        subprocess.run([sys.executable, str(shared / "conformance" / "make_weights.py"),
-                        str(shared / "spec" / f"state_dict_{config}.tsv"), str(seed), str(out)],
-                       check=True, capture_output=True)
-    return out
 
 
 def choose_weights(checkpoint: str, config: str, shared: Path, profile: str = AUTO) -> tuple[str, str, str]:

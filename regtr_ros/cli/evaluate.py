@@ -28,7 +28,7 @@ from regtr_core.allocator import reuse_freed_memory
 from regtr_ros.evaluation import options, report
 from regtr_ros.evaluation.inputs import read_results
 from regtr_ros.evaluation.run import PairOutcome, RegtrRunner, ScanOutcome, run_pairs, run_scans
-from regtr_core.records import ACCEPTED
+from regtr_core.inference.records import ACCEPTED
 from regtr_ros.evaluation.scoring import score_odometry, score_pairs
 
 

@@ -1,6 +1,6 @@
 """Evaluation inputs from a bag: clouds (pairs or scans), ground truth, and recorded node outputs.
 
-Clouds become :class:`regtr_core.records.Cloud` (header stamp, frame, xyz (N, 3) float32 in the
+Clouds become :class:`regtr_core.inference.records.Cloud` (header stamp, frame, xyz (N, 3) float32 in the
 cloud's frame); pairs are formed exactly as the node / ``regtr-replay`` forms them.
 
 Ground truth (one of three sources):
@@ -29,7 +29,7 @@ from msg_tools.errors import BagError, GroundTruthError
 from msg_tools.ground_truth import TransformBuffer, Trajectory, read_kitti, read_tum, trajectory_from_topic
 from msg_tools.transforms import invert
 from regtr_ros.messages import pose_from_msg, stamp_to_ns
-from regtr_core.records import Cloud
+from regtr_core.inference.records import Cloud
 
 GT_SOURCES = ("tf", "topic", "file")
 
@@ -75,7 +75,7 @@ def iter_jobs(bag: Path, topics: Sequence[str], values: dict) -> Iterator[tuple[
     conversion and approximate-time pairing with ``values['input.sync_slop']`` / ``['input.sync_queue_size']``):
     (source, target) in pair mode (``topics`` = [source, target]), (scan, None) in odometry mode
     (``topics`` = [scans]). Messages the node would drop (too few points, malformed) are skipped."""
-    from regtr_ros.cli.replay import jobs_of
+    from regtr_ros.bag_replay import jobs_of
 
     require_topics(bag, topics)
     index = {t: i for i, t in enumerate(topics)}

@@ -9,14 +9,14 @@ from typing import Any, Optional
 
 import numpy as np
 
-from regtr_core import metrics
-from regtr_core.profiles import add_profile_argument
+from regtr_core.evaluation import metrics
+from regtr_core.inference.profiles import add_profile_argument
 from regtr_ros.evaluation.inputs import (EvaluationInputError, GroundTruth, GroundTruthSpec, count_messages,
                                          iter_jobs)
 from regtr_ros.evaluation.scoring import DEFAULT_THRESHOLDS, parse_thresholds
 from regtr_ros import parameters
-from regtr_core.pipeline_config import PipelineConfig
-from regtr_core.records import Cloud
+from regtr_core.inference.pipeline_config import PipelineConfig
+from regtr_core.inference.records import Cloud
 
 MODES = ("pair", "odometry")
 
@@ -58,7 +58,7 @@ def add_input_arguments(parser: argparse.ArgumentParser) -> None:
 def node_values(args: argparse.Namespace) -> dict[str, Any]:
     """The node's full parameter mapping for this run: defaults, --mode / --checkpoint / --config /
     --profile / --device, then every ``-p`` (validated like the node does)."""
-    from regtr_ros.cli.replay import parse_param
+    from regtr_ros.parameters import parse_param
 
     values = dict(parameters.DEFAULTS, mode=args.mode)
     for key in ("checkpoint", "config", "profile", "device"):

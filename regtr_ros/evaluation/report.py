@@ -7,7 +7,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from msg_tools.ground_truth import Trajectory, write_kitti, write_tum
-from regtr_core.cli.benchmark import markdown_table, write_csv, write_reports
+from regtr_core.evaluation.protocols import markdown_table, write_csv, write_reports
 from regtr_ros.evaluation import plots
 from regtr_ros.evaluation.run import PairOutcome, ScanOutcome
 from regtr_ros.evaluation.scoring import recall_key

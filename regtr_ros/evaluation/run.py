@@ -1,5 +1,5 @@
-"""Run a method over evaluation inputs: REGTR through :class:`regtr_core.pipeline.Pipeline` (the node's
-processing), or a baseline of :mod:`regtr_core.baselines` on the same prepared clouds.
+"""Run a method over evaluation inputs: REGTR through :class:`regtr_core.inference.pipeline.Pipeline` (the node's
+processing), or a baseline of :mod:`regtr_core.evaluation.baselines` on the same prepared clouds.
 
 Every method sees exactly the same clouds: a baseline runner prepares them with a PairRegistration of the
 same :class:`PipelineConfig` (finite rows, seeded subsampling to ``max_points``) in the same call
@@ -13,14 +13,14 @@ from typing import Any, Iterable, Optional
 
 import numpy as np
 
-from regtr_core import metrics
-from regtr_core.arrays import finite_row_mask
-from regtr_core.baselines import OdometryMethod, PairMethod
+from regtr_core.evaluation import metrics
+from regtr_core.inference.arrays import finite_row_mask
+from regtr_core.evaluation.baselines import OdometryMethod, PairMethod
 from regtr_core.errors import RegistrationInputError
-from regtr_core.pair_registration import PairRegistration
-from regtr_core.pipeline import Pipeline
-from regtr_core.pipeline_config import PipelineConfig
-from regtr_core.records import ACCEPTED, INITIAL, INVALID, Cloud
+from regtr_core.inference.pair_registration import PairRegistration
+from regtr_core.inference.pipeline import Pipeline
+from regtr_core.inference.pipeline_config import PipelineConfig
+from regtr_core.inference.records import ACCEPTED, INITIAL, INVALID, Cloud
 
 # overlap radius = OVERLAP_FACTOR x first_subsampling_dl (3DMatch: 1.5 x 0.025 = 0.0375 m, spec §11)
 OVERLAP_FACTOR = 1.5
@@ -122,7 +122,7 @@ class BaselineRunner:
     """A baseline on the clouds the REGTR pipeline would see (same preparation, same order).
 
     Pair mode uses the pair method; odometry uses ``odometry`` (a native odometry method such as
-    KISS-ICP, or a pair method chained by :class:`regtr_core.baselines.PairwiseOdometry`). Baselines
+    KISS-ICP, or a pair method chained by :class:`regtr_core.evaluation.baselines.PairwiseOdometry`). Baselines
     have no confidence: every valid result counts as accepted.
     """
 

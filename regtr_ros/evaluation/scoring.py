@@ -1,4 +1,4 @@
-"""Per-pair / per-frame tables and summaries from run outcomes (metrics in regtr_core.metrics).
+"""Per-pair / per-frame tables and summaries from run outcomes (metrics in regtr_core.evaluation.metrics).
 
 Pair mode: a pair without a pose (invalid input) counts as a failure in every recall; RRE / RTE
 statistics are over pairs with a pose. Odometry: scans without a pose are left out of the
@@ -11,7 +11,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from regtr_core import metrics
+from regtr_core.evaluation import metrics
 from regtr_ros.evaluation.run import PairOutcome, ScanOutcome
 
 DEFAULT_THRESHOLDS: tuple[tuple[float, float], ...] = ((15.0, 0.3), (5.0, 0.1))

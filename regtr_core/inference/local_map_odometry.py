@@ -1,0 +1,140 @@
+"""Local-map odometry (``odometry_method: local_map``, the default), KISS-ICP style with the network as a rescue.
+
+:meth:`LocalMapOdometry.register_frame` reads top to bottom: each full scan is tracked on a voxel local map
+(:class:`regtr_core.inference.tracking.LocalMapTracker`) from the constant-velocity prediction; the fitness gate
+(:class:`regtr_core.inference.tracking.FitnessGate`: ``fitness >= max(min_tracking_fitness, tracking_fitness_ratio x median
+of the last 20 accepted steps)``) decides. Where tracking cannot be trusted (a first motion tracked from identity
+with a fitness below :data:`FIRST_MOTION_FITNESS`, a fitness the gate refuses: sudden large motions, lost track) the
+network registers the scan against the reference scan, and the best-fitting of its pose, no motion and the
+prediction, each tracked on the map, is kept. An accepted scan joins the map; after ``relocalize_after`` refused
+scans in a row the map restarts at the predicted pose. docs/ODOMETRY.md has the calibration.
+"""
+from __future__ import annotations
+
+import time
+from typing import Optional
+
+import numpy as np
+
+from regtr_core.errors import RegistrationInputError
+from regtr_core.inference.frame_odometry import FrameOdometry
+from regtr_core.inference.odometry import ScanOdometry
+from regtr_core.inference.pair_registration import PairRegistration
+from regtr_core.inference.records import ACCEPTED, INVALID, REJECTED, Cloud, RegistrationRecord, registrar_timings
+from regtr_core.inference.tracking import FitnessGate, LocalMapTracker, ScanPoints, TrackResult
+
+#: the first motion (no velocity yet, tracked from identity) needs the network unless its fitness is at least this
+#: (98.8 % of wrong alignments refused on the calibration pairs, docs/ODOMETRY.md)
+FIRST_MOTION_FITNESS = 0.8
+
+
+class LocalMapOdometry(FrameOdometry):
+    """Tracker, fitness gate, network rescue and relocalisation of the local-map odometry (module docstring)."""
+
+    def __init__(self, pairs: PairRegistration, chain: ScanOdometry) -> None:
+        super().__init__(pairs, chain)
+        cfg = pairs.config
+        self.tracker = LocalMapTracker(cfg.tracking_voxel_size or None)
+        self.gate = FitnessGate(cfg.min_tracking_fitness, cfg.tracking_fitness_ratio)
+        self._rejected_in_row = 0
+
+    def reset(self) -> None:
+        """Forget the odometry and the local map."""
+        super().reset()
+        self.tracker.reset()
+        self.gate.reset()
+        self._rejected_in_row = 0
+
+    def _step(self, scan: Cloud) -> RegistrationRecord:
+        """Track ``scan`` on the local map from the motion prediction; the network where that fails."""
+        t0 = time.perf_counter()
+        try:
+            full = self.pairs.finite_points(scan)
+        except RegistrationInputError as exc:
+            record = RegistrationRecord(INVALID, f"invalid input: {exc}", scan.stamp_ns, scan.frame_id)
+            record.timings_ms = {"total": (time.perf_counter() - t0) * 1e3}
+            return record
+        ref = self.chain.reference
+        if ref is None:
+            try:  # the network's subsampled copy is made only if the network runs, as for every step
+                self.tracker.integrate(self.tracker.downsample(full), np.eye(4))
+            except RegistrationInputError as exc:
+                self.tracker.reset()
+                return RegistrationRecord(INVALID, f"invalid input: {exc}", scan.stamp_ns, scan.frame_id)
+            return self._start(scan, None, full.shape[0])
+        ref_scan = ref.payload[0]
+        cfg = self.pairs.config
+        record = RegistrationRecord(INVALID, "", scan.stamp_ns, scan.frame_id, ref_scan.stamp_ns, ref_scan.frame_id,
+                                    num_source_points=int(full.shape[0]))
+        timings = {"prepare": (time.perf_counter() - t0) * 1e3}
+        predicted = self.chain.predict(scan.stamp_ns)
+        try:
+            t1 = time.perf_counter()
+            points = self.tracker.downsample(full)
+            track = self.tracker.align(points, ref.pose @ (np.eye(4) if predicted is None else predicted))
+            timings["track"] = (time.perf_counter() - t1) * 1e3
+            record.pose_source = "local_map"
+            self.gate.floor, self.gate.ratio = cfg.min_tracking_fitness, cfg.tracking_fitness_ratio
+            first_motion_unsure = predicted is None and track.fitness < FIRST_MOTION_FITNESS
+            if first_motion_unsure or not self.gate.accepts(track.fitness):
+                track = self._network_rescue(scan, points, track, predicted, record, timings)
+        except RegistrationInputError as exc:
+            record.reason = f"invalid input: {exc}"
+            record.finish({**timings, "total": (time.perf_counter() - t0) * 1e3}, scan)
+            return record
+        relative = np.linalg.inv(ref.pose) @ track.pose
+        rot_ref = np.kron(np.eye(2), ref.pose[:3, :3].T)  # odom-frame covariance -> reference frame
+        record.pose, record.covariance = relative, rot_ref @ track.covariance @ rot_ref.T
+        record.confidence = track.fitness
+        if self.gate.accepts(track.fitness):
+            record.status = ACCEPTED
+            self.gate.record(track.fitness)
+            self._rejected_in_row = 0
+            # the network's copy of the scan is subsampled only if the network ever needs it
+            record.odometry = self.chain.update(scan.stamp_ns, relative, (scan, None), record.covariance)
+            t2 = time.perf_counter()
+            self.tracker.integrate(points, track.pose)
+            timings["integrate"] = (time.perf_counter() - t2) * 1e3
+        elif cfg.relocalize_after and self._rejected_in_row >= cfg.relocalize_after:
+            record.status, record.reason = REJECTED, (
+                f"track lost for {self._rejected_in_row} scans (fitness {track.fitness:.3f}): local map restarted at "
+                f"the predicted pose")
+            predicted_state = self.chain.reject(scan.stamp_ns)
+            record.odometry = self.chain.restart_at(scan.stamp_ns, predicted_state.pose, (scan, None),
+                                                    predicted_state.covariance)
+            self.tracker.restart(points, predicted_state.pose)
+            self.gate.reset()
+            self._rejected_in_row = 0
+        else:
+            self._rejected_in_row += 1
+            record.status, record.reason = REJECTED, (
+                f"local-map fitness {track.fitness:.3f} < threshold {self.gate.threshold:.3f} (min_tracking_fitness "
+                f"{cfg.min_tracking_fitness:.2f}, tracking_fitness_ratio {cfg.tracking_fitness_ratio:.2f} x recent)")
+            record.odometry = self.chain.reject(scan.stamp_ns)
+        record.finish({**timings, "total": (time.perf_counter() - t0) * 1e3, **registrar_timings(record.result)}, scan)
+        return record
+
+    def _network_rescue(self, scan: Cloud, points: ScanPoints, track: TrackResult, predicted: Optional[np.ndarray],
+                        record: RegistrationRecord, timings: dict) -> TrackResult:
+        """The network's pose of ``scan`` against the reference scan, the reference pose itself (no motion) and
+        the motion prediction, each tracked on the local map with wide correspondences first; returns whichever
+        of them and ``track`` fits the map best (and notes the network's result and the winner in ``record``)."""
+        ref = self.chain.reference
+        ref_scan, ref_xyz = ref.payload
+        t0 = time.perf_counter()
+        if ref_xyz is None:
+            ref_xyz = self.pairs.prepare(ref_scan)
+        net, _, _ = self.pairs.register(scan, ref_scan, target_xyz=ref_xyz, initial_guess=self._prior(predicted))
+        timings["network"] = (time.perf_counter() - t0) * 1e3
+        if net.pose is None:
+            return track
+        record.result, record.detail = net.result, net.detail
+        record.inlier_keypoints = net.inlier_keypoints
+        seeds = [("network+local_map", ref.pose @ net.pose), ("local_map", ref.pose)]
+        if predicted is not None:
+            seeds.append(("local_map", ref.pose @ predicted))
+        for source, seed in seeds:
+            rescued = self.tracker.align(points, seed, wide=True)
+            if rescued.fitness > track.fitness:
+                record.pose_source, track = source, rescued
+        return track

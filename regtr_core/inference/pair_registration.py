@@ -1,0 +1,179 @@
+"""One pair registration, from input clouds to a decided :class:`~regtr_core.inference.records.RegistrationRecord`.
+
+:meth:`PairRegistration.register_pair` reads top to bottom:
+
+1. :meth:`~PairRegistration.prepare` both clouds (finite rows, subsampled to ``max_points``:
+   :mod:`regtr_core.inference.subsample`);
+2. ``registrar.register`` (the network and its ICP polish, :class:`regtr_core.Registrar`) and the network's
+   confidence and covariance (:mod:`regtr_core.inference.confidence`);
+3. the acceptance decision (:meth:`~PairRegistration.decide`): the geometric rule of
+   :func:`regtr_core.inference.acceptance.accepts` on the polish's :class:`~regtr_core.inference.acceptance.Evidence` with the
+   :class:`~regtr_core.inference.acceptance.Thresholds` in force, then, without a motion prior, the network's own confidence
+   (``min_confidence`` / ``min_inlier_keypoints``; off by default);
+4. a pose the geometric rule refuses for its fitness or conditioning alone, whose inlier RMS is within
+   ``confirmed_max_inlier_rms``, is registered the other way round and accepted when that registration confirms it
+   (:func:`regtr_core.inference.acceptance.reverse_agreement`); only such refused pairs pay for the second registration.
+
+The rule and its calibration: docs/ACCEPTANCE.md. Every call returns a record, never raises for bad data: a cloud
+that cannot be registered gives ``status == "invalid"``, a refused result ``"rejected"`` (both with a reason).
+Not thread-safe: use one worker thread.
+"""
+from __future__ import annotations
+
+import inspect
+import time
+from typing import Any, Optional
+
+import numpy as np
+
+from regtr_core.inference.acceptance import Evidence, Thresholds, needs_confirmation, rejection, reverse_agreement, RULE_KEYS
+from regtr_core.inference.confidence import compute_confidence, stack_correspondences
+from regtr_core.inference.pipeline_config import PipelineConfig
+from regtr_core.inference.records import ACCEPTED, INVALID, REJECTED, Cloud, RegistrationRecord, registrar_timings
+from regtr_core.inference.refine import refine_flag
+from regtr_core.inference.subsample import finite_points, subsample
+
+
+class PairRegistration:
+    """The registrar with the input handling and the acceptance decision of ``config``.
+
+    registrar: anything with ``register(src (N,3), tgt (M,3), voxel_size=None, refine=None)`` returning a
+    ``regtr_core.RegistrationResult``; the odometry prior is used only when it also takes ``initial_guess`` (as
+    ``regtr_core.Registrar`` does). ``config`` may be replaced between calls (the node's parameter updates).
+    """
+
+    def __init__(self, registrar: Any, config: PipelineConfig = PipelineConfig()) -> None:
+        self.registrar = registrar
+        self.config = config
+        register = getattr(registrar, "register", None)
+        self.takes_guess = register is not None and "initial_guess" in inspect.signature(register).parameters
+        self._rng = np.random.default_rng(config.seed)
+
+    def reset(self) -> None:
+        """Reseed the random subsampling (results are reproducible from here)."""
+        self._rng = np.random.default_rng(self.config.seed)
+
+    def finite_points(self, cloud: Cloud) -> np.ndarray:
+        """Finite rows of ``cloud.xyz`` as (N, 3) float32 (no subsampling).
+
+        Raises RegistrationInputError (empty, wrong shape, fewer than ``min_points`` finite points)."""
+        return finite_points(cloud.xyz, self.config.min_points, cloud.frame_id)
+
+    def prepare(self, cloud: Cloud) -> np.ndarray:
+        """Finite rows of ``cloud.xyz`` as (N, 3) float32, subsampled to ``max_points``.
+
+        Raises RegistrationInputError (empty, wrong shape, too few finite points)."""
+        return subsample(self.finite_points(cloud), self.config.max_points, self.config.subsample, self._rng)
+
+    def register_pair(self, source: Cloud, target: Cloud) -> RegistrationRecord:
+        """Register ``source`` -> ``target``; the pose maps source-frame points into the target frame. A refused
+        pose may be confirmed by the registration the other way round (``confirmed_max_inlier_rms``)."""
+        record, src, tgt = self.register(source, target)
+        if record.status == REJECTED and src is not None:
+            self._confirm_by_reverse(record, src, tgt, source, target)
+        return record
+
+    def register(self, source: Cloud, target: Cloud, target_xyz: Optional[np.ndarray] = None,
+                 initial_guess: Optional[np.ndarray] = None) -> tuple[RegistrationRecord, Optional[np.ndarray],
+                                                                      Optional[np.ndarray]]:
+        """Register and decide ``source`` -> ``target`` once; ``target_xyz`` = already prepared target points;
+        ``initial_guess`` (4,4) source -> target handed to the registrar (only when given).
+        Returns the record and the prepared source and target points (None when invalid)."""
+        t0 = time.perf_counter()
+        record = RegistrationRecord(INVALID, "", source.stamp_ns, source.frame_id, target.stamp_ns, target.frame_id)
+        try:
+            src = self.prepare(source)
+            tgt = self.prepare(target) if target_xyz is None else target_xyz
+            record.num_source_points, record.num_target_points = src.shape[0], tgt.shape[0]
+            t1 = time.perf_counter()
+            result = self._registrar_call(src, tgt, **({} if initial_guess is None else
+                                                      {"initial_guess": initial_guess}))
+            t2 = time.perf_counter()
+            pose = np.asarray(result.pose, dtype=np.float64)
+            detail = compute_confidence(
+                stack_correspondences(*(np.asarray(getattr(result, k)) for k in (
+                    "src_keypoints", "src_corr", "src_overlap", "tgt_keypoints", "tgt_corr", "tgt_overlap"))),
+                pose)
+        except ValueError as exc:  # RegistrationInputError and the registrar's other input errors
+            record.reason = f"invalid input: {exc}"
+            record.finish({"total": (time.perf_counter() - t0) * 1e3}, source, target)
+            return record, None, None
+        t3 = time.perf_counter()
+        record.pose, record.covariance, record.result, record.detail = pose, detail.covariance, result, detail
+        record.confidence, record.inlier_keypoints = detail.score, detail.inlier_keypoints
+        record.finish({"prepare": (t1 - t0) * 1e3, "register": (t2 - t1) * 1e3, "confidence": (t3 - t2) * 1e3,
+                       "total": (t3 - t0) * 1e3, **registrar_timings(result)}, source, target)
+        record.pose_source = str(getattr(result, "pose_source", "network"))
+        self.decide(record, initial_guess is not None)
+        return record, src, tgt
+
+    def _registrar_call(self, src: np.ndarray, tgt: np.ndarray, **extra: Any) -> Any:
+        """``registrar.register(src, tgt)`` with the configured voxel size, refinement and frames (``extra``: the
+        odometry prior)."""
+        cfg = self.config
+        if not cfg.sensor_frames:
+            extra["sensor_frames"] = False
+        return self.registrar.register(src, tgt, voxel_size=cfg.voxel_size if cfg.voxel_size > 0 else None,
+                                       refine=refine_flag(cfg.refine), **extra)
+
+    def thresholds(self, result: Any) -> Thresholds:
+        """The geometric rule's thresholds in force for ``result``: the configured ones, the model's calibrated
+        ones (``result.acceptance``) where configured negative."""
+        return Thresholds.in_force(getattr(result, "acceptance", {}) or {},
+                                   {key: getattr(self.config, key) for key in RULE_KEYS})
+
+    def decide(self, record: RegistrationRecord, with_prior: bool, reverse_confirmed: bool = False) -> None:
+        """Set ``record.status`` / ``reason`` by the acceptance rule (module docstring) from its result and
+        confidence; ``with_prior``: the registrar was given the odometry prior."""
+        cfg, detail = self.config, record.detail
+        evidence = Evidence.of(record.result)
+        geometric = rejection(evidence, self.thresholds(record.result), reverse_confirmed)
+        # odometry with a motion prior: the pose is the better-fitting of the refined network pose and the
+        # refined prediction, so its evidence is geometric only (the ICP inlier fraction)
+        geometric_only = with_prior and evidence is not None
+        if geometric_only:
+            record.confidence = evidence.fitness
+        if geometric:
+            record.status, record.reason = REJECTED, geometric
+        elif geometric_only:
+            record.status = ACCEPTED
+        elif detail.score < cfg.min_confidence:
+            record.status, record.reason = REJECTED, (
+                f"confidence {detail.score:.3f} < min_confidence {cfg.min_confidence:.3f}")
+        elif detail.inlier_keypoints < cfg.min_inlier_keypoints:
+            record.status, record.reason = REJECTED, (
+                f"{detail.inlier_keypoints} confident keypoints < min_inlier_keypoints {cfg.min_inlier_keypoints}")
+        else:
+            record.status, record.reason = ACCEPTED, ""
+
+    def _confirm_by_reverse(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray,
+                            source: Cloud, target: Cloud) -> None:
+        """When a confirmation could make the refused ``record`` pass
+        (:func:`regtr_core.inference.acceptance.needs_confirmation`), register the prepared ``tgt`` (M, 3) onto ``src``
+        (N, 3) and accept the pose when the inverse of that pose confirms it (``reverse_confirmed``); else add why
+        not to the reason."""
+        result = record.result
+        evidence = Evidence.of(result)
+        if evidence is None or not needs_confirmation(evidence, self.thresholds(result)):
+            return  # refused by the confidence tests, or by a test a confirmation does not waive
+        t0 = time.perf_counter()
+        try:
+            reverse = self._registrar_call(tgt, src)
+        except ValueError as exc:
+            record.reason += f"; the reverse registration failed: {exc}"
+            return
+        finally:
+            record.timings_ms["reverse"] = (time.perf_counter() - t0) * 1e3
+            record.timings_ms["total"] += record.timings_ms["reverse"]
+            record.finish(record.timings_ms, source, target)
+        agrees, degrees, distance = reverse_agreement(record.pose, reverse.pose,
+                                                       float(getattr(result, "polish_gate", float("nan"))))
+        if not agrees:
+            record.reason += (f"; the reverse registration does not confirm it ({degrees:.1f} deg, {distance:.3g} "
+                              "apart)")
+            return
+        reason = record.reason
+        self.decide(record, False, reverse_confirmed=True)
+        record.reverse_confirmed = record.accepted
+        if not record.accepted:
+            record.reason = f"{reason}; confirmed by the reverse registration, but {record.reason}"
