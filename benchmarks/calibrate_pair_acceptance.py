@@ -3,16 +3,8 @@
     python benchmarks/calibrate_pair_acceptance.py [--test] [--write] [--rgbd-checkpoint P] [--out docs/figures]
                                                    [--cache runs/accept] [--unseen-rate P]
 
-The rule (:func:`regtr_core.inference.acceptance.accepts`, the pair decision :func:`regtr_core.inference.acceptance.decide`): accept when ``fitness >= min_fitness`` (the
-fraction of the source the ICP polish lands within its last gate of the target), ``inlier_rms_ratio <=
-max_inlier_rms`` (how tightly those inliers sit, RMS over the gate), ``free_space_violation <=
-max_free_space_violation`` (the share of either cloud the pose puts into the other sensor's observed free
-space, :mod:`regtr_core.inference.free_space`) and ``translation_conditioning >= min_translation_conditioning`` (whether
-the matched surfaces fix the translation in every direction, :func:`regtr_core.inference.refine.translation_conditioning`);
-for a pose the ICP polish converged to from both of its seeds (``seeds_agree``) the fitness and conditioning
-tests use ``agreed_min_fitness`` / ``agreed_min_translation_conditioning`` where they are smaller; a pose the
-registration the other way round confirms (``reverse_agrees``, :func:`regtr_core.inference.acceptance.reverse_agreement`)
-needs only the free-space test and an RMS within ``confirmed_max_inlier_rms`` as well. Every pair goes through
+The rule (docs/ACCEPTANCE.md) is scored with the node's own decision, :func:`regtr_core.inference.acceptance.decide`,
+on the rows' evidence as arrays (:func:`accepted_mask`). Every pair goes through
 ``regtr_core.inference.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, so the evidence is the
 node's own (:func:`regtr_core.inference.acceptance.pair_evidence`); RGB-D pairs are also registered the other way round, on the
 same subsampled clouds, as the node does.

@@ -187,6 +187,7 @@ def test_inlier_stats_of_a_known_offset():
 
 @pytest.fixture(scope="module")
 def synthetic_pairs(repo_root):
+    import regtr_ros.bag_dataset  # noqa: F401  registers "bag"
     from regtr_core.training.datasets import build_dataset
 
     bag = build_dataset("bag", path=str(repo_root / "bags" / "synthetic_pairs"), src_topic="/source/points",

@@ -45,8 +45,11 @@ def test_registry_builds_registered_and_lists_names():
 
     assert len(build_dataset("_test_constant", n=3)) == 3
     assert "_test_constant" in available_datasets()
-    for name in ("modelnet", "3dmatch", "bag", "cached_pairs"):
+    for name in ("modelnet", "3dmatch", "cached_pairs"):
         assert name in available_datasets()
+    import regtr_ros.bag_dataset  # noqa: F401  registers the rosbag format
+
+    assert "bag" in available_datasets()
     with pytest.raises(ValueError, match="already registered"):
         register_dataset("_test_constant")(lambda: None)
     DATASETS.pop("_test_constant")
@@ -255,6 +258,7 @@ def _world_and_poses(n: int = 4):
 
 
 def test_bag_sequence_pairs_from_tf(tmp_path):
+    import regtr_ros.bag_dataset  # noqa: F401  registers "bag"
     from msg_tools.record import write_sequence_bag
 
     scans, poses = _world_and_poses()
@@ -274,6 +278,7 @@ def test_bag_sequence_pairs_from_tf(tmp_path):
 
 
 def test_bag_pair_layout(tmp_path):
+    import regtr_ros.bag_dataset  # noqa: F401  registers "bag"
     from msg_tools.record import write_pair_bag
 
     scans, poses = _world_and_poses(2)

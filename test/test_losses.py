@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from regtr_core.inference.config import RegTRConfig
+from regtr_core.inference.model import RegTR, symmetric_w
 from regtr_core.training.losses import (InfoNCELoss, LossWeights, correspondence_loss, info_nce_loss, overlap_loss,
-                               overlap_pyramid, regtr_loss, symmetric_w)
-from regtr_core.inference.model import RegTR
+                                        overlap_pyramid, regtr_loss)
 
 
 def _pose(t=(0.0, 0.0, 0.0)) -> torch.Tensor:

@@ -203,7 +203,7 @@ def test_fixture_bags_match_the_generator(tmp_path):
     exactly, the points and poses up to the CPU-dependent float rounding stated in bag_compare (the bytes
     differ between CPUs: ray casting and trigonometry run on SIMD kernels picked at run time)."""
     from msg_tools.bags import bag_info
-    from regtr_core.training.synthetic.make_fixtures import PAIR_SPECS, SEQUENCE_SCANS, main as make_fixtures
+    from regtr_ros.make_fixtures import PAIR_SPECS, SEQUENCE_SCANS, main as make_fixtures
 
     pairs_bag, seq_bag = REPO / "bags" / "synthetic_pairs", REPO / "bags" / "synthetic_sequence"
     if not (pairs_bag / "metadata.yaml").is_file() or not (seq_bag / "metadata.yaml").is_file():

@@ -17,9 +17,14 @@ from regtr_core.inference.backbone import KPFEncoder
 from regtr_core.inference.config import RegTRConfig
 from regtr_core.inference.decoder import AttentionDecoder, CoordinateRegressor
 from regtr_core.inference.kabsch import pose_from_correspondences
-from regtr_core.training.losses import symmetric_w
 from regtr_core.inference.position_embedding import PositionEmbeddingCoordsSine
 from regtr_core.inference.transformer import CrossEncoder, CrossEncoderLayer
+
+
+def symmetric_w(w: torch.Tensor) -> torch.Tensor:
+    """``U + Uᵀ`` for U = upper triangle of the (D, D) parameter incl. the diagonal (diagonal counted twice)."""
+    upper = torch.triu(w)
+    return upper + upper.T
 
 
 @dataclass
@@ -187,5 +192,5 @@ class InfoNCEWeight(nn.Module):
         self.W = nn.Parameter(torch.randn(d_embed, d_embed) * 0.1)
 
     def forward(self) -> torch.Tensor:
-        """Symmetric matrix ``U + U^T`` from the upper triangle U of W (``regtr_core.training.losses.symmetric_w``)."""
+        """Symmetric matrix ``U + U^T`` from the upper triangle U of W (:func:`symmetric_w`)."""
         return symmetric_w(self.W)

@@ -14,6 +14,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from regtr_core.inference.model import symmetric_w
+
 __all__ = [
     "LossWeights",
     "InfoNCELoss",
@@ -22,7 +24,6 @@ __all__ = [
     "overlap_loss",
     "correspondence_loss",
     "info_nce_loss",
-    "symmetric_w",
     "regtr_loss",
 ]
 
@@ -103,12 +104,6 @@ def correspondence_loss(
     l_src = (o_src * src_err).sum() / o_src.sum().clamp(min=1e-6)
     l_tgt = (o_tgt * tgt_err).sum() / o_tgt.sum().clamp(min=1e-6)
     return l_src + l_tgt
-
-
-def symmetric_w(w: torch.Tensor) -> torch.Tensor:
-    """``U + Uᵀ`` for U = upper triangle of the (D, D) parameter incl. the diagonal (diagonal counted twice)."""
-    upper = torch.triu(w)
-    return upper + upper.T
 
 
 def info_nce_loss(

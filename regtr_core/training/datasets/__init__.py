@@ -36,7 +36,6 @@ _BUILTIN_MODULES = {
     "modelnet_npz": "regtr_core.training.datasets.modelnet",
     "3dmatch": "regtr_core.training.datasets.threedmatch",
     "3dmatch_real": "regtr_core.training.datasets.threedmatch_real",
-    "bag": "regtr_core.training.datasets.bag",
     "cached_pairs": "regtr_core.training.datasets.cache",
     "synthetic": "regtr_core.training.datasets.synthetic",
     "synthetic_mix": "regtr_core.training.synthetic_mix",

@@ -1,4 +1,6 @@
-"""Training / fine-tuning pairs from a rosbag2 recording with ground truth (via ``msg_tools``).
+"""Training / fine-tuning pairs from a rosbag2 recording with ground truth (via ``msg_tools``): the dataset
+``"bag"`` of :func:`regtr_core.training.datasets.build_dataset`, registered when this module is imported (it lives
+here, in the layer that reads ROS data, so that ``regtr_core`` never imports ``msg_tools``).
 
 Two layouts:
 

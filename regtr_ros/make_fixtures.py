@@ -1,6 +1,6 @@
 """Write the synthetic fixture bags ``synthetic_pairs/`` and ``synthetic_sequence/``.
 
-    python -m regtr_core.training.synthetic.make_fixtures --out bags/
+    python -m regtr_ros.make_fixtures --out bags/
 
 Seeds start at ``FIXTURE_SEED_BASE`` (9 000 000), disjoint from the train/val/test ranges of
 :mod:`regtr_core.training.datasets.synthetic`. Output is deterministic on one machine (same code, same bytes);
@@ -62,7 +62,7 @@ def fixture_pairs() -> list[dict]:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Command-line entry point; returns the exit status."""
-    parser = argparse.ArgumentParser(prog="python -m regtr_core.training.synthetic.make_fixtures",
+    parser = argparse.ArgumentParser(prog="python -m regtr_ros.make_fixtures",
                                      description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, default=Path("bags"), help="folder receiving the two bags")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
