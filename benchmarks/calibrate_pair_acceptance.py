@@ -51,8 +51,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from regtr_core.evaluation import metrics# noqa: E402
-from regtr_core.inference.acceptance import (RULE_KEYS, RULE_OFF, Evidence, Thresholds, decide, pair_evidence,  # noqa: E402
-                                   reverse_agreement)
+from regtr_core.inference.acceptance import (RULE_KEYS, RULE_OFF, Evidence, Thresholds, decide,  # noqa: E402
+                                             pair_evidence, reverse_agreement)
 from regtr_core.evaluation.protocols import RealLayout  # noqa: E402
 from regtr_core.training.datasets.threedmatch_real import TRAIN_SCENES, VAL_SCENES  # noqa: E402
 from regtr_core.inference.profiles import PROFILES  # noqa: E402

@@ -12,7 +12,8 @@ import sys
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
-from regtr_ros.parameters import INT_MAX, PARAMETERS, ParamSpec
+from regtr_core.inference.pipeline_config import INT_MAX
+from regtr_ros.parameters import PARAMETERS, ParamSpec
 
 PACKAGE = Path(__file__).resolve().parent
 YAML_PATH = PACKAGE / "config" / "registrar.yaml"

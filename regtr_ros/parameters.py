@@ -19,13 +19,8 @@ import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Optional
 
-from regtr_core.inference.odometry import FALLBACKS
-from regtr_core.inference.pipeline_config import ODOMETRY_METHODS, ODOMETRY_PRIORS, PipelineConfig
+from regtr_core.inference.pipeline_config import PipelineConfig
 from regtr_core.inference.profiles import AUTO, PROFILE_CHOICES, PROFILES
-from regtr_core.inference.refine import REFINE_MODES
-from regtr_core.inference.subsample import SUBSAMPLE_METHODS
-
-INT_MAX = 2 ** 31 - 1
 
 
 @dataclass(frozen=True)
@@ -48,16 +43,18 @@ class ParamSpec:
     deprecated: str = ""
 
 
-def _pipeline(name: str, description: str, low: Optional[float] = None, high: Optional[float] = None,
-              choices: tuple = (), static: bool = False, off: Optional[float] = None, field: str = "") -> ParamSpec:
-    """A parameter of the pipeline: its default is the :class:`PipelineConfig` field's (``field``, else the last part
-    of ``name``); its deprecated flat name is that field's name."""
+def _pipeline(name: str, description: str, static: bool = False, off: Optional[float] = None,
+              field: str = "") -> ParamSpec:
+    """A parameter of the pipeline: its default and range or choices are the :class:`PipelineConfig` field's
+    (``field``, else the last part of ``name``); its deprecated flat name is that field's name."""
     field = field or name.rpartition(".")[2]
-    return ParamSpec(name, _CONFIG_DEFAULTS[field], description, low, high, choices, static, field, off,
-                     field if field != name else "")
+    spec = _CONFIG_FIELDS[field]
+    meta = spec.metadata
+    return ParamSpec(name, spec.default, description, meta.get("low"), meta.get("high"), meta.get("choices", ()),
+                     static, field, off, field if field != name else "")
 
 
-_CONFIG_DEFAULTS = {f.name: f.default for f in dataclasses.fields(PipelineConfig)}
+_CONFIG_FIELDS = {f.name: f for f in dataclasses.fields(PipelineConfig)}
 #: the conventions of every parameter: -1 = the model's calibrated value, 0 = off / never (a size: automatic)
 MODEL_VALUE, OFF = -1.0, 0.0
 #: a previous release's flat max_inlier_rms / max_free_space_violation of 0 (refuse anything above 0) as a dotted value
@@ -66,7 +63,7 @@ _STRICTEST = 1e-9
 
 def _rule(key: str, description: str, off: Optional[float] = None) -> ParamSpec:
     return _pipeline(f"acceptance.{key}", f"{description}; -1 = the model's calibrated value, 0 = off "
-                     "(docs/ACCEPTANCE.md)", -1.0, 1.0, off=off)
+                     "(docs/ACCEPTANCE.md)", off=off)
 
 
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -82,7 +79,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("mode", "pair", "pair: register source/points -> target/points; odometry: chain scans of points",
               choices=("pair", "odometry"), static=True),
     _pipeline("refine", "ICP refinement of the network's pose: auto (as the checkpoint says; on for the bundled "
-              "model), on or off", choices=REFINE_MODES),
+              "model), on or off"),
     ParamSpec("input.sync_slop", 0.05, "pair mode: max stamp difference (s) of a source/target pair", 0.0, 3600.0,
               static=True, deprecated="sync_slop"),
     ParamSpec("input.sync_queue_size", 10, "pair mode: unmatched messages kept per input", 1, 10000, static=True,
@@ -94,14 +91,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("input.silence_warning", 5.0, "warn (log and /diagnostics) when an input topic has publishers but no "
               "message arrived for this many seconds (0 = never)", 0.0, 3600.0, static=True,
               deprecated="input_silence_warning"),
-    _pipeline("input.max_points", "subsample clouds with more points to this many (0 = never)", 0, INT_MAX),
-    _pipeline("input.subsample", "subsampling above input.max_points", choices=SUBSAMPLE_METHODS),
-    _pipeline("input.voxel_size", "input voxel size given to the registrar (0 = automatic: its own choice)", 0.0,
-              1e6),
+    _pipeline("input.max_points", "subsample clouds with more points to this many (0 = never)"),
+    _pipeline("input.subsample", "subsampling above input.max_points"),
+    _pipeline("input.voxel_size", "input voxel size given to the registrar (0 = automatic: its own choice)"),
     _pipeline("input.sensor_frames", "each cloud is in its sensor's frame, sensor at the origin, so the ICP polish "
               "may use the free space each sensor saw (false for clouds in a map frame; then also set "
               "acceptance.max_free_space_violation to 0 = off)"),
-    _pipeline("input.min_points", "clouds with fewer finite points are rejected as invalid", 1, INT_MAX),
+    _pipeline("input.min_points", "clouds with fewer finite points are rejected as invalid"),
     _rule("min_fitness", "reject results whose ICP polish lands a smaller fraction of the source within its last "
           "gate of the target"),
     _rule("max_inlier_rms", "reject results whose ICP inliers' RMS distance exceeds this fraction of the gate",
@@ -119,9 +115,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
           "inliers' RMS is at most this fraction of the gate, is registered the other way round too and published "
           "when that registration confirms the pose"),
     _pipeline("acceptance.min_confidence", "reject results with a lower network confidence (docs/COVARIANCE.md; "
-              "0 = off)", 0.0, 1.0),
-    _pipeline("acceptance.min_inlier_keypoints", "reject results with fewer confident keypoints (0 = off)", 0,
-              INT_MAX),
+              "0 = off)"),
+    _pipeline("acceptance.min_inlier_keypoints", "reject results with fewer confident keypoints (0 = off)"),
     ParamSpec("output.marker_min_overlap", 0.5, "draw correspondence lines of keypoints with a higher overlap", 0.0,
               1.0, deprecated="marker_min_overlap"),
     ParamSpec("frames.odom", "odom", "odometry mode: fixed frame of ~/odometry, ~/path and tf", static=True,
@@ -137,26 +132,26 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("frames.publish_tf", True, "odometry mode: broadcast odom -> base on /tf (needs tf2_ros)", static=True,
               deprecated="publish_tf"),
     _pipeline("odometry.keyframe_min_translation", "odometry: new keyframe after this translation (0 with the "
-              "rotation threshold 0 = every scan)", 0.0, 1e6, static=True),
-    _pipeline("odometry.keyframe_min_rotation_deg", "odometry: new keyframe after this rotation (degrees)", 0.0,
-              180.0, static=True),
+              "rotation threshold 0 = every scan)", static=True),
+    _pipeline("odometry.keyframe_min_rotation_deg", "odometry: new keyframe after this rotation (degrees)",
+              static=True),
     _pipeline("odometry.fallback", "odometry: pose reported for a rejected scan: constant_velocity (the motion "
-              "model's prediction) or hold (last pose); either way with an inflated covariance", choices=FALLBACKS,
+              "model's prediction) or hold (last pose); either way with an inflated covariance",
               static=True, field="odometry_fallback"),
     _pipeline("odometry.prior", "odometry: also refine the constant-velocity prediction of each scan's motion and "
-              "keep the better-fitting pose (none = the network's pose only)", choices=ODOMETRY_PRIORS, static=True,
+              "keep the better-fitting pose (none = the network's pose only)", static=True,
               field="odometry_prior"),
     _pipeline("odometry.method", "odometry: local_map (each scan tracked on a local map, the network where "
-              "tracking fails) or scan_to_scan (the network on every scan)", choices=ODOMETRY_METHODS, static=True,
+              "tracking fails) or scan_to_scan (the network on every scan)", static=True,
               field="odometry_method"),
     _pipeline("odometry.tracking_voxel_size", "odometry local_map: registration voxel (0 = automatic: the first "
-              "scan's 99th-percentile range / 50)", 0.0, 1e6, static=True),
+              "scan's 99th-percentile range / 50)", static=True),
     _pipeline("odometry.min_tracking_fitness", "odometry local_map: accept a step only when at least this fraction "
-              "of the scan's registration points lies within one voxel of the map (docs/ODOMETRY.md)", 0.0, 1.0),
+              "of the scan's registration points lies within one voxel of the map (docs/ODOMETRY.md)"),
     _pipeline("odometry.tracking_fitness_ratio", "odometry local_map: ... and at least this fraction of the median "
-              "fitness of the last 20 accepted steps", 0.0, 1.0),
+              "fitness of the last 20 accepted steps"),
     _pipeline("odometry.relocalize_after", "odometry local_map: after this many rejected scans in a row the local "
-              "map restarts at the predicted pose (0 = never)", 0, INT_MAX),
+              "map restarts at the predicted pose (0 = never)"),
 )
 SPECS = {p.name: p for p in PARAMETERS}
 DEFAULTS = {p.name: p.default for p in PARAMETERS}

@@ -211,7 +211,8 @@ def decide(evidence: Evidence, rule: Thresholds, reverse_agrees: Any) -> Any:
     """The pair-mode decision: accepted by the rule alone, or confirmed by the reverse registration
     (``reverse_agrees``: whether it agrees, :func:`reverse_agreement`; only consulted where
     :func:`needs_confirmation`). Bool or (N,) bool array like :func:`accepts`."""
-    return np.logical_or(accepts(evidence, rule), np.logical_and(reverse_agrees, accepts(evidence, rule, reverse_agrees)))
+    confirmed = np.logical_and(reverse_agrees, accepts(evidence, rule, reverse_agrees))
+    return np.logical_or(accepts(evidence, rule), confirmed)
 
 
 def reverse_agreement(pose: np.ndarray, reverse_pose: np.ndarray, gate: float) -> tuple[bool, float, float]:

@@ -26,7 +26,8 @@ from typing import Any, Optional
 
 import numpy as np
 
-from regtr_core.inference.acceptance import Evidence, Thresholds, needs_confirmation, rejection, reverse_agreement, RULE_KEYS
+from regtr_core.inference.acceptance import (RULE_KEYS, Evidence, Thresholds, needs_confirmation, rejection,
+                                            reverse_agreement)
 from regtr_core.inference.confidence import compute_confidence, stack_correspondences
 from regtr_core.inference.pipeline_config import PipelineConfig
 from regtr_core.inference.records import ACCEPTED, INVALID, REJECTED, Cloud, RegistrationRecord, registrar_timings

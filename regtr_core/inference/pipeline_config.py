@@ -1,21 +1,31 @@
-"""Options of the pair registration and the odometry (:class:`PipelineConfig`; the ``registrar`` node's
-parameters of the same names)."""
+"""Options of the pair registration and the odometry (:class:`PipelineConfig`): each field's default and allowed
+values in one place, which the ``registrar`` node's parameter table (``regtr_ros.parameters``, dotted names such as
+``input.max_points`` for ``max_points``) reads too."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
+from typing import Any, Optional
 
-from regtr_core.inference.acceptance import RULE_KEYS
 from regtr_core.inference.odometry import FALLBACKS
 from regtr_core.inference.refine import REFINE_MODES
 from regtr_core.inference.subsample import SUBSAMPLE_METHODS
 
 ODOMETRY_PRIORS = ("constant_velocity", "none")
 ODOMETRY_METHODS = ("local_map", "scan_to_scan")
+#: bounds of the options (inclusive; the node's parameter descriptors need finite ones): counts, lengths
+INT_MAX = 2 ** 31 - 1
+MAX_LENGTH = 1e6
+
+
+def option(default: Any, low: Optional[float] = None, high: Optional[float] = None, choices: tuple = ()) -> Any:
+    """A :class:`PipelineConfig` field with its default and its allowed range [low, high] or ``choices``, checked
+    at construction and read by the node's parameter table (``regtr_ros.parameters``)."""
+    return field(default=default, metadata={"low": low, "high": high, "choices": tuple(choices)})
 
 
 @dataclass(frozen=True)
 class PipelineConfig:
-    """Processing options (the node's parameters of the same names).
+    """Processing options (fields; the node's ``input.*``, ``acceptance.*``, ``odometry.*`` parameters).
 
     max_points: clouds with more points are subsampled to at most this many (0 = never);
     subsample: "random" (uniform, seeded) or "voxel" (one point per cell of the smallest cubic grid
@@ -27,8 +37,8 @@ class PipelineConfig:
     min_points: fewer finite points than this -> invalid;
     min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning, agreed_min_fitness,
     agreed_min_translation_conditioning, confirmed_max_inlier_rms, min_confidence, min_inlier_keypoints: acceptance
-    rule (docs/ACCEPTANCE.md, :mod:`regtr_core.inference.pair_registration`; negative for the first seven = the model's calibrated value,
-    ``RegistrationResult.acceptance``);
+    rule (docs/ACCEPTANCE.md, :mod:`regtr_core.inference.pair_registration`; negative for the first seven = the
+    model's calibrated value, ``RegistrationResult.acceptance``);
     keyframe_* and odometry_fallback:
     see regtr_core.inference.odometry; odometry_prior: "constant_velocity" gives the registrar the
     constant-velocity prediction of each scan's motion as ``initial_guess`` (refined next to the
@@ -42,53 +52,36 @@ class PipelineConfig:
     restarts at the predicted pose of the next rejected scan ("relocalized", covariance kept inflated); seed: random subsampling seed (results are reproducible).
     """
 
-    max_points: int = 20000
-    subsample: str = "random"
-    voxel_size: float = 0.0
-    refine: str = "auto"
+    max_points: int = option(20000, 0, INT_MAX)
+    subsample: str = option("random", choices=SUBSAMPLE_METHODS)
+    voxel_size: float = option(0.0, 0.0, MAX_LENGTH)
+    refine: str = option("auto", choices=REFINE_MODES)
     sensor_frames: bool = True
-    min_points: int = 16
-    min_confidence: float = 0.0
-    min_inlier_keypoints: int = 0
-    min_fitness: float = -1.0
-    max_inlier_rms: float = -1.0
-    max_free_space_violation: float = -1.0
-    min_translation_conditioning: float = -1.0
-    agreed_min_fitness: float = -1.0
-    agreed_min_translation_conditioning: float = -1.0
-    confirmed_max_inlier_rms: float = -1.0
-    keyframe_min_translation: float = 0.0
-    keyframe_min_rotation_deg: float = 0.0
-    odometry_fallback: str = "constant_velocity"
-    odometry_prior: str = "constant_velocity"
-    odometry_method: str = "local_map"
-    tracking_voxel_size: float = 0.0
-    min_tracking_fitness: float = 0.5
-    tracking_fitness_ratio: float = 0.85
-    relocalize_after: int = 5
+    min_points: int = option(16, 1, INT_MAX)
+    min_confidence: float = option(0.0, 0.0, 1.0)
+    min_inlier_keypoints: int = option(0, 0, INT_MAX)
+    min_fitness: float = option(-1.0, -1.0, 1.0)
+    max_inlier_rms: float = option(-1.0, -1.0, 1.0)
+    max_free_space_violation: float = option(-1.0, -1.0, 1.0)
+    min_translation_conditioning: float = option(-1.0, -1.0, 1.0)
+    agreed_min_fitness: float = option(-1.0, -1.0, 1.0)
+    agreed_min_translation_conditioning: float = option(-1.0, -1.0, 1.0)
+    confirmed_max_inlier_rms: float = option(-1.0, -1.0, 1.0)
+    keyframe_min_translation: float = option(0.0, 0.0, MAX_LENGTH)
+    keyframe_min_rotation_deg: float = option(0.0, 0.0, 180.0)
+    odometry_fallback: str = option("constant_velocity", choices=FALLBACKS)
+    odometry_prior: str = option("constant_velocity", choices=ODOMETRY_PRIORS)
+    odometry_method: str = option("local_map", choices=ODOMETRY_METHODS)
+    tracking_voxel_size: float = option(0.0, 0.0, MAX_LENGTH)
+    min_tracking_fitness: float = option(0.5, 0.0, 1.0)
+    tracking_fitness_ratio: float = option(0.85, 0.0, 1.0)
+    relocalize_after: int = option(5, 0, INT_MAX)
     seed: int = 0
 
     def __post_init__(self) -> None:
-        checks = [
-            (self.max_points >= 0, "max_points must be >= 0"),
-            (self.subsample in SUBSAMPLE_METHODS, f"subsample must be one of {SUBSAMPLE_METHODS}"),
-            (self.voxel_size >= 0.0, "voxel_size must be >= 0"),
-            (self.refine in REFINE_MODES, f"refine must be one of {REFINE_MODES}"),
-            (self.min_points >= 1, "min_points must be >= 1"),
-            (0.0 <= self.min_confidence <= 1.0, "min_confidence must be in [0, 1]"),
-            (self.min_inlier_keypoints >= 0, "min_inlier_keypoints must be >= 0"),
-            *((-1.0 <= getattr(self, key) <= 1.0, f"{key} must be in [-1, 1] (negative: the model's value)")
-              for key in RULE_KEYS),
-            (self.keyframe_min_translation >= 0.0, "keyframe_min_translation must be >= 0"),
-            (self.keyframe_min_rotation_deg >= 0.0, "keyframe_min_rotation_deg must be >= 0"),
-            (self.odometry_fallback in FALLBACKS, f"odometry_fallback must be one of {FALLBACKS}"),
-            (self.odometry_prior in ODOMETRY_PRIORS, f"odometry_prior must be one of {ODOMETRY_PRIORS}"),
-            (self.odometry_method in ODOMETRY_METHODS, f"odometry_method must be one of {ODOMETRY_METHODS}"),
-            (self.tracking_voxel_size >= 0.0, "tracking_voxel_size must be >= 0"),
-            (0.0 <= self.min_tracking_fitness <= 1.0, "min_tracking_fitness must be in [0, 1]"),
-            (0.0 <= self.tracking_fitness_ratio <= 1.0, "tracking_fitness_ratio must be in [0, 1]"),
-            (self.relocalize_after >= 0, "relocalize_after must be >= 0"),
-        ]
-        for ok, message in checks:
-            if not ok:
-                raise ValueError(message)
+        for spec in fields(self):
+            value, meta = getattr(self, spec.name), spec.metadata
+            if meta.get("choices") and value not in meta["choices"]:
+                raise ValueError(f"{spec.name} must be one of {meta['choices']}, got {value!r}")
+            if meta.get("low") is not None and not meta["low"] <= value <= meta["high"]:
+                raise ValueError(f"{spec.name} must be in [{meta['low']:g}, {meta['high']:g}], got {value!r}")
