@@ -42,7 +42,7 @@ def default_env() -> dict[str, str]:
 def run_setting(qos: str, count: int, rate: float) -> list[dict]:
     """One node with input QoS ``qos``; every case of CASES streamed into it in turn."""
     rows = []
-    with NodeProcess({"mode": "odometry", "qos_reliability": qos}, NODE, env=default_env()) as proc, \
+    with NodeProcess({"mode": "odometry", "input.qos_reliability": qos}, NODE, env=default_env()) as proc, \
             ClientSession("bench_large_clouds") as session:
         session.wait_for_node(proc)
         rec = Recorder(session.node, output_topics("odometry", NODE))

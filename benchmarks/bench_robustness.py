@@ -25,7 +25,7 @@ from tqdm import tqdm
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from regtr_ros.cli.demo import SHARED, conformance_weights  # noqa: E402
+from regtr_ros.shared_data import SHARED, conformance_weights  # noqa: E402
 from regtr_ros.fuzz import publish_hostile  # noqa: E402
 from regtr_ros.live import ClientSession, NodeProcess, Recorder, cloud_msg, output_topics  # noqa: E402
 from regtr_ros.messages import pose_from_msg, stamp_to_ns  # noqa: E402
@@ -57,7 +57,8 @@ def main() -> int:
     src, tgt = z["src_xyz"], z["tgt_xyz"]
     registrar = Registrar.from_checkpoint(checkpoint, config=args.config)
     params = {"checkpoint": checkpoint, "config": args.config, "device": "cpu", "num_threads": 2,
-              "min_confidence": 0.0, "min_inlier_keypoints": 0}
+              "acceptance.min_confidence": 0.0, "acceptance.min_inlier_keypoints": 0,
+              "input.qos_reliability": "reliable"}
     per_round = args.hostile // args.rounds
     rng = np.random.default_rng(0)
     kinds_total: dict[str, int] = {}

@@ -103,7 +103,7 @@ class InputHealth:
         if self._unmatched_since is not None and now - self._unmatched_since >= self.silence_s:
             return (f"{self.topic}: {len(self.publishers)} publisher{'s' * (len(self.publishers) != 1)} "
                     f"({', '.join(self.publishers)}) but none matches the node's {self.subscription} subscription: "
-                    f"set qos_reliability to auto (the default) or to what the publishers offer")
+                    f"set input.qos_reliability to auto (the default) or to what the publishers offer")
         if self._matched_since is None:
             return ""
         got = sum(r for _, r, _ in self._recent)

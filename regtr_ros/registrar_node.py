@@ -1,4 +1,4 @@
-"""The ``registrar`` node: a thin rclpy adapter over :mod:`regtr_ros.pipeline`.
+"""The ``registrar`` node: a thin rclpy adapter over :mod:`regtr_core.inference.pipeline`.
 
 Run: ``ros2 run regtr_ros registrar`` or ``python -m regtr_ros.registrar_node [--ros-args ...]``.
 Topics, parameters, frames and the confidence rule: docs/NODE.md.
@@ -34,7 +34,9 @@ from regtr_ros.diagnostics import WARN, Stats
 from regtr_ros.inputs import POLL_PERIOD_S, CloudInput
 from regtr_ros.parameters import (ParameterValueError, declare, load_registrar, pipeline_config, pose_matrix,
                                   validate)
-from regtr_ros.pipeline import INVALID, REJECTED, Cloud, Pipeline, cloud_from_msg
+from regtr_core.inference.pipeline import Pipeline
+from regtr_core.inference.records import INVALID, REJECTED, Cloud
+from regtr_ros.messages import cloud_from_msg
 from regtr_ros.tf_output import TfOutput
 
 LOG_THROTTLE_S = 2.0
@@ -118,7 +120,7 @@ class RegistrarNode(Node):
                            self._input("target/points", lambda m: self._on_pair_cloud(1, m))]
         else:
             self.inputs = [self._input("points", self._on_scan)]
-            if self.values["publish_tf"]:
+            if self.values["frames.publish_tf"]:
                 self.tf_output = TfOutput(self)
                 if self.tf_output.backend == "none":
                     self.get_logger().warning("neither tf2_ros nor tf2_msgs is importable: odom -> base is not "
@@ -134,15 +136,15 @@ class RegistrarNode(Node):
 
     # ------------------------------------------------------------------ set-up helpers
     def _input(self, topic: str, callback: Any) -> CloudInput:
-        return CloudInput(self, topic, callback, self.values["qos_reliability"],
-                          self.values["input_silence_warning"])
+        return CloudInput(self, topic, callback, self.values["input.qos_reliability"],
+                          self.values["input.silence_warning"])
 
     def _poll_inputs(self) -> None:
         for cloud_input in self.inputs:
             cloud_input.poll()
 
     def _new_sync(self) -> ApproximateTimeSynchronizer:
-        return ApproximateTimeSynchronizer(self.values["sync_queue_size"], self.values["sync_slop"])
+        return ApproximateTimeSynchronizer(self.values["input.sync_queue_size"], self.values["input.sync_slop"])
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         updates = {}
@@ -158,7 +160,7 @@ class RegistrarNode(Node):
             return SetParametersResult(successful=False, reason=str(err))
         self.values = merged
         self.pipeline.config = config  # read by the worker at its next job
-        self.outputs.marker_min_overlap = merged["marker_min_overlap"]
+        self.outputs.marker_min_overlap = merged["output.marker_min_overlap"]
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ executor thread
@@ -167,7 +169,7 @@ class RegistrarNode(Node):
         received = time.monotonic_ns()
         self.stats.count(f"received_{what}")
         try:
-            return cloud_from_msg(msg, self.values["min_points"], received)
+            return cloud_from_msg(msg, self.values["input.min_points"], received)
         except Exception as err:  # noqa: BLE001 - any bad message is counted and skipped
             self._bad_message(f"bad {what} message: {err}")
             return None
@@ -266,12 +268,12 @@ class RegistrarNode(Node):
 
     def _send_static_sensor_tf(self, cloud_frame: str) -> None:
         """Once: base_frame -> sensor_frame (base_to_sensor) on /tf_static when base_frame is set."""
-        base = self.values["base_frame"]
-        sensor = self.values["sensor_frame"] or cloud_frame
+        base = self.values["frames.base"]
+        sensor = self.values["frames.sensor"] or cloud_frame
         if self._static_sent or not base or base == sensor:
             return
         self.tf_output.send_static(messages.static_transform_msg(
-            self.get_clock().now().nanoseconds, base, sensor, pose_matrix(self.values["base_to_sensor"])))
+            self.get_clock().now().nanoseconds, base, sensor, pose_matrix(self.values["frames.base_to_sensor"])))
         self._static_sent = True
 
     def shutdown(self) -> None:

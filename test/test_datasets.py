@@ -5,11 +5,11 @@ import torch
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from regtr_core.config import RegTRConfig
-from regtr_core.datasets import DATASETS, available_datasets, build_dataset, register_dataset
-from regtr_core.datasets.collate import PairBatch, PairCollate
-from regtr_core.datasets.transforms import apply_pose, invert_pose, overlap_masks, paper_augment
-from regtr_core.metrics import rotation_angle_deg
+from regtr_core.inference.config import RegTRConfig
+from regtr_core.training.datasets import DATASETS, available_datasets, build_dataset, register_dataset
+from regtr_core.training.datasets.collate import PairBatch, PairCollate
+from regtr_core.training.datasets.transforms import apply_pose, invert_pose, overlap_masks, paper_augment
+from regtr_core.evaluation.metrics import rotation_angle_deg
 
 SMALL = RegTRConfig.from_dict(dict(first_subsampling_dl=0.06, conv_radius=2.75, num_layers=2,
                                    neighborhood_limits=[20, 20], first_feats_dim=16, d_embed=12, nhead=2,
@@ -45,8 +45,11 @@ def test_registry_builds_registered_and_lists_names():
 
     assert len(build_dataset("_test_constant", n=3)) == 3
     assert "_test_constant" in available_datasets()
-    for name in ("modelnet", "3dmatch", "bag", "cached_pairs"):
+    for name in ("modelnet", "3dmatch", "cached_pairs"):
         assert name in available_datasets()
+    import regtr_ros.bag_dataset  # noqa: F401  registers the rosbag format
+
+    assert "bag" in available_datasets()
     with pytest.raises(ValueError, match="already registered"):
         register_dataset("_test_constant")(lambda: None)
     DATASETS.pop("_test_constant")
@@ -88,7 +91,7 @@ def test_modelnet_deterministic_mode_reseeds_per_index(modelnet_npz):
 
 
 def test_modelnet_p_half_crops_through_the_centroid(modelnet_npz):
-    from regtr_core.datasets.modelnet import crop_half_space
+    from regtr_core.training.datasets.modelnet import crop_half_space
 
     raw = _shapes(1)[0]
     keep = crop_half_space(raw, 0.5, np.random.RandomState(3))
@@ -197,7 +200,7 @@ def test_collate_builds_pyramid_and_overlap_in_workers(modelnet_npz):
 @pytest.fixture
 def modelnet_cache(modelnet_npz, tmp_path):
     """A two-pair ``cached_pairs`` file of the ModelNet fixture at an automatic scale (64 coarse points)."""
-    from regtr_core.datasets.cache import build_cache
+    from regtr_core.training.datasets.cache import build_cache
 
     return build_cache({"name": "modelnet", "root": str(modelnet_npz), "split": "test"}, tmp_path / "c.npz", 2,
                        scaling={"coarse_voxel": 0.2, "target_coarse_points": 64}, voxel=0.05,
@@ -255,6 +258,7 @@ def _world_and_poses(n: int = 4):
 
 
 def test_bag_sequence_pairs_from_tf(tmp_path):
+    import regtr_ros.bag_dataset  # noqa: F401  registers "bag"
     from msg_tools.record import write_sequence_bag
 
     scans, poses = _world_and_poses()
@@ -274,6 +278,7 @@ def test_bag_sequence_pairs_from_tf(tmp_path):
 
 
 def test_bag_pair_layout(tmp_path):
+    import regtr_ros.bag_dataset  # noqa: F401  registers "bag"
     from msg_tools.record import write_pair_bag
 
     scans, poses = _world_and_poses(2)

@@ -12,7 +12,9 @@ from sensor_msgs.msg import PointCloud2  # noqa: E402
 from msg_tools.pointcloud2 import read_points  # noqa: E402
 from regtr_ros.live import ClientSession, NodeProcess, Recorder, cloud_msg, output_topics  # noqa: E402
 from regtr_ros.messages import pose_from_msg, stamp_to_ns  # noqa: E402
-from regtr_ros.pipeline import Cloud, Pipeline, PipelineConfig  # noqa: E402
+from regtr_core.inference.pipeline import Pipeline  # noqa: E402
+from regtr_core.inference.pipeline_config import PipelineConfig  # noqa: E402
+from regtr_core.inference.records import Cloud  # noqa: E402
 
 SEC = 1_000_000_000
 ANSWER_TIMEOUT = 90.0
@@ -20,7 +22,7 @@ ANSWER_TIMEOUT = 90.0
 
 def _params(weights, **extra):
     return {"checkpoint": str(weights), "config": "modelnet", "device": "cpu", "num_threads": 1,
-            "min_confidence": 0.0, "min_inlier_keypoints": 0, **extra}
+            "acceptance.min_confidence": 0.0, "acceptance.min_inlier_keypoints": 0, **extra}
 
 
 @pytest.fixture(scope="module")
@@ -133,11 +135,11 @@ def _set_param(session, name, value):
 def test_rejection_and_runtime_parameters(pair_node, clouds):
     proc, session, rec, pubs = pair_node
     src, tgt = clouds
-    bad = _set_param(session, "min_confidence", 2.0)
-    assert not bad.successful and "min_confidence" in bad.reason
+    bad = _set_param(session, "acceptance.min_confidence", 2.0)
+    assert not bad.successful and "acceptance.min_confidence" in bad.reason
     static = _set_param(session, "mode", "odometry")
     assert not static.successful
-    assert _set_param(session, "min_confidence", 1.0).successful
+    assert _set_param(session, "acceptance.min_confidence", 1.0).successful
     try:
         before = rec.count("rejected")
         stamp = 20 * SEC
@@ -147,7 +149,7 @@ def test_rejection_and_runtime_parameters(pair_node, clouds):
         session.spin_until(lambda: False, 1.0)
         assert not _transform_at(rec, stamp)
     finally:
-        assert _set_param(session, "min_confidence", 0.0).successful
+        assert _set_param(session, "acceptance.min_confidence", 0.0).successful
 
 
 def test_reset_service(pair_node, clouds):
@@ -187,9 +189,9 @@ def test_odometry_mode(conformance_weights, registrar, shared_dir, tmp_path):
 
     scans = _scan_sequence(shared_dir)
     # the network on every scan (the default local-map odometry over DDS: test_odometry_stream_dds.py); the
-    # reliable publisher gets a reliable input (qos_reliability auto), so no scan of this lock-step test is lost
-    proc = NodeProcess(_params(conformance_weights("modelnet"), mode="odometry", odom_frame="map_odom",
-                               odometry_method="scan_to_scan"),
+    # reliable publisher gets a reliable input (input.qos_reliability auto), so no scan of this lock-step test is lost
+    proc = NodeProcess(_params(conformance_weights("modelnet"), mode="odometry", **{
+        "frames.odom": "map_odom", "odometry.method": "scan_to_scan"}),
                        node_name="registrar_odom", log_path=tmp_path / "odom.log")
     with proc, ClientSession("test_odom_client") as session:
         session.wait_for_node(proc)

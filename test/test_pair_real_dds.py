@@ -14,7 +14,7 @@ pytestmark = pytest.mark.timeout(600)
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import PointCloud2  # noqa: E402
 
-from regtr_core import metrics  # noqa: E402
+from regtr_core.evaluation import metrics  # noqa: E402
 from regtr_ros.live import ClientSession, NodeProcess, Recorder, cloud_msg, output_topics  # noqa: E402
 from regtr_ros.messages import pose_from_msg, stamp_to_ns  # noqa: E402
 
@@ -25,7 +25,7 @@ OTHER_SCENE, OTHER_FRAGMENT = "sun3d-hotel_umd-maryland_hotel3", 8
 
 @pytest.fixture(scope="module")
 def real_pair(shared_dir):
-    from regtr_core.datasets.scene_fragments import SceneFragments
+    from regtr_core.training.datasets.scene_fragments import SceneFragments
 
     root = shared_dir / "data" / "3dmatch_real"
     if not (root / f"{SCENE}.npz").is_file():
@@ -38,7 +38,7 @@ def real_pair(shared_dir):
 
 def test_node_defaults_publish_a_correct_real_pair_and_refuse_a_wrong_one(real_pair, tmp_path):
     pair, other = real_pair
-    # the node's defaults: its input follows the reliable publishers below (qos_reliability auto)
+    # the node's defaults: its input follows the reliable publishers below (input.qos_reliability auto)
     proc = NodeProcess({}, log_path=tmp_path / "node.log")
     with proc, ClientSession("test_pair_real_client") as session:
         session.wait_for_node(proc)
