@@ -8,9 +8,11 @@ Layouts: ``xyz`` (float32 x y z, 12 bytes a point: 1.45 MB a sweep) and ``lidar3
 time float32, ring uint16, padded to 32 bytes like a driver's point: 3.9 MB a sweep). With several
 ``--topics`` each gets the same sweep with the same stamp (pair mode: source and target). The sweeps run
 forwards then backwards (a continuous drive). The publisher waits up to ``--wait`` s for a subscriber on
-every topic, publishes, keeps its participant up 3 s so reliable retransmissions finish, and prints one
-JSON line ``{"sent": N, "bytes": B, "waited_s": W}`` (B: the mean message size). Fast DDS settings come
-from the environment (``FASTRTPS_DEFAULT_PROFILES_FILE``), as for a real driver.
+every topic and ``--settle`` s more (a writer sees a reader match before the reader has matched it, and a
+volatile reader skips what was written in between: DDS start-up, not loss in the stream), publishes, keeps
+its participant up 3 s so reliable retransmissions finish, and prints one JSON line
+``{"sent": N, "bytes": B, "waited_s": W}`` (B: the mean message size). Fast DDS settings come from the
+environment (``FASTRTPS_DEFAULT_PROFILES_FILE``), as for a real driver.
 """
 from __future__ import annotations
 
@@ -72,6 +74,7 @@ def main() -> int:
     parser.add_argument("--rate", type=float, default=10.0)
     parser.add_argument("--topics", nargs="+", default=["/points"])
     parser.add_argument("--wait", type=float, default=30.0, help="seconds to wait for subscribers")
+    parser.add_argument("--settle", type=float, default=1.0, help="seconds to wait once they matched")
     parser.add_argument("--first-stamp-s", type=int, default=1000)
     args = parser.parse_args()
 
@@ -98,6 +101,7 @@ def main() -> int:
     t0 = time.monotonic()
     while time.monotonic() - t0 < args.wait and not all(p.get_subscription_count() for p in pubs):
         rclpy.spin_once(node, timeout_sec=0.05)
+    time.sleep(args.settle)
     waited = time.monotonic() - t0
     period = 1.0 / args.rate
     start, sizes = time.monotonic(), []
