@@ -26,7 +26,7 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "test"))
 
 from cloud_stream_publisher import publisher_process, summary  # noqa: E402
-from regtr_ros.cli.demo import SHARED  # noqa: E402
+from regtr_ros.shared_data import SHARED  # noqa: E402
 from regtr_ros.live import (LARGE_DATA_PROFILE, PROFILE_VARIABLES, ClientSession, NodeProcess,  # noqa: E402
                             Recorder, output_topics, ros_env)
 
