@@ -10,8 +10,9 @@ scale and training input voxel (``metadata["input_scaling"]``). Latency = regist
 Rows: ``regtr`` = ``register()`` as shipped (Kabsch pose + the checkpoint's ICP refinement),
 ``regtr_coarse`` = the network's Kabsch pose alone (``refine=False``; same call, so its latency is the
 register time without the refine stage).
-FPFH + RANSAC: ``regtr_core.evaluation.baselines.fpfh_ransac.FpfhRansac`` defaults (voxel = auto_voxel_size,
-normals 2v, FPFH 5v, mutual filter, inlier 1.5v, 100k iterations, confidence 0.999); ``fpfh_ransac+icp``
+FPFH + RANSAC: the fast variant ``regtr_core.evaluation.baselines.fpfh_ransac.fast_fpfh_ransac`` (voxel =
+auto_voxel_size, normals 2v, FPFH 5v, mutual filter, inlier 1.5v, 100k iterations, confidence 0.999, no ICP:
+the settings of the tables in docs/TRAINING.md; ``fpfh_ransac`` itself adds its own ICP); ``fpfh_ransac_fast+icp``
 adds the point-to-plane ICP baseline (``regtr_core.evaluation.baselines.icp.PointToPlaneIcp`` defaults) from its pose,
 so both pipelines get a local refinement.
 
@@ -54,10 +55,10 @@ def evaluate(checkpoint: Optional[str], n_pairs: int, baseline: bool) -> list[di
     reg = Registrar.from_checkpoint(checkpoint) if checkpoint else Registrar.default(profile="lidar")
     fpfh = icp = None
     if baseline:
-        from regtr_core.evaluation.baselines.fpfh_ransac import FpfhRansac
+        from regtr_core.evaluation.baselines.fpfh_ransac import fast_fpfh_ransac
         from regtr_core.evaluation.baselines.icp import PointToPlaneIcp
 
-        fpfh, icp = FpfhRansac(), PointToPlaneIcp()
+        fpfh, icp = fast_fpfh_ransac(), PointToPlaneIcp()
     pairs = SyntheticMix(n_pairs, seed_offset=TEST_SEED_OFFSET)
     rows = []
     for i in tqdm(range(n_pairs), desc="eval_synthetic", dynamic_ncols=True):
@@ -71,9 +72,9 @@ def evaluate(checkpoint: Optional[str], n_pairs: int, baseline: bool) -> list[di
         results.append(("regtr_coarse", res.coarse_pose, ms - res.timings_ms.get("refine", 0.0)))
         if fpfh is not None and icp is not None:
             est_f, ms_f = fpfh.register(pair["src_xyz"], pair["tgt_xyz"])
-            results.append(("fpfh_ransac", est_f, ms_f))
+            results.append(("fpfh_ransac_fast", est_f, ms_f))
             est_i, ms_i = icp.register(pair["src_xyz"], pair["tgt_xyz"], init=est_f)
-            results.append(("fpfh_ransac+icp", est_i, ms_f + ms_i))
+            results.append(("fpfh_ransac_fast+icp", est_i, ms_f + ms_i))
         for method, est, ms in results:
             rre = float(relative_rotation_error(pair["pose"], est))
             rte = float(relative_translation_error(pair["pose"], est))

@@ -8,6 +8,7 @@ from regtr_core.evaluation import metrics as m
 from regtr_core.evaluation.baselines import (PairwiseOdometry, UnknownMethodError, make_odometry_method,
                                   make_pair_method)
 from regtr_core.evaluation.baselines.base import auto_voxel_size
+from regtr_core.evaluation.baselines.fpfh_ransac import INDOOR_VOXEL_M, OUTDOOR_VOXEL_M
 from regtr_core.errors import RegistrationInputError
 
 
@@ -40,6 +41,7 @@ def test_auto_voxel_size_scales(modelnet_cloud):
 
 
 @pytest.mark.parametrize("name, euler, max_rre", [("fpfh_ransac", (40, 20, 10), 3.0),
+                                                   ("fpfh_ransac_fast", (40, 20, 10), 3.0),
                                                    ("icp", (6, 3, 2), 2.0), ("gicp", (6, 3, 2), 2.0)])
 def test_pair_methods_recover_known_pose(modelnet_cloud, name, euler, max_rre):
     gt = make_pose(euler, (0.05, -0.03, 0.02))
@@ -48,6 +50,30 @@ def test_pair_methods_recover_known_pose(modelnet_cloud, name, euler, max_rre):
     assert pose.shape == (4, 4) and ms > 0
     assert m.relative_rotation_error(gt, pose) < max_rre
     assert m.relative_translation_error(gt, pose) < 0.05
+
+
+def test_fpfh_ransac_defaults_are_the_literatures_settings(modelnet_cloud):
+    method = make_pair_method("fpfh_ransac")
+    assert (method.max_iteration, method.confidence, method.mutual_filter, method.icp) == (4_000_000, 0.999, False,
+                                                                                             True)
+    assert method.voxel(modelnet_cloud) == INDOOR_VOXEL_M == 0.05  # objects and rooms: 3DMatch's 5 cm
+    assert method.voxel(room() * 10) == OUTDOOR_VOXEL_M == 0.3  # a 200 m scene: KITTI's 0.3 m
+    assert make_pair_method("fpfh_ransac", voxel_size=0.02).voxel(modelnet_cloud) == 0.02  # other units: every
+    fast = make_pair_method("fpfh_ransac_fast")  # radius is a multiple of the voxel (docs/BASELINES.md)
+    assert (fast.max_iteration, fast.mutual_filter, fast.icp, fast.name) == (100_000, True, False, "fpfh_ransac_fast")
+    assert fast.voxel(modelnet_cloud) == pytest.approx(auto_voxel_size(modelnet_cloud))
+    with pytest.raises(ValueError, match="voxel_rule"):
+        make_pair_method("fpfh_ransac", voxel_rule="guess")
+
+
+def test_fpfh_ransac_registers_a_real_3dmatch_pair(shared_dir):
+    from regtr_core.training.datasets.scene_fragments import SceneFragments
+
+    root = shared_dir / "data" / "3dmatch_real"
+    scene = SceneFragments.load(root, "sun3d-mit_lab_hj-lab_hj_tea_nov_2_2012_scan1_erika")
+    gt = scene.relative_pose(33, 37)
+    pose, ms = make_pair_method("fpfh_ransac").register(scene.fragment(37), scene.fragment(33))
+    assert m.relative_rotation_error(gt, pose) < 5.0 and m.relative_translation_error(gt, pose) < 0.1 and ms > 0
 
 
 def test_pair_method_rejects_bad_input(modelnet_cloud):

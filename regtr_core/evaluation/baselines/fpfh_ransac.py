@@ -1,4 +1,5 @@
-"""Global baseline: Open3D FPFH features + RANSAC on feature matches (parameters in docs/BASELINES.md)."""
+"""Global baseline: Open3D FPFH features + RANSAC on feature matches, then point-to-plane ICP, at the settings
+of the registration literature (parameters in docs/BASELINES.md); ``fpfh_ransac_fast`` is a faster variant."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -7,33 +8,58 @@ from typing import Optional
 import numpy as np
 import open3d as o3d
 
-from regtr_core.evaluation.baselines.base import Timer, check_cloud
+from regtr_core.evaluation.baselines.base import Timer, auto_voxel_size, check_cloud
 from regtr_core.evaluation.baselines.open3d_common import downsampled_pair
+from regtr_core.inference.profiles import MAX_RGBD_EXTENT_M, robust_extent
 
 reg = o3d.pipelines.registration
+
+INDOOR_VOXEL_M = 0.05   # 3DMatch (FPFH + RANSAC rows of the 3DMatch / 3DLoMatch literature)
+OUTDOOR_VOXEL_M = 0.3   # KITTI
+VOXEL_RULES = ("standard", "auto")
+
+
+def standard_voxel_size(xyz: np.ndarray) -> float:
+    """The literature's voxel for a cloud (N, 3) in metres: ``INDOOR_VOXEL_M`` for indoor scenes and objects,
+    ``OUTDOOR_VOXEL_M`` for outdoor scans, told apart by the robust extent as the bundled model profiles are
+    (``profiles.MAX_RGBD_EXTENT_M``)."""
+    return INDOOR_VOXEL_M if robust_extent(xyz) <= MAX_RGBD_EXTENT_M else OUTDOOR_VOXEL_M
 
 
 @dataclass
 class FpfhRansac:
-    """FPFH + RANSAC. voxel_size None = :func:`auto_voxel_size` of the target; radii are multiples of it.
-
-    normal radius 2 v, FPFH radius 5 v (max 100 neighbours), mutual filter, inlier distance 1.5 v,
-    edge-length checker 0.9, RANSAC n = 3, max_iteration / confidence as given, Open3D seed ``seed``.
-    """
+    """FPFH + RANSAC (+ ICP). Every radius is a multiple of the voxel v: normals 2 v (30 neighbours), FPFH 5 v
+    (100 neighbours), RANSAC on 3 feature matches (``mutual_filter`` or not) with inlier distance 1.5 v,
+    edge-length checker 0.9, ``max_iteration`` / ``confidence``, Open3D seed ``seed``; then, with ``icp``,
+    point-to-plane ICP at 1.5 v from the RANSAC pose. v = ``voxel_size``, else by ``voxel_rule``: "standard"
+    (:func:`standard_voxel_size` of the target: 5 cm indoor, 0.3 m outdoor) or "auto"
+    (:func:`auto_voxel_size` of the target). The defaults are the literature's settings."""
 
     voxel_size: Optional[float] = None
-    max_iteration: int = 100000
+    voxel_rule: str = "standard"
+    max_iteration: int = 4_000_000
     confidence: float = 0.999
-    mutual_filter: bool = True
+    mutual_filter: bool = False
+    icp: bool = True
     seed: int = 0
     name: str = "fpfh_ransac"
+
+    def __post_init__(self) -> None:
+        if self.voxel_rule not in VOXEL_RULES:
+            raise ValueError(f"voxel_rule must be one of {VOXEL_RULES}, got {self.voxel_rule!r}")
+
+    def voxel(self, tgt_xyz: np.ndarray) -> float:
+        """The voxel v used for a pair with target (M, 3) ``tgt_xyz``."""
+        if self.voxel_size:
+            return float(self.voxel_size)
+        return standard_voxel_size(tgt_xyz) if self.voxel_rule == "standard" else auto_voxel_size(tgt_xyz)
 
     def register(self, src_xyz: np.ndarray, tgt_xyz: np.ndarray,
                  init: Optional[np.ndarray] = None) -> tuple[np.ndarray, float]:
         """Pose (4, 4) source -> target and wall time (ms, incl. downsampling and features); ``init`` ignored."""
         src, tgt = check_cloud(src_xyz, "source"), check_cloud(tgt_xyz, "target")
         with Timer() as timer:
-            v, src_down, tgt_down = downsampled_pair(src, tgt, self.voxel_size)
+            v, src_down, tgt_down = downsampled_pair(src, tgt, self.voxel(tgt))
             feat = o3d.geometry.KDTreeSearchParamHybrid(radius=5 * v, max_nn=100)
             src_f, tgt_f = (reg.compute_fpfh_feature(p, feat) for p in (src_down, tgt_down))
             o3d.utility.random.seed(self.seed)
@@ -42,4 +68,15 @@ class FpfhRansac:
                 reg.TransformationEstimationPointToPoint(False), 3,
                 [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(1.5 * v)],
                 reg.RANSACConvergenceCriteria(self.max_iteration, self.confidence))
-        return np.array(result.transformation, dtype=np.float64), timer.ms
+            pose = result.transformation
+            if self.icp:
+                pose = reg.registration_icp(src_down, tgt_down, 1.5 * v, pose,
+                                            reg.TransformationEstimationPointToPlane()).transformation
+        return np.array(pose, dtype=np.float64), timer.ms
+
+
+def fast_fpfh_ransac(**params: object) -> FpfhRansac:
+    """The faster variant ``fpfh_ransac_fast`` (this project's earlier baseline): automatic voxel, mutual
+    filter, at most 100 000 RANSAC iterations, no ICP; ``params`` override any of these."""
+    settings = dict(voxel_rule="auto", max_iteration=100_000, mutual_filter=True, icp=False, name="fpfh_ransac_fast")
+    return FpfhRansac(**{**settings, **params})
