@@ -18,10 +18,8 @@ from typing import Optional, Protocol
 import numpy as np
 from scipy.spatial import cKDTree
 
-from regtr_core.inference.arrays import median_spacing
-
-from regtr_core.inference.arrays import finite_row_mask
 from regtr_core.errors import RegistrationInputError
+from regtr_core.inference.arrays import finite_row_mask, median_spacing
 
 
 class PairMethod(Protocol):
