@@ -27,29 +27,24 @@ sys.path.insert(0, str(REPO / "test"))
 
 from cloud_stream_publisher import publisher_process, summary  # noqa: E402
 from regtr_ros.shared_data import SHARED  # noqa: E402
-from regtr_ros.live import (LARGE_DATA_PROFILE, PROFILE_VARIABLES, ClientSession, NodeProcess,  # noqa: E402
-                            Recorder, output_topics, ros_env)
+from regtr_ros.live import (PROFILE_VARIABLES, ClientSession, NodeProcess, Recorder, output_topics,  # noqa: E402
+                            profile_env)
 
 NODE = "registrar_large_bench"
 CASES = [(reliability, profile, layout) for layout in ("xyz", "lidar32")
          for reliability in ("reliable", "best_effort") for profile in (False, True)]
 
 
-def default_env() -> dict[str, str]:
-    return {k: v for k, v in ros_env().items() if k not in PROFILE_VARIABLES}
-
 
 def run_setting(qos: str, count: int, rate: float) -> list[dict]:
     """One node with input QoS ``qos``; every case of CASES streamed into it in turn."""
     rows = []
-    with NodeProcess({"mode": "odometry", "input.qos_reliability": qos}, NODE, env=default_env()) as proc, \
+    with NodeProcess({"mode": "odometry", "input.qos_reliability": qos}, NODE, env=profile_env(False)) as proc, \
             ClientSession("bench_large_clouds") as session:
         session.wait_for_node(proc)
         rec = Recorder(session.node, output_topics("odometry", NODE))
         for reliability, profile, layout in tqdm(CASES, desc=f"node input {qos}", unit="case"):
-            env = default_env()
-            if profile:
-                env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LARGE_DATA_PROFILE)
+            env = profile_env(profile)
             before = session.settled_counts(rec, NODE)
             publisher = publisher_process(SHARED, reliability, layout, ["/points"], count, rate, env)
             warned, subscribed = False, set()
@@ -101,6 +96,10 @@ def main() -> int:
     parser.add_argument("--rate", type=float, default=10.0)
     parser.add_argument("--plot", type=Path, help="write a bar chart PNG here")
     args = parser.parse_args()
+    if not (SHARED / "data" / "kitti360_sweeps").is_dir():
+        print(f"bench_large_clouds_dds: {SHARED / 'data' / 'kitti360_sweeps'} not found (is ../shared beside the "
+              "repository, or REGTR_SHARED set?)", file=sys.stderr)
+        return 2
     os.environ.setdefault("ROS_DOMAIN_ID", "49")
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     for name in PROFILE_VARIABLES:

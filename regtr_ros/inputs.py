@@ -18,6 +18,7 @@ import time
 from typing import Any, Callable, Optional, Sequence
 
 AUTO, RELIABLE, BEST_EFFORT = "auto", "reliable", "best_effort"
+CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
 RELIABILITY_CHOICES = (AUTO, BEST_EFFORT, RELIABLE)
 POLL_PERIOD_S = 0.25
 WARN_EVERY_S = 30.0
@@ -44,7 +45,9 @@ class InputHealth:
     (since the last message, or since the publishers matched) or DDS reported more than
     ``LOSS_WARN_FRACTION`` of the samples of the last ``LOSS_WINDOW_S`` seconds lost; and when the topic has
     had publishers for ``silence_s`` seconds none of which matched the subscription (a fixed reliability they
-    do not offer). ``silence_s`` 0 turns the watch off. Times are ``time.monotonic()`` seconds."""
+    do not offer); and at once when the topic has publishers of another message type (``foreign_types``,
+    which DDS never matches with a PointCloud2 reader). ``silence_s`` 0 turns the watch off. Times are
+    ``time.monotonic()`` seconds."""
 
     def __init__(self, topic: str, silence_s: float) -> None:
         self.topic = topic
@@ -57,6 +60,7 @@ class InputHealth:
         self.received = 0
         self.lost = 0
         self.publishers: tuple[str, ...] = ()
+        self.foreign_types: tuple[str, ...] = ()
         self.matched = 0
         self.subscription = "none"
         self.warning = ""
@@ -73,11 +77,13 @@ class InputHealth:
             self.lost += count
             self._recent.append((now, 0, count))
 
-    def update(self, now: float, matched: int, publishers: Sequence[str], subscription: str) -> str:
+    def update(self, now: float, matched: int, publishers: Sequence[str], subscription: str,
+               foreign_types: Sequence[str] = ()) -> str:
         """Take the graph's state and keep the warning now due (``warning``, "" for none) for the diagnostics;
         returns it when it is to be logged (it just started, or was last logged ``WARN_EVERY_S`` ago), else ""."""
         with self._lock:
             self.matched, self.publishers, self.subscription = int(matched), tuple(publishers), subscription
+            self.foreign_types = tuple(foreign_types)
             if self.matched == 0:
                 self._matched_since = None
             elif self._matched_since is None:
@@ -100,6 +106,9 @@ class InputHealth:
     def _warning(self, now: float) -> str:
         if self.silence_s <= 0:
             return ""
+        if self.foreign_types:
+            return (f"{self.topic}: published as {', '.join(self.foreign_types)}; the node takes {CLOUD_TYPE} only "
+                    f"(remap its input to a PointCloud2 topic)")
         if self._unmatched_since is not None and now - self._unmatched_since >= self.silence_s:
             return (f"{self.topic}: {len(self.publishers)} publisher{'s' * (len(self.publishers) != 1)} "
                     f"({', '.join(self.publishers)}) but none matches the node's {self.subscription} subscription: "
@@ -189,8 +198,9 @@ class CloudInput:
         self._callback(msg)
 
     def poll(self) -> None:
-        offered = [_reliability_name(info.qos_profile.reliability)
-                   for info in self._node.get_publishers_info_by_topic(self.topic)]
+        infos = self._node.get_publishers_info_by_topic(self.topic)
+        offered = [_reliability_name(info.qos_profile.reliability) for info in infos if info.topic_type == CLOUD_TYPE]
+        foreign = sorted({info.topic_type for info in infos if info.topic_type != CLOUD_TYPE})
         if self.mode == AUTO:
             wanted = choose_reliability(offered)
             if wanted is None and self.subscription is not None:
@@ -198,6 +208,6 @@ class CloudInput:
             elif wanted is not None and wanted != self.reliability:
                 self._subscribe(wanted)
         matched = self.subscription.get_publisher_count() if self.subscription is not None else 0
-        to_log = self.health.update(time.monotonic(), matched, offered, self.reliability)
+        to_log = self.health.update(time.monotonic(), matched, offered, self.reliability, foreign)
         if to_log:
             self._node.get_logger().warning(to_log)

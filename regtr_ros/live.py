@@ -56,6 +56,13 @@ def large_data_profile(env: Mapping[str, str]) -> dict[str, str]:
     return {name: str(LARGE_DATA_PROFILE) for name in PROFILE_VARIABLES}
 
 
+def profile_env(large_data: bool) -> dict[str, str]:
+    """:func:`ros_env` with no Fast DDS profile of the user's: Fast DDS's defaults, or (``large_data``) the
+    shipped profile. For tests and benchmarks that compare the two."""
+    env = {k: v for k, v in ros_env().items() if k not in PROFILE_VARIABLES}
+    return {**env, **large_data_profile({})} if large_data else env
+
+
 def use_large_data_profile() -> None:
     """Give this process and the processes it starts the shipped profile (unless the user set one). Call it
     before the process's first ``rclpy.init``: Fast DDS reads the profile once, at its first participant."""

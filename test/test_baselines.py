@@ -64,6 +64,9 @@ def test_fpfh_ransac_defaults_are_the_literatures_settings(modelnet_cloud):
     assert fast.voxel(modelnet_cloud) == pytest.approx(auto_voxel_size(modelnet_cloud))
     with pytest.raises(ValueError, match="voxel_rule"):
         make_pair_method("fpfh_ransac", voxel_rule="guess")
+    for bad in (0.0, -0.05, float("nan")):
+        with pytest.raises(ValueError, match="voxel_size"):
+            make_pair_method("fpfh_ransac", voxel_size=bad)
 
 
 def test_fpfh_ransac_registers_a_real_3dmatch_pair(shared_dir):

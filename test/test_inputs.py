@@ -67,3 +67,10 @@ def test_publishers_that_never_match_a_fixed_reliability_warn():
     assert "1 publisher (best_effort) but none matches the node's reliable subscription" in logged
     assert "qos_reliability" in logged
     assert health.update(6.0, 1, ["best_effort"], "best_effort") == ""  # matched now (and just so)
+
+
+def test_publishers_of_another_message_type_warn_at_once():
+    health = InputHealth("/points", silence_s=5.0)
+    logged = health.update(0.0, 0, [], "none", foreign_types=["sensor_msgs/msg/LaserScan"])
+    assert "/points: published as sensor_msgs/msg/LaserScan" in logged and "PointCloud2" in logged
+    assert health.update(1.0, 0, [], "none") == "" and health.warning == ""  # that publisher left

@@ -22,8 +22,7 @@ pytestmark = pytest.mark.timeout(900)
 
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 
-from regtr_ros.live import (LARGE_DATA_PROFILE, PROFILE_VARIABLES, ClientSession, NodeProcess,  # noqa: E402
-                            Recorder, output_topics, ros_env)
+from regtr_ros.live import ClientSession, NodeProcess, Recorder, output_topics, profile_env  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cloud_stream_publisher import publisher_process, summary  # noqa: E402
@@ -40,17 +39,9 @@ def kitti360(shared_dir):
     return shared_dir
 
 
-def default_env() -> dict[str, str]:
-    """A process environment with Fast DDS's defaults (no XML profile)."""
-    return {k: v for k, v in ros_env().items() if k not in PROFILE_VARIABLES}
-
-
 def publish(shared: Path, reliability: str, layout: str, profile: bool, topics: list[str],
             count: int = COUNT) -> subprocess.Popen:
-    env = default_env()
-    if profile:
-        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(LARGE_DATA_PROFILE)
-    return publisher_process(shared, reliability, layout, topics, count, RATE, env)
+    return publisher_process(shared, reliability, layout, topics, count, RATE, profile_env(profile))
 
 
 class NodeUnderTest:
@@ -81,7 +72,8 @@ class NodeUnderTest:
 
 
 def node_under_test(mode: str, name: str, tmp_path_factory: pytest.TempPathFactory):
-    proc = NodeProcess({"mode": mode}, name, log_path=tmp_path_factory.mktemp(name) / "node.log", env=default_env())
+    proc = NodeProcess({"mode": mode}, name, log_path=tmp_path_factory.mktemp(name) / "node.log",
+                       env=profile_env(False))  # what `ros2 run regtr_ros registrar` gets
     with proc, ClientSession(f"{name}_client") as session:
         session.wait_for_node(proc)
         yield NodeUnderTest(proc, session, name, mode)

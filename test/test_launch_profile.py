@@ -59,7 +59,8 @@ def test_launch_sets_the_profile_before_the_driver_and_the_node(monkeypatch, tmp
     profile = str(tmp_path / "regtr_ros" / "config" / "fastdds.xml")
     assert {a.args for a in actions[:2]} == {("FASTRTPS_DEFAULT_PROFILES_FILE", profile),
                                              ("FASTDDS_DEFAULT_PROFILES_FILE", profile)}
-    assert all(type(a.kwargs["condition"]).__name__ == "IfCondition" for a in actions[:3])  # switchable; driver optional
+    # the profile can be switched off, the driver is optional
+    assert all(type(a.kwargs["condition"]).__name__ == "IfCondition" for a in actions[:3])
 
 
 def test_launch_keeps_a_profile_the_user_set(monkeypatch, tmp_path):

@@ -45,12 +45,14 @@ class FpfhRansac:
     name: str = "fpfh_ransac"
 
     def __post_init__(self) -> None:
+        if self.voxel_size is not None and not (np.isfinite(self.voxel_size) and self.voxel_size > 0):
+            raise ValueError(f"voxel_size must be a positive number or None, got {self.voxel_size!r}")
         if self.voxel_rule not in VOXEL_RULES:
             raise ValueError(f"voxel_rule must be one of {VOXEL_RULES}, got {self.voxel_rule!r}")
 
     def voxel(self, tgt_xyz: np.ndarray) -> float:
         """The voxel v used for a pair with target (M, 3) ``tgt_xyz``."""
-        if self.voxel_size:
+        if self.voxel_size is not None:
             return float(self.voxel_size)
         return standard_voxel_size(tgt_xyz) if self.voxel_rule == "standard" else auto_voxel_size(tgt_xyz)
 
