@@ -6,13 +6,18 @@ and ``timing_ms/mean/<stage>`` (exponential mean, factor 0.1), ``queue_depth``,
 ``last_reject_reason``, ``last_invalid_reason``, and the last job's ``last/status``,
 ``last/source_stamp_ns``, ``last/confidence``, ``last/inlier_keypoints``, ``last/latency_ms``,
 ``last/pose_source`` (``RegistrationRecord.pose_source``: "network", "initial_guess" when the odometry
-prior won, "local_map", "network+local_map", "" without a pose) and, in odometry mode,
+prior won, "local_map", "network+local_map", "fpfh_ransac" (pair mode's classical fallback), "" without a pose),
+``last/pose`` (the record's pose source -> target as "x y z qx qy qz qw", refused ones included, so that a user can
+see what the rule refused; "" without a pose) and, in odometry mode,
 ``last/odometry_status`` ("initial", "chained", "predicted" / "held" when the scan's pose comes from
 the motion model, not a measurement, or "relocalized" when the local map restarted there) and ``last/pose_std_m`` (the largest translation standard deviation
 of the published odometry pose) (the diagnostics published right after each job therefore identify
 that job's outcome). ``count/predicted`` counts scans whose odometry came from the motion model, and
 ``count/reverse_confirmed`` the accepted pairs that the registration the other way round confirmed
 (``RegistrationRecord.reverse_confirmed``; pair mode, ``confirmed_max_inlier_rms``).
+``count/pose_source/<source>`` counts the accepted results by the method that produced their pose
+(``RegistrationRecord.pose_source``: pair mode "network" or "fpfh_ransac", the classical fallback; odometry also
+"local_map", "network+local_map", "initial_guess"), so a user sees how often the fallback carries the pair mode.
 """
 from __future__ import annotations
 
@@ -37,6 +42,7 @@ class Stats:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self.counts: collections.Counter = collections.Counter()
+        self.pose_sources: collections.Counter = collections.Counter()
         self._events: dict[str, collections.deque] = collections.defaultdict(collections.deque)
         self.timings: dict[str, float] = {}
         self.mean_timings: dict[str, float] = {}
@@ -81,12 +87,15 @@ class Stats:
             self.count("predicted")
         if getattr(record, "reverse_confirmed", False):
             self.count("reverse_confirmed")
+        if record.status == "accepted" and record.pose_source:
+            with self._lock:
+                self.pose_sources[record.pose_source] += 1
         self.record_timings({**record.timings_ms, "latency": record.latency_ms})
         with self._lock:
             self.last = {"status": record.status, "source_stamp_ns": record.source_stamp_ns,
                          "confidence": f"{record.confidence:.4f}", "inlier_keypoints": record.inlier_keypoints,
                          "latency_ms": f"{record.latency_ms:.2f}",
-                         "pose_source": record.pose_source}
+                         "pose_source": record.pose_source, "pose": pose_text(record.pose)}
             state = record.odometry
             if state is not None:
                 self.last["odometry_status"] = state.status
@@ -100,6 +109,7 @@ class Stats:
             out += [(f"rate_hz/{k}", f"{sum(1 for t in self._events[k] if t >= now - RATE_WINDOW_S) / RATE_WINDOW_S:.3f}")
                     for k in RATE_EVENTS]
             out += [(f"count/{k}", self.counts.get(k, 0)) for k in EVENTS]
+            out += [(f"count/pose_source/{k}", n) for k, n in sorted(self.pose_sources.items())]
             out += [(f"timing_ms/last/{k}", f"{v:.2f}") for k, v in self.timings.items()]
             out += [(f"timing_ms/mean/{k}", f"{v:.2f}") for k, v in self.mean_timings.items()]
             out += [(f"last/{k}", v) for k, v in self.last.items()]
@@ -108,6 +118,28 @@ class Stats:
             problems = any(self.counts.get(k, 0) for k in ("rejected", "invalid", "errors", "bad_messages"))
             message = self.last_reject_reason or self.last_invalid_reason or "ok"
         return (WARN if problems else OK), message, out
+
+
+def pose_text(pose: Any) -> str:
+    """(4, 4) pose -> "x y z qx qy qz qw" (``last/pose``); "" for None."""
+    if pose is None:
+        return ""
+    from scipy.spatial.transform import Rotation
+
+    pose = np.asarray(pose, dtype=np.float64)
+    return " ".join(f"{v:.6g}" for v in (*pose[:3, 3], *Rotation.from_matrix(pose[:3, :3]).as_quat()))
+
+
+def pose_from_text(text: str) -> Any:
+    """"x y z qx qy qz qw" (``last/pose``) -> (4, 4) float64 pose; None for ""."""
+    if not text:
+        return None
+    from scipy.spatial.transform import Rotation
+
+    values = [float(v) for v in text.split()]
+    pose = np.eye(4)
+    pose[:3, :3], pose[:3, 3] = Rotation.from_quat(values[3:]).as_matrix(), values[:3]
+    return pose
 
 
 def parse_values(status: Any) -> dict[str, str]:

@@ -5,7 +5,8 @@ ROS-free except :func:`declare`, which takes an rclpy node.
 
 Names: what a newcomer sets is at the top level (``checkpoint``, ``profile``, ``config``, ``device``,
 ``num_threads``, ``mode``, ``refine``); the rest is grouped: ``input.*`` (pairing, QoS, subsampling),
-``acceptance.*`` (the pair-mode rule, docs/ACCEPTANCE.md), ``output.*``, ``frames.*``, ``odometry.*``. One
+``acceptance.*`` (the pair-mode rule, docs/ACCEPTANCE.md), ``fallback.*`` (pair mode's classical fallback),
+``output.*``, ``frames.*``, ``odometry.*``. One
 convention for every parameter: -1 = the model's calibrated value, 0 = off / never (for a size: automatic). The
 flat names of the previous release (:data:`DEPRECATED`) are still accepted, with a deprecation warning logged once.
 
@@ -44,14 +45,15 @@ class ParamSpec:
 
 
 def _pipeline(name: str, description: str, static: bool = False, off: Optional[float] = None,
-              field: str = "") -> ParamSpec:
+              field: str = "", flat_name: bool = True) -> ParamSpec:
     """A parameter of the pipeline: its default and range or choices are the :class:`PipelineConfig` field's
-    (``field``, else the last part of ``name``); its deprecated flat name is that field's name."""
+    (``field``, else the last part of ``name``); its deprecated flat name is that field's name (``flat_name``
+    False: a parameter new since the dotted names, with none)."""
     field = field or name.rpartition(".")[2]
     spec = _CONFIG_FIELDS[field]
     meta = spec.metadata
     return ParamSpec(name, spec.default, description, meta.get("low"), meta.get("high"), meta.get("choices", ()),
-                     static, field, off, field if field != name else "")
+                     static, field, off, field if flat_name and field != name else "")
 
 
 _CONFIG_FIELDS = {f.name: f for f in dataclasses.fields(PipelineConfig)}
@@ -117,6 +119,14 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _pipeline("acceptance.min_confidence", "reject results with a lower network confidence (docs/COVARIANCE.md; "
               "0 = off)"),
     _pipeline("acceptance.min_inlier_keypoints", "reject results with fewer confident keypoints (0 = off)"),
+    _pipeline("fallback.method", "pair mode: a pose the acceptance rule refuses is replaced by this classical "
+              "registration's when the rule accepts that one: fpfh_ransac (FPFH + RANSAC, guided by the network's "
+              "overlap; ~1 s per refused pair) or none (docs/ACCEPTANCE.md)", field="pair_fallback", flat_name=False),
+    _pipeline("fallback.max_iterations", "pair mode: RANSAC hypotheses of the fallback at most",
+              field="fallback_max_iterations", flat_name=False),
+    _pipeline("fallback.min_overlap", "pair mode: the fallback matches only points whose nearest network keypoint "
+              "has at least this predicted overlap (0 = off: every point)", field="fallback_min_overlap",
+              flat_name=False),
     ParamSpec("output.marker_min_overlap", 0.5, "draw correspondence lines of keypoints with a higher overlap", 0.0,
               1.0, deprecated="marker_min_overlap"),
     ParamSpec("frames.odom", "odom", "odometry mode: fixed frame of ~/odometry, ~/path and tf", static=True,

@@ -8,7 +8,7 @@ from regtr_core.evaluation import metrics as m
 from regtr_core.evaluation.baselines import (PairwiseOdometry, UnknownMethodError, make_odometry_method,
                                   make_pair_method)
 from regtr_core.evaluation.baselines.base import auto_voxel_size
-from regtr_core.evaluation.baselines.fpfh_ransac import INDOOR_VOXEL_M, OUTDOOR_VOXEL_M
+from regtr_core.inference.feature_ransac import INDOOR_VOXEL_M, OUTDOOR_VOXEL_M
 from regtr_core.errors import RegistrationInputError
 
 

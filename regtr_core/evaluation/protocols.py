@@ -6,6 +6,7 @@
 """
 from __future__ import annotations
 
+import collections
 import csv
 import json
 import re
@@ -95,11 +96,12 @@ def in_sensor_frames(dataset: str) -> bool:
 def build_method(name: str, checkpoint: Optional[str] = None, config: Optional[str] = None,
                  device: str = "cpu", voxel_size: Optional[float] = None, profile: str = AUTO,
                  sensor_frames: bool = True) -> PairMethod:
-    """A pair method by name; "regtr" loads ``checkpoint`` (None = the bundled weights of ``profile``)
+    """A pair method by name; "regtr" (the node's pair mode) and "regtr_network" (the network alone) load
+    ``checkpoint`` (None = the bundled weights of ``profile``)
     with ``config`` (preset name / yaml; needed for official-layout checkpoints); ``sensor_frames``: whether the
     clouds are in their sensors' frames (:meth:`regtr_core.Registrar.register`; False for ModelNet)."""
-    if name == "regtr":
-        return make_pair_method("regtr", checkpoint=checkpoint, config=config, profile=profile, device=device,
+    if name in ("regtr", "regtr_network"):
+        return make_pair_method(name, checkpoint=checkpoint, config=config, profile=profile, device=device,
                                 voxel_size=voxel_size, sensor_frames=sensor_frames)
     return make_pair_method(name, voxel_size=voxel_size)
 
@@ -346,29 +348,31 @@ def run_3dmatch_interleaved(methods: Sequence[PairMethod], layout: ThreeDMatchLa
         clouds = layout.clouds(pair)
         for j in np.roll(np.arange(len(methods)), -k):
             pose, ms = methods[j].register(*clouds)
-            estimates[j].setdefault(pair.scene, []).append((pair, pose, ms))
+            outcome = methods[j].outcome() if hasattr(methods[j], "outcome") else {}
+            estimates[j].setdefault(pair.scene, []).append((pair, pose, ms, outcome))
     return [_score_3dmatch(method, est, layout, out, benchmark, len(pairs), len(missing), skip_missing, subset)
             for method, est, out in zip(methods, estimates, outs)]
 
 
 def _score_3dmatch(method: PairMethod, est: dict[str, list], layout: ThreeDMatchLayout | RealLayout, out: Path,
                    benchmark: str, evaluated: int, missing: int, skip_missing: bool, subset: bool) -> dict[str, Any]:
-    """Score one method's ``est`` (scene -> [(pair, pose, ms)]): ``<scene>/est.log`` and ``pairs.csv`` under
-    ``out``, and the summary dict."""
+    """Score one method's ``est`` (scene -> [(pair, pose, ms, outcome)]; outcome: the method's verdict,
+    ``{"status", "pose_source"}`` or empty): ``<scene>/est.log`` and ``pairs.csv`` under ``out``, and the summary
+    dict (with ``acceptance`` when the method gives verdicts: :func:`acceptance_summary`)."""
     rows = []
     scene_results, times = {}, {}
     for scene, items in sorted(est.items()):
         gt_log, gt_info = layout.gt_dir / scene / "gt.log", layout.gt_dir / scene / "gt.info"
         gt, info = metrics.read_gt_log(gt_log), metrics.read_gt_info(gt_info)
-        est_pairs = np.array([[p.tgt_index, p.src_index] for p, _, _ in items])
-        est_poses = np.stack([pose for _, pose, _ in items])
+        est_pairs = np.array([[p.tgt_index, p.src_index] for p, *_ in items])
+        est_poses = np.stack([pose for _, pose, *_ in items])
         (out / scene).mkdir(parents=True, exist_ok=True)
         metrics.write_est_log(out / scene / "est.log", est_pairs, est_poses, gt.num_fragments)
         res = metrics.evaluate_3dmatch_scene(gt, info, est_pairs, est_poses,
                                              missing="skip" if skip_missing or subset else "fail")
-        scene_results[scene], times[scene] = res, [ms for _, _, ms in items]
+        scene_results[scene], times[scene] = res, [ms for _, _, ms, _ in items]
         lookup = {(int(i), int(j)): k for k, (i, j) in enumerate(res.pairs)}
-        for pair, pose, ms in items:
+        for pair, pose, ms, outcome in items:
             k = lookup.get((pair.tgt_index, pair.src_index))
             # errors against gt.log when the pair is evaluated (as the summary), else against the pkl pose
             rre = res.rre_deg[k] if k is not None else metrics.relative_rotation_error(pair.pose_gt, pose)
@@ -377,13 +381,33 @@ def _score_3dmatch(method: PairMethod, est: dict[str, list], layout: ThreeDMatch
                          "rre_deg": float(rre), "rte_m": float(rte),
                          "evaluated": k is not None,
                          "rmse_proxy_m2": float(res.error[k]) if k is not None else float("nan"),
-                         "success": bool(res.success[k]) if k is not None else False, "time_ms": ms})
+                         "success": bool(res.success[k]) if k is not None else False, "time_ms": ms,
+                         **outcome})
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "pairs.csv", rows)
+    verdicts = [row for row in rows if row["evaluated"] and "status" in row]
     return {"benchmark": benchmark, "method": method.name, "layout": layout.name, "pairs_evaluated": evaluated,
             "pairs_missing_fragments": missing, "subset": subset, "partial": bool(missing) or subset,
             "criterion": "x^T Omega x / Omega_00 <= 0.2^2 (gt.info), j - i > 1, first gt.log pair ignored",
-            **_summarise_scenes(scene_results, times)}
+            **_summarise_scenes(scene_results, times),
+            **({"acceptance": acceptance_summary(verdicts)} if verdicts else {})}
+
+
+def acceptance_summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """How a method's verdicts match the ground truth over scored pairs ``rows`` (``success``, ``status``,
+    ``pose_source``): ``accepted``, ``precision`` (accepted poses that are correct), ``recall`` (correct poses that are
+    accepted; nan without any), ``accepted_by_source`` (accepted poses per ``pose_source``) and
+    ``correct_by_source`` (accepted correct poses per ``pose_source``)."""
+    accepted = [row for row in rows if row["status"] == "accepted"]
+    correct = [row for row in rows if row["success"]]
+    hits = [row for row in accepted if row["success"]]
+
+    def by_source(subset: Sequence[dict[str, Any]]) -> dict[str, int]:
+        return dict(sorted(collections.Counter(row["pose_source"] for row in subset).items()))
+
+    return {"accepted": len(accepted), "precision": len(hits) / len(accepted) if accepted else float("nan"),
+            "recall": len(hits) / len(correct) if correct else float("nan"),
+            "accepted_by_source": by_source(accepted), "correct_by_source": by_source(hits)}
 
 
 def format_3dmatch(summary: dict[str, Any]) -> str:
@@ -406,9 +430,15 @@ def format_3dmatch(summary: dict[str, Any]) -> str:
         rows.append(row("**all pairs**", summary["all_pairs"]))
     table = markdown_table(["scene", "pairs", "ok", "RR %", "RRE ° (median)", "RTE m (median)",
                             f"RR % (RRE<{DGR_RRE_DEG:g}°, RTE<{DGR_RTE_M:g} m)", "time ms"], rows)
+    verdicts = ""
+    if "acceptance" in summary:
+        acc = summary["acceptance"]
+        sources = ", ".join(f"{n} {name}" for name, n in acc["accepted_by_source"].items()) or "none"
+        verdicts = (f"\nAcceptance (all pairs): {acc['accepted']} accepted ({sources}), precision "
+                    f"{100 * acc['precision']:.1f} %, recall {100 * acc['recall']:.1f} % of the correct poses.\n")
     return (f"# {summary['benchmark']} — {summary['method']}\n\nCriterion: {summary['criterion']}; RR = mean of "
             "scene recalls, RRE/RTE = mean over scenes of medians over successful pairs (all pairs: one pool, "
-            f"medians); time = median per pair.\n{partial}\n{table}")
+            f"medians); time = median per pair.\n{partial}\n{table}{verdicts}")
 
 
 # -------------------------------------------------------------------------------------- ModelNet

@@ -12,7 +12,11 @@
    (``min_confidence`` / ``min_inlier_keypoints``; off by default);
 4. a pose the geometric rule refuses for its fitness or conditioning alone, whose inlier RMS is within
    ``confirmed_max_inlier_rms``, is registered the other way round and accepted when that registration confirms it
-   (:func:`regtr_core.inference.acceptance.reverse_agreement`); only such refused pairs pay for the second registration.
+   (:func:`regtr_core.inference.acceptance.reverse_agreement`); only such refused pairs pay for the second registration;
+5. a pose still refused goes to the classical fallback (``pair_fallback``,
+   :class:`regtr_core.inference.classical_fallback.ClassicalFallback`: FPFH + RANSAC guided by the network's
+   overlap), whose pose is polished on the same clouds (``Registrar.polish_pose``) and accepted when the geometric
+   rule accepts it (``pose_source`` then names the fallback); only refused pairs pay for it.
 
 The rule and its calibration: docs/ACCEPTANCE.md. Every call returns a record, never raises for bad data: a cloud
 that cannot be registered gives ``status == "invalid"``, a refused result ``"rejected"`` (both with a reason).
@@ -28,7 +32,8 @@ import numpy as np
 
 from regtr_core.inference.acceptance import (RULE_KEYS, Evidence, Thresholds, needs_confirmation, rejection,
                                             reverse_agreement)
-from regtr_core.inference.confidence import compute_confidence, stack_correspondences
+from regtr_core.inference.classical_fallback import NONE, ClassicalFallback
+from regtr_core.inference.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.inference.pipeline_config import PipelineConfig
 from regtr_core.inference.records import ACCEPTED, INVALID, REJECTED, Cloud, RegistrationRecord, registrar_timings
 from regtr_core.inference.refine import refine_flag
@@ -68,10 +73,13 @@ class PairRegistration:
 
     def register_pair(self, source: Cloud, target: Cloud) -> RegistrationRecord:
         """Register ``source`` -> ``target``; the pose maps source-frame points into the target frame. A refused
-        pose may be confirmed by the registration the other way round (``confirmed_max_inlier_rms``)."""
+        pose may be confirmed by the registration the other way round (``confirmed_max_inlier_rms``), else replaced
+        by the classical fallback's (``pair_fallback``) when the rule accepts that one."""
         record, src, tgt = self.register(source, target)
         if record.status == REJECTED and src is not None:
             self._confirm_by_reverse(record, src, tgt, source, target)
+        if record.status == REJECTED and src is not None:
+            self._classical_fallback(record, src, tgt, source, target)
         return record
 
     def register(self, source: Cloud, target: Cloud, target_xyz: Optional[np.ndarray] = None,
@@ -91,10 +99,7 @@ class PairRegistration:
                                                       {"initial_guess": initial_guess}))
             t2 = time.perf_counter()
             pose = np.asarray(result.pose, dtype=np.float64)
-            detail = compute_confidence(
-                stack_correspondences(*(np.asarray(getattr(result, k)) for k in (
-                    "src_keypoints", "src_corr", "src_overlap", "tgt_keypoints", "tgt_corr", "tgt_overlap"))),
-                pose)
+            detail = self._confidence(result)
         except ValueError as exc:  # RegistrationInputError and the registrar's other input errors
             record.reason = f"invalid input: {exc}"
             record.finish({"total": (time.perf_counter() - t0) * 1e3}, source, target)
@@ -107,6 +112,13 @@ class PairRegistration:
         record.pose_source = str(getattr(result, "pose_source", "network"))
         self.decide(record, initial_guess is not None)
         return record, src, tgt
+
+    @staticmethod
+    def _confidence(result: Any) -> Confidence:
+        """The network's confidence and covariance (:mod:`regtr_core.inference.confidence`) at ``result.pose``."""
+        return compute_confidence(stack_correspondences(*(np.asarray(getattr(result, k)) for k in (
+            "src_keypoints", "src_corr", "src_overlap", "tgt_keypoints", "tgt_corr", "tgt_overlap"))),
+            np.asarray(result.pose, dtype=np.float64))
 
     def _registrar_call(self, src: np.ndarray, tgt: np.ndarray, **extra: Any) -> Any:
         """``registrar.register(src, tgt)`` with the configured voxel size, refinement and frames (``extra``: the
@@ -178,3 +190,34 @@ class PairRegistration:
         record.reverse_confirmed = record.accepted
         if not record.accepted:
             record.reason = f"{reason}; confirmed by the reverse registration, but {record.reason}"
+
+    def _classical_fallback(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray,
+                            source: Cloud, target: Cloud) -> None:
+        """Register the prepared ``src`` (N, 3) onto ``tgt`` (M, 3) with the classical fallback, polish its pose
+        like the network's and accept ``record`` with it when the geometric rule accepts it (the network's
+        confidence tests do not apply to a pose it did not produce); else add why not to the reason. Nothing
+        happens with ``pair_fallback`` "none" or without a polish to judge the pose (no refinement)."""
+        cfg = self.config
+        if (cfg.pair_fallback == NONE or Evidence.of(record.result) is None
+                or not hasattr(self.registrar, "polish_pose")):
+            return
+        fallback = ClassicalFallback(cfg.fallback_max_iterations, cfg.fallback_min_overlap)
+        t0 = time.perf_counter()
+        try:
+            pose = fallback.pose(src, tgt, record.result)
+            result = self.registrar.polish_pose(src, tgt, pose, record.result, fallback.name, cfg.sensor_frames)
+        except ValueError as exc:
+            record.reason += f"; the {fallback.name} fallback failed: {exc}"
+            return
+        finally:
+            record.timings_ms["fallback"] = (time.perf_counter() - t0) * 1e3
+            record.timings_ms["total"] += record.timings_ms["fallback"]
+            record.finish(record.timings_ms, source, target)
+        reason = rejection(Evidence.of(result), self.thresholds(result))
+        if reason:
+            record.reason += f"; the {fallback.name} fallback's pose is refused too: {reason}"
+            return
+        detail = self._confidence(result)
+        record.pose, record.covariance, record.result, record.detail = result.pose, detail.covariance, result, detail
+        record.confidence, record.inlier_keypoints = result.fitness, detail.inlier_keypoints
+        record.status, record.reason, record.pose_source = ACCEPTED, "", fallback.name

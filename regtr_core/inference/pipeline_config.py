@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 from typing import Any, Optional
 
+from regtr_core.inference.classical_fallback import PAIR_FALLBACKS
 from regtr_core.inference.odometry import FALLBACKS
 from regtr_core.inference.refine import REFINE_MODES
 from regtr_core.inference.subsample import SUBSAMPLE_METHODS
@@ -39,6 +40,9 @@ class PipelineConfig:
     agreed_min_translation_conditioning, confirmed_max_inlier_rms, min_confidence, min_inlier_keypoints: acceptance
     rule (docs/ACCEPTANCE.md, :mod:`regtr_core.inference.pair_registration`; negative for the first seven = the
     model's calibrated value, ``RegistrationResult.acceptance``);
+    pair_fallback: pair mode, "fpfh_ransac" (a refused pose is replaced by the classical fallback's when the rule
+    accepts that one, :mod:`regtr_core.inference.classical_fallback`) or "none"; fallback_max_iterations,
+    fallback_min_overlap: its RANSAC budget and the network overlap a point needs to be matched (0 = every point);
     keyframe_* and odometry_fallback:
     see regtr_core.inference.odometry; odometry_prior: "constant_velocity" gives the registrar the
     constant-velocity prediction of each scan's motion as ``initial_guess`` (refined next to the
@@ -67,6 +71,9 @@ class PipelineConfig:
     agreed_min_fitness: float = option(-1.0, -1.0, 1.0)
     agreed_min_translation_conditioning: float = option(-1.0, -1.0, 1.0)
     confirmed_max_inlier_rms: float = option(-1.0, -1.0, 1.0)
+    pair_fallback: str = option("fpfh_ransac", choices=PAIR_FALLBACKS)
+    fallback_max_iterations: int = option(200_000, 1, INT_MAX)
+    fallback_min_overlap: float = option(0.3, 0.0, 1.0)
     keyframe_min_translation: float = option(0.0, 0.0, MAX_LENGTH)
     keyframe_min_rotation_deg: float = option(0.0, 0.0, 180.0)
     odometry_fallback: str = option("constant_velocity", choices=FALLBACKS)

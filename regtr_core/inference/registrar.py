@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterator, Mapping, Optional, Union
 
@@ -57,8 +57,9 @@ class RegistrationResult:
     coarse_pose (4, 4) float64: the network's own weighted-Kabsch pose; equals ``pose`` unless the
     refinement (robust refits of the network's correspondences and ICP, :mod:`regtr_core.inference.refine`) ran
     and moved it (``refined``).
-    pose_source: "network" (``pose`` comes from the network's correspondences, refined or not) or
-    "initial_guess" (the ICP refinement of the caller's ``initial_guess`` explained more of the source).
+    pose_source: "network" (``pose`` comes from the network's correspondences, refined or not),
+    "initial_guess" (the ICP refinement of the caller's ``initial_guess`` explained more of the source) or the name
+    given to :meth:`Registrar.polish_pose` (a pose from elsewhere, polished).
     fitness: fraction of the network's source points within the refinement's ``min_distance`` of a
     target point under ``pose`` (NaN when no refinement ran).
     inlier_rms_ratio: root mean square distance of those inliers to their nearest target point over
@@ -299,13 +300,8 @@ class Registrar:
                     seeds = list(fits.values())
                     n_network = len(seeds)
                     seeds += [] if guess is None else [self._to_network_units(guess, scale)]
-                    free_space_test = FreeSpaceTest(src_net, tgt_net, FREE_SPACE_MARGIN * icp["min_distance"])
-                    best, fit = polish_best(src_net, tgt_net, seeds, icp["max_distance"], icp["min_distance"],
-                                            int(icp["iterations"]),
-                                            penalty=(lambda pose: FREE_SPACE_WEIGHT * free_space_test(pose))
-                                            if sensor_frames else None,
-                                            witnesses=[i for i, name in enumerate(fits) if name in DIRECTIONS])
-                    free_space = free_space_test(fit.pose)
+                    best, fit, free_space = self._polish(src_net, tgt_net, seeds, icp, sensor_frames,
+                                                         [i for i, name in enumerate(fits) if name in DIRECTIONS])
                 refined_pose, refined = fit.pose, not np.array_equal(fit.pose, net_pose)
                 source, fitness, rms = ("network" if best < n_network else "initial_guess"), fit.fitness, \
                     fit.inlier_rms_ratio
@@ -327,6 +323,47 @@ class Registrar:
             pose_source=source, fitness=fitness, inlier_rms_ratio=rms, free_space_violation=free_space,
             translation_conditioning=conditioning, seeds_agree=seeds_agree, polish_gate=gate, profile=self.profile,
             acceptance=dict(self.metadata.get("acceptance") or {}))
+
+    def polish_pose(self, src_xyz: Any, tgt_xyz: Any, pose: Any, like: RegistrationResult,
+                    pose_source: str, sensor_frames: bool = True) -> RegistrationResult:
+        """The ICP polish of a pose from elsewhere (a classical global registration), without the network.
+
+        src_xyz (N, 3) / tgt_xyz (M, 3): the clouds ``like`` was registered from (input units, each in its frame);
+        pose (4, 4) source -> target; like: that registration's result, whose input scale and network outputs are
+        kept. Returns ``like`` with ``pose`` (the polished pose), ``coarse_pose`` (the given one), ``pose_source``
+        and the polish's evidence replaced, measured as for the network's own pose except that the ICP runs at
+        the polish's last gate only and that one seed cannot agree with another (``seeds_agree`` False). Raises ``RegistrationInputError`` for unusable input,
+        ValueError when this registrar has no refinement (nothing to measure the pose with)."""
+        icp = self.refinement(None)
+        if icp is None:
+            raise ValueError("this model has no ICP refinement, so a pose from elsewhere cannot be checked")
+        seed = validate_pose(pose, "pose")
+        scale = like.scale
+        t_start = time.perf_counter()
+        src_net, tgt_net = (self.network_input(validate_cloud(cloud, name), scale)
+                            for cloud, name in ((src_xyz, "src_xyz"), (tgt_xyz, "tgt_xyz")))
+        # from the last gate only: the pose comes from a global registration with its own fine ICP, and the wide
+        # first gates that pull the network's coarse pose in would let a low-overlap pair slide off
+        _, fit, free_space = self._polish(src_net, tgt_net, [self._to_network_units(seed, scale)],
+                                          {**icp, "max_distance": icp["min_distance"]}, sensor_frames, [])
+        timings = {**like.timings_ms, "refine": (time.perf_counter() - t_start) * 1e3}
+        return replace(like, pose=self._to_input_units(fit.pose, scale), coarse_pose=seed, refined=True,
+                       pose_source=pose_source, fitness=fit.fitness, inlier_rms_ratio=fit.inlier_rms_ratio,
+                       free_space_violation=free_space, translation_conditioning=fit.translation_conditioning,
+                       seeds_agree=False, polish_gate=float(icp["min_distance"]) / scale, timings_ms=timings)
+
+    @staticmethod
+    def _polish(src_net: np.ndarray, tgt_net: np.ndarray, seeds: list[np.ndarray], icp: Mapping[str, Any],
+                sensor_frames: bool, witnesses: list[int]) -> tuple[int, Any, float]:
+        """:func:`regtr_core.inference.refine.polish_best` of the (4, 4) network-unit ``seeds`` on the level-0 clouds
+        ``src_net`` / ``tgt_net`` with the ``icp`` gates, scored with the free-space penalty when ``sensor_frames``;
+        returns (index of the best seed, its RefineResult, its free-space violation)."""
+        free_space_test = FreeSpaceTest(src_net, tgt_net, FREE_SPACE_MARGIN * icp["min_distance"])
+        best, fit = polish_best(src_net, tgt_net, seeds, icp["max_distance"], icp["min_distance"],
+                                int(icp["iterations"]),
+                                penalty=(lambda pose: FREE_SPACE_WEIGHT * free_space_test(pose))
+                                if sensor_frames else None, witnesses=witnesses)
+        return best, fit, free_space_test(fit.pose)
 
     @staticmethod
     def _seed_poses(state: Any, src_coor: torch.Tensor, src_logit: torch.Tensor, tgt_coor: torch.Tensor,
@@ -442,3 +479,8 @@ class ProfileRegistrar:
         self.last_profile = choose_profile(src, tgt)
         return self.registrar(self.last_profile).register(src, tgt, voxel_size=voxel_size, refine=refine,
                                                           initial_guess=initial_guess, sensor_frames=sensor_frames)
+
+    def polish_pose(self, src_xyz: Any, tgt_xyz: Any, pose: Any, like: RegistrationResult,
+                    pose_source: str, sensor_frames: bool = True) -> RegistrationResult:
+        """:meth:`Registrar.polish_pose` with the model that produced ``like`` (its ``profile``)."""
+        return self.registrar(like.profile).polish_pose(src_xyz, tgt_xyz, pose, like, pose_source, sensor_frames)

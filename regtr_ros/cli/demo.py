@@ -4,9 +4,10 @@ Starts ``registrar`` with the bundled weights (``--profile``, default auto: each
 its clouds, :mod:`regtr_core.inference.profiles`) and live-replays each bag into it (lock-step, real DDS on
 loopback): by default ``bags/3dmatch_demo`` (four real 3DMatch fragment pairs of scenes no bundled model
 was trained on) and ``bags/synthetic_pairs`` (held-out procedural depth fragments and LiDAR sweeps). It records everything
-the node publishes and prints, per bag, one row per pair: rotation error (deg) and translation error
-(m) against the bag's ``/ground_truth``, confidence, accepted/rejected and the node's latency (arrival
-of the pair -> result). When the bundled weights of the profile
+the node publishes and prints, per bag, one row per pair: accepted/rejected, the method that produced the pose
+(``pose_source``: the network or the classical fallback), rotation error (deg) and translation error (m) against
+the bag's ``/ground_truth`` (for a refused pair: of the pose it refused, from the diagnostics' ``last/pose``),
+confidence and the node's latency (arrival of the pair -> result). When the bundled weights of the profile
 (regtr_core/weights/default.pth, rgbd.pth) are not installed yet it says so and uses the best weights
 available, naming them: ``--checkpoint`` / ``$REGTR_DEMO_CHECKPOINT``, else the deterministic
 *untrained* conformance weights generated from ../shared (the pipeline runs end to end, the poses are
@@ -28,7 +29,7 @@ from regtr_core.allocator import reuse_freed_memory
 from regtr_core.evaluation.metrics import relative_rotation_error, relative_translation_error
 from regtr_core.inference.profiles import AUTO, PROFILES, add_profile_argument
 from regtr_ros.bag_replay import run_live
-from regtr_ros.diagnostics import parse_values
+from regtr_ros.diagnostics import parse_values, pose_from_text
 from regtr_ros.live import use_large_data_profile
 from regtr_ros.messages import pose_from_msg, stamp_to_ns
 from regtr_ros.parameters import ACCEPTANCE_OFF, DEFAULTS
@@ -79,21 +80,24 @@ def pair_table(in_bag: Path, out_bag: Path, node_name: str = "registrar") -> lis
     for stamp in sorted(gt):
         kv = outcome.get(stamp, {})
         row = {"stamp": stamp * 1e-9, "status": kv.get("last/status", "no answer"),
-               "confidence": float(kv.get("last/confidence", "nan")),
+               "pose_source": kv.get("last/pose_source", ""), "confidence": float(kv.get("last/confidence", "nan")),
                "latency_ms": float(kv.get("last/latency_ms", "nan")), "rre_deg": float("nan"), "rte_m": float("nan")}
-        if stamp in est:
-            row["rre_deg"] = float(relative_rotation_error(gt[stamp], est[stamp]))
-            row["rte_m"] = float(relative_translation_error(gt[stamp], est[stamp]))
+        # the published pose, else the refused one the diagnostics carry: was the rule right to refuse it?
+        pose = est.get(stamp, pose_from_text(kv.get("last/pose", "")))
+        if pose is not None:
+            row["rre_deg"] = float(relative_rotation_error(gt[stamp], pose))
+            row["rte_m"] = float(relative_translation_error(gt[stamp], pose))
         rows.append(row)
     return rows
 
 
 def format_table(rows: list[dict]) -> str:
-    lines = ["| pair | stamp (s) | status | RRE (deg) | RTE (m) | confidence | latency (ms) |",
-             "|---:|---:|---|---:|---:|---:|---:|"]
+    """Markdown table of :func:`pair_table` rows; a refused pair's errors are those of the pose it refused."""
+    lines = ["| pair | stamp (s) | status | pose from | RRE (deg) | RTE (m) | confidence | latency (ms) |",
+             "|---:|---:|---|---|---:|---:|---:|---:|"]
     for i, r in enumerate(rows):
-        lines.append(f"| {i} | {r['stamp']:.3f} | {r['status']} | {r['rre_deg']:.2f} | {r['rte_m']:.3f} | "
-                     f"{r['confidence']:.3f} | {r['latency_ms']:.0f} |")
+        lines.append(f"| {i} | {r['stamp']:.3f} | {r['status']} | {r['pose_source'] or '-'} | {r['rre_deg']:.2f} | "
+                     f"{r['rte_m']:.3f} | {r['confidence']:.3f} | {r['latency_ms']:.0f} |")
     return "\n".join(lines)
 
 

@@ -54,6 +54,13 @@ registrar:
       min_confidence: 0.0
       # reject results with fewer confident keypoints (0 = off) [0 .. 2.14748e+09]
       min_inlier_keypoints: 0
+    fallback:
+      # pair mode: a pose the acceptance rule refuses is replaced by this classical registration's when the rule accepts that one: fpfh_ransac (FPFH + RANSAC, guided by the network's overlap; ~1 s per refused pair) or none (docs/ACCEPTANCE.md) [fpfh_ransac, none]
+      method: "fpfh_ransac"
+      # pair mode: RANSAC hypotheses of the fallback at most [1 .. 2.14748e+09]
+      max_iterations: 200000
+      # pair mode: the fallback matches only points whose nearest network keypoint has at least this predicted overlap (0 = off: every point) [0 .. 1]
+      min_overlap: 0.3
     output:
       # draw correspondence lines of keypoints with a higher overlap [0 .. 1]
       marker_min_overlap: 0.5

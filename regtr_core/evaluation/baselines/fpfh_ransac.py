@@ -6,24 +6,11 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-import open3d as o3d
 
 from regtr_core.evaluation.baselines.base import Timer, auto_voxel_size, check_cloud
-from regtr_core.evaluation.baselines.open3d_common import downsampled_pair
-from regtr_core.inference.profiles import MAX_RGBD_EXTENT_M, robust_extent
+from regtr_core.inference.feature_ransac import RansacSettings, fpfh_ransac_pose, standard_voxel_size
 
-reg = o3d.pipelines.registration
-
-INDOOR_VOXEL_M = 0.05   # 3DMatch (FPFH + RANSAC rows of the 3DMatch / 3DLoMatch literature)
-OUTDOOR_VOXEL_M = 0.3   # KITTI
 VOXEL_RULES = ("standard", "auto")
-
-
-def standard_voxel_size(xyz: np.ndarray) -> float:
-    """The literature's voxel for a cloud (N, 3) in metres: ``INDOOR_VOXEL_M`` for indoor scenes and objects,
-    ``OUTDOOR_VOXEL_M`` for outdoor scans, told apart by the robust extent as the bundled model profiles are
-    (``profiles.MAX_RGBD_EXTENT_M``)."""
-    return INDOOR_VOXEL_M if robust_extent(xyz) <= MAX_RGBD_EXTENT_M else OUTDOOR_VOXEL_M
 
 
 @dataclass
@@ -61,20 +48,9 @@ class FpfhRansac:
         """Pose (4, 4) source -> target and wall time (ms, incl. downsampling and features); ``init`` ignored."""
         src, tgt = check_cloud(src_xyz, "source"), check_cloud(tgt_xyz, "target")
         with Timer() as timer:
-            v, src_down, tgt_down = downsampled_pair(src, tgt, self.voxel(tgt))
-            feat = o3d.geometry.KDTreeSearchParamHybrid(radius=5 * v, max_nn=100)
-            src_f, tgt_f = (reg.compute_fpfh_feature(p, feat) for p in (src_down, tgt_down))
-            o3d.utility.random.seed(self.seed)
-            result = reg.registration_ransac_based_on_feature_matching(
-                src_down, tgt_down, src_f, tgt_f, self.mutual_filter, 1.5 * v,
-                reg.TransformationEstimationPointToPoint(False), 3,
-                [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9), reg.CorrespondenceCheckerBasedOnDistance(1.5 * v)],
-                reg.RANSACConvergenceCriteria(self.max_iteration, self.confidence))
-            pose = result.transformation
-            if self.icp:
-                pose = reg.registration_icp(src_down, tgt_down, 1.5 * v, pose,
-                                            reg.TransformationEstimationPointToPlane()).transformation
-        return np.array(pose, dtype=np.float64), timer.ms
+            pose = fpfh_ransac_pose(src, tgt, self.voxel(tgt), RansacSettings(
+                self.max_iteration, self.confidence, self.mutual_filter, self.icp, self.seed))
+        return pose, timer.ms
 
 
 def fast_fpfh_ransac(**params: object) -> FpfhRansac:

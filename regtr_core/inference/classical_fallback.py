@@ -1,0 +1,55 @@
+"""The pair pipeline's classical fallback: a global FPFH + RANSAC registration for pairs whose network pose the
+acceptance rule refuses (:meth:`regtr_core.inference.pair_registration.PairRegistration.register_pair`).
+
+It uses the literature's feature settings (:mod:`regtr_core.inference.feature_ransac`: 5 cm voxel indoors, 0.3 m
+outdoors) with a smaller RANSAC budget than the ``fpfh_ransac`` baseline's 4 000 000 hypotheses, and matches only
+the points the network predicts to lie in the overlap (``min_overlap``), which is where low-overlap pairs keep
+their few correct matches. Its pose is polished and judged by the same rule as the network's
+(``Registrar.polish_pose``); the choice of budget and overlap threshold is in docs/ACCEPTANCE.md.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Optional
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from regtr_core.inference.feature_ransac import PointFilter, RansacSettings, fpfh_ransac_pose, standard_voxel_size
+
+FPFH_RANSAC, NONE = "fpfh_ransac", "none"
+PAIR_FALLBACKS = (FPFH_RANSAC, NONE)
+
+
+def overlap_filter(keypoints: np.ndarray, overlap: np.ndarray, min_overlap: float) -> PointFilter:
+    """A :data:`~regtr_core.inference.feature_ransac.PointFilter` keeping the points whose nearest network keypoint
+    has a predicted overlap of at least ``min_overlap``; keypoints (K, 3) in the cloud's frame, overlap (K,) in
+    [0, 1]."""
+    tree = cKDTree(np.asarray(keypoints, dtype=np.float64))
+    confident = np.asarray(overlap, dtype=np.float64) >= min_overlap
+
+    def keep(points: np.ndarray) -> np.ndarray:
+        return confident[tree.query(points)[1]]
+
+    return keep
+
+
+@dataclass(frozen=True)
+class ClassicalFallback:
+    """FPFH + RANSAC + ICP with at most ``max_iteration`` RANSAC hypotheses, matching only the points of each cloud
+    whose nearest network keypoint has a predicted overlap of at least ``min_overlap`` (0 = every point)."""
+
+    max_iteration: int = 200_000
+    min_overlap: float = 0.3
+    name: str = FPFH_RANSAC
+
+    def pose(self, src_xyz: np.ndarray, tgt_xyz: np.ndarray, network: Optional[Any] = None) -> np.ndarray:
+        """(4, 4) float64 pose source -> target; src_xyz (N, 3) / tgt_xyz (M, 3) finite, each in its own frame;
+        ``network``: the network's ``RegistrationResult`` of this pair (its keypoints' overlap guides the matching;
+        None = unguided)."""
+        keep: tuple[Optional[PointFilter], Optional[PointFilter]] = (None, None)
+        if network is not None and self.min_overlap > 0:
+            keep = (overlap_filter(network.src_keypoints, network.src_overlap, self.min_overlap),
+                    overlap_filter(network.tgt_keypoints, network.tgt_overlap, self.min_overlap))
+        return fpfh_ransac_pose(src_xyz, tgt_xyz, standard_voxel_size(tgt_xyz), RansacSettings(self.max_iteration),
+                                *keep)

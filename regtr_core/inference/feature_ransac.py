@@ -1,0 +1,106 @@
+"""Classical global registration: FPFH features, RANSAC over their nearest-neighbour matches, point-to-plane ICP.
+
+One implementation behind both the ``fpfh_ransac`` baseline (:mod:`regtr_core.evaluation.baselines.fpfh_ransac`, the
+literature's settings) and the pair pipeline's classical fallback (:mod:`regtr_core.inference.classical_fallback`).
+Every radius is a multiple of the voxel v: normals 2 v (30 neighbours), FPFH 5 v (100 neighbours), RANSAC on 3
+feature matches with inlier distance 1.5 v and the edge-length checker 0.9, then ICP at 1.5 v (Open3D).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from regtr_core.inference.profiles import MAX_RGBD_EXTENT_M, robust_extent
+
+INDOOR_VOXEL_M = 0.05   # 3DMatch (FPFH + RANSAC rows of the 3DMatch / 3DLoMatch literature)
+OUTDOOR_VOXEL_M = 0.3   # KITTI
+NORMAL_RADIUS_VOXELS, NORMAL_NEIGHBOURS = 2.0, 30
+FEATURE_RADIUS_VOXELS, FEATURE_NEIGHBOURS = 5.0, 100
+INLIER_DISTANCE_VOXELS = 1.5
+EDGE_LENGTH_SIMILARITY = 0.9
+#: fewer kept points than this on either side: the correspondence filter is not applied (RANSAC needs matches)
+MIN_FILTERED_POINTS = 100
+
+#: a correspondence filter: (K, 3) float64 downsampled points of one cloud (its frame) -> (K,) bool, the points whose
+#: features may be matched
+PointFilter = Callable[[np.ndarray], np.ndarray]
+
+
+def standard_voxel_size(xyz: np.ndarray) -> float:
+    """The literature's voxel for a cloud (N, 3) in metres: ``INDOOR_VOXEL_M`` for indoor scenes and objects,
+    ``OUTDOOR_VOXEL_M`` for outdoor scans, told apart by the robust extent as the bundled model profiles are
+    (``profiles.MAX_RGBD_EXTENT_M``)."""
+    return INDOOR_VOXEL_M if robust_extent(xyz) <= MAX_RGBD_EXTENT_M else OUTDOOR_VOXEL_M
+
+
+@dataclass(frozen=True)
+class RansacSettings:
+    """RANSAC budget and the steps around it: at most ``max_iteration`` hypotheses, stopping once ``confidence``
+    is reached; ``mutual_filter``: keep only mutual feature matches; ``icp``: point-to-plane ICP from the RANSAC
+    pose; ``seed``: Open3D's random seed (results are reproducible)."""
+
+    max_iteration: int = 4_000_000
+    confidence: float = 0.999
+    mutual_filter: bool = False
+    icp: bool = True
+    seed: int = 0
+
+
+def downsample_with_normals(xyz: np.ndarray, voxel: float, normal_radius: float,
+                            max_nn: int = NORMAL_NEIGHBOURS) -> "o3d.geometry.PointCloud":  # noqa: F821
+    """(N, 3) float64 -> voxel-downsampled Open3D cloud with normals estimated in ``normal_radius``."""
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(xyz, dtype=np.float64)))
+    down = pcd.voxel_down_sample(voxel)
+    down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=normal_radius, max_nn=max_nn))
+    return down
+
+
+def _features(cloud: "o3d.geometry.PointCloud", voxel: float,  # noqa: F821
+              keep: Optional[PointFilter]) -> tuple:
+    """FPFH features of ``cloud`` (on all its points), then the points and features ``keep`` selects (all when it
+    selects fewer than ``MIN_FILTERED_POINTS``)."""
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    features = reg.compute_fpfh_feature(cloud, o3d.geometry.KDTreeSearchParamHybrid(
+        radius=FEATURE_RADIUS_VOXELS * voxel, max_nn=FEATURE_NEIGHBOURS))
+    if keep is None:
+        return cloud, features
+    rows = np.flatnonzero(keep(np.asarray(cloud.points)))
+    if len(rows) < MIN_FILTERED_POINTS:
+        return cloud, features
+    kept = reg.Feature()
+    kept.data = np.asarray(features.data)[:, rows]
+    return cloud.select_by_index(rows), kept
+
+
+def fpfh_ransac_pose(src_xyz: np.ndarray, tgt_xyz: np.ndarray, voxel: float,
+                     settings: RansacSettings = RansacSettings(), src_keep: Optional[PointFilter] = None, tgt_keep: Optional[PointFilter] = None) -> np.ndarray:
+    """(4, 4) float64 pose source -> target of FPFH + RANSAC (+ ICP) at voxel ``voxel`` (input units).
+
+    src_xyz (N, 3), tgt_xyz (M, 3): finite points, each in its own frame. ``src_keep`` / ``tgt_keep``: optional
+    :data:`PointFilter` of the downsampled points whose features take part in the matching (features are computed
+    on the whole cloud; ICP uses the whole cloud)."""
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    src_down, tgt_down = (downsample_with_normals(p, voxel, NORMAL_RADIUS_VOXELS * voxel) for p in (src_xyz, tgt_xyz))
+    src_match, src_features = _features(src_down, voxel, src_keep)
+    tgt_match, tgt_features = _features(tgt_down, voxel, tgt_keep)
+    inlier = INLIER_DISTANCE_VOXELS * voxel
+    o3d.utility.random.seed(settings.seed)
+    result = reg.registration_ransac_based_on_feature_matching(
+        src_match, tgt_match, src_features, tgt_features, settings.mutual_filter, inlier,
+        reg.TransformationEstimationPointToPoint(False), 3,
+        [reg.CorrespondenceCheckerBasedOnEdgeLength(EDGE_LENGTH_SIMILARITY),
+         reg.CorrespondenceCheckerBasedOnDistance(inlier)],
+        reg.RANSACConvergenceCriteria(settings.max_iteration, settings.confidence))
+    pose = result.transformation
+    if settings.icp:
+        pose = reg.registration_icp(src_down, tgt_down, inlier, pose,
+                                    reg.TransformationEstimationPointToPlane()).transformation
+    return np.array(pose, dtype=np.float64)

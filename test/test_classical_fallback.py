@@ -1,0 +1,133 @@
+"""Pair mode's classical fallback (regtr_core.inference.classical_fallback) on real 3DMatch pairs of a train scene:
+a pair whose network pose the rule refuses is registered by FPFH + RANSAC, polished and judged by the same rule,
+and the record and the diagnostics say which method produced the pose."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from regtr_core.evaluation import metrics as m
+from regtr_core.inference.classical_fallback import ClassicalFallback, overlap_filter
+from regtr_core.inference.pipeline_config import PipelineConfig
+from regtr_core.inference.records import ACCEPTED, REJECTED, Cloud
+
+#: the held-back train scene (no bundled model trained on it; never a reporting scene)
+SCENE = "sun3d-hotel_umd-maryland_hotel1"
+#: 3DLoMatch pairs (source, target) of SCENE: the network's pose is wrong and refused, FPFH + RANSAC's is right ...
+RESCUED = (9, 0)
+#: ... and one where both poses are refused
+BOTH_REFUSED = (29, 14)
+
+
+@pytest.fixture(scope="module")
+def scene(shared_dir: Path):
+    from regtr_core.training.datasets.scene_fragments import SceneFragments
+
+    return SceneFragments.load(shared_dir / "data" / "3dmatch_real", SCENE)
+
+
+@pytest.fixture(scope="module")
+def registrar():
+    from regtr_core import Registrar
+
+    return Registrar.default()
+
+
+def register(registrar, scene, pair: tuple[int, int], **config):
+    from regtr_core.inference.pair_registration import PairRegistration
+
+    src, tgt = (scene.fragment(k) for k in pair)
+    return PairRegistration(registrar, PipelineConfig(**config)).register_pair(Cloud(src, 1, "src"),
+                                                                               Cloud(tgt, 2, "tgt"))
+
+
+def errors(scene, pair: tuple[int, int], pose: np.ndarray) -> tuple[float, float]:
+    """(RRE degrees, RTE m) of ``pose`` against the scene's ground truth (source -> target)."""
+    gt = scene.relative_pose(pair[1], pair[0])
+    return float(m.relative_rotation_error(gt, pose)), float(m.relative_translation_error(gt, pose))
+
+
+def test_the_fallback_registers_a_pair_whose_network_pose_is_refused(registrar, scene):
+    without = register(registrar, scene, RESCUED, pair_fallback="none")
+    assert without.status == REJECTED and without.pose_source == "network" and "fallback" not in without.reason
+    rre, rte = errors(scene, RESCUED, without.pose)
+    assert rre > 10 or rte > 0.5  # the network's pose is wrong, and refused
+
+    record = register(registrar, scene, RESCUED)  # the defaults: fallback fpfh_ransac
+    assert record.status == ACCEPTED and record.reason == "" and record.pose_source == "fpfh_ransac"
+    rre, rte = errors(scene, RESCUED, record.pose)
+    assert rre < 5.0 and rte < 0.2  # a 3DLoMatch pair: within the benchmark's 0.2 m RMSE
+    assert record.result.pose_source == "fpfh_ransac" and not record.result.seeds_agree
+    assert record.confidence == pytest.approx(record.result.fitness)  # geometric evidence only
+    assert record.covariance.shape == (6, 6) and record.timings_ms["fallback"] > 0
+    assert record.timings_ms["total"] >= record.timings_ms["fallback"] + record.timings_ms["register"] - 1e-6
+
+
+def test_a_fallback_pose_the_rule_refuses_too_keeps_the_network_pose_and_says_why(registrar, scene):
+    record = register(registrar, scene, BOTH_REFUSED)
+    assert record.status == REJECTED and record.pose_source == "network"
+    assert "; the fpfh_ransac fallback's pose is refused too: " in record.reason
+    assert record.timings_ms["fallback"] > 0
+
+
+def test_the_fallback_does_not_run_for_accepted_pairs_or_without_a_polish(registrar, scene, conformance_weights):
+    from regtr_core import Registrar
+
+    accepted = register(registrar, scene, (15, 0))  # a pair the network registers
+    assert accepted.status == ACCEPTED and accepted.pose_source == "network" and "fallback" not in accepted.timings_ms
+    official = Registrar.from_checkpoint(conformance_weights("3dmatch"), config="3dmatch")  # no ICP refinement:
+    record = register(official, scene, RESCUED)  # nothing to judge a pose with, so no fallback
+    assert "fallback" not in record.timings_ms and record.pose_source == "network"
+
+
+def test_polish_pose_judges_a_given_pose_with_the_networks_evidence(registrar, scene):
+    src, tgt = (scene.fragment(k) for k in (15, 0))
+    network = registrar.register(src, tgt)
+    gt = scene.relative_pose(0, 15)
+    right = registrar.polish_pose(src, tgt, gt, network, "given")
+    wrong_pose = gt.copy()
+    wrong_pose[:3, 3] += [1.0, 0.0, 0.0]
+    wrong = registrar.polish_pose(src, tgt, wrong_pose, network, "given")
+    assert right.pose_source == "given" and np.allclose(right.coarse_pose, gt)
+    assert errors(scene, (15, 0), right.pose)[1] < 0.15  # a 3DLoMatch pair: ICP at the last gate keeps it close
+    assert right.fitness > wrong.fitness and right.fitness >= network.fitness - 0.05
+    np.testing.assert_array_equal(right.src_keypoints, network.src_keypoints)  # the network's outputs are kept
+    assert not right.seeds_agree and right.polish_gate == pytest.approx(network.polish_gate)
+
+
+def test_overlap_filter_keeps_the_points_near_confident_keypoints():
+    keypoints = np.array([[0.0, 0, 0], [10.0, 0, 0]])
+    keep = overlap_filter(keypoints, np.array([0.9, 0.1]), 0.3)
+    points = np.array([[1.0, 0, 0], [9.0, 0, 0], [4.9, 0, 0], [5.1, 0, 0]])
+    np.testing.assert_array_equal(keep(points), [True, False, True, False])
+
+
+def test_fallback_settings_come_from_the_pipeline_config():
+    assert (PipelineConfig().pair_fallback, PipelineConfig().fallback_max_iterations,
+            PipelineConfig().fallback_min_overlap) == ("fpfh_ransac", 200_000, 0.3)
+    assert ClassicalFallback().max_iteration == PipelineConfig().fallback_max_iterations
+    with pytest.raises(ValueError, match="pair_fallback"):
+        PipelineConfig(pair_fallback="icp")
+
+
+def test_diagnostics_count_accepted_poses_by_source_and_carry_the_refused_pose():
+    from regtr_core.inference.records import RegistrationRecord
+    from regtr_ros.diagnostics import Stats, pose_from_text
+
+    stats = Stats()
+    from scipy.spatial.transform import Rotation
+
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_euler("zyx", [30, -10, 5], degrees=True).as_matrix()
+    pose[:3, 3] = [1.0, -2.0, 0.5]
+    for source, status in (("network", ACCEPTED), ("fpfh_ransac", ACCEPTED), ("fpfh_ransac", ACCEPTED),
+                           ("network", REJECTED)):
+        stats.record(RegistrationRecord(status, "", 0, "src", pose=pose, pose_source=source))
+    _, _, values = stats.values([], 0)
+    values = dict(values)
+    assert values["count/pose_source/network"] == 1 and values["count/pose_source/fpfh_ransac"] == 2
+    assert values["last/status"] == REJECTED and values["last/pose_source"] == "network"
+    np.testing.assert_allclose(pose_from_text(values["last/pose"]), pose, atol=1e-5)  # the refused pose
+    assert pose_from_text("") is None
