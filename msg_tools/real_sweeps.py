@@ -18,6 +18,7 @@ from typing import Union
 import numpy as np
 
 from msg_tools.errors import DataFileError
+from regtr_core.evaluation.lidar_sequences import keyframe_scans, kitti_scans  # numpy only
 
 PathLike = Union[str, Path]
 KITTI00 = Path("data") / "kitti00_sample" / "kitti00_sample.npz"
@@ -52,9 +53,7 @@ def lidar_keyframes(shared: PathLike, name: str) -> tuple[list[np.ndarray], np.n
     (``pair_verified`` and ``pair_icp_pose``: scan k + 1 into scan k's frame)."""
     data = _arrays(Path(shared) / KEYFRAMES / f"{name}.npz",
                    ("points_q", "quantisation_m", "offsets", "pair_verified", "pair_icp_pose"))
-    points = data["points_q"].astype(np.float32) * np.float32(data["quantisation_m"])
-    offsets, verified, poses = data["offsets"], data["pair_verified"].astype(bool), data["pair_icp_pose"]
-    return [points[offsets[k]:offsets[k + 1]] for k in range(len(offsets) - 1)], verified, poses
+    return keyframe_scans(data), data["pair_verified"].astype(bool), data["pair_icp_pose"]
 
 
 def kitti00_pairs(shared: PathLike) -> list[tuple[str, list[np.ndarray], list[np.ndarray]]]:
@@ -65,7 +64,7 @@ def kitti00_pairs(shared: PathLike) -> list[tuple[str, list[np.ndarray], list[np
     if any(f"scan_{f}" not in data for f in frames):
         raise DataFileError(f"{path} lacks a scan_<frame> array of its frames {frames}")
     poses = data["poses_velodyne"].astype(np.float64)
-    scans = [np.ascontiguousarray(data[f"scan_{f}"][:, :3], dtype=np.float32) for f in frames]
+    scans = kitti_scans(data)
     pairs = []
     for k in range(len(frames) - 1):
         if frames[k + 1] == frames[k] + 1:
