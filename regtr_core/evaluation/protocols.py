@@ -104,6 +104,17 @@ def build_method(name: str, checkpoint: Optional[str] = None, config: Optional[s
     return make_pair_method(name, voxel_size=voxel_size)
 
 
+def register_interleaved(methods: Sequence[PairMethod], k: int, src_xyz: np.ndarray,
+                         tgt_xyz: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """Pair number ``k`` (source (N, 3), target (M, 3), each in its own frame) registered by every method in
+    turn, starting with method ``k mod len(methods)``, so that over a run each method goes first equally
+    often; returns (pose (4, 4) source -> target, ms) per method, in the order of ``methods``."""
+    results: list[tuple[np.ndarray, float]] = [None] * len(methods)  # type: ignore[list-item]
+    for j in np.roll(np.arange(len(methods)), -k):
+        results[j] = methods[j].register(src_xyz, tgt_xyz)
+    return results
+
+
 # -------------------------------------------------------------------------------------- 3DMatch
 @dataclass(frozen=True)
 class FragmentPair:
@@ -343,9 +354,7 @@ def run_3dmatch_interleaved(methods: Sequence[PairMethod], layout: ThreeDMatchLa
     estimates: list[dict[str, list]] = [{} for _ in methods]
     label = " + ".join(m.name for m in methods)
     for k, pair in enumerate(progress(pairs, len(pairs), f"{benchmark} {label}", show_progress)):
-        clouds = layout.clouds(pair)
-        for j in np.roll(np.arange(len(methods)), -k):
-            pose, ms = methods[j].register(*clouds)
+        for j, (pose, ms) in enumerate(register_interleaved(methods, k, *layout.clouds(pair))):
             estimates[j].setdefault(pair.scene, []).append((pair, pose, ms))
     return [_score_3dmatch(method, est, layout, out, benchmark, len(pairs), len(missing), skip_missing, subset)
             for method, est, out in zip(methods, estimates, outs)]
