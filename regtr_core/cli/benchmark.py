@@ -2,6 +2,8 @@
 
     regtr-benchmark 3dmatch --root DIR --benchmark 3DMatch|3DLoMatch [--scenes ...] [--method M[,M2...]] --out OUT
     regtr-benchmark modelnet --data PATH --partial 0.7|0.5 [--checkpoint CK | --profile P] --out OUT
+    regtr-benchmark lidar --data PATH [--sequence NAME] [--min-distance 10] [--max-distance 30] [--random-yaw]
+                          [--limit 200] [--seed 0] [--method regtr,fpfh_ransac] --out OUT
 
 3DMatch / 3DLoMatch, two data layouts (``--layout auto`` tells them apart):
 
@@ -27,10 +29,20 @@ REGTR chain with crop ``--partial`` (0.7 ModelNet, 0.5 ModelLoNet), categories =
 ModelNet40 by default; reports isotropic RRE / RTE (mean, RMSE), DCP-style errors and the modified
 Chamfer distance.
 
-Outputs in ``--out``: ``pairs.csv``, ``summary.json``, ``summary.md`` (+ ``<scene>/est.log`` for 3DMatch).
-Any method of :mod:`regtr_core.evaluation.baselines` can be benchmarked with ``--method``. For 3DMatch several, comma-separated,
-run interleaved (:func:`regtr_core.evaluation.protocols.run_3dmatch_interleaved`: every pair registered by each method in turn, so that all are
-timed under the same machine conditions), each into ``OUT/<method>/``. ``regtr`` without
+LiDAR (``--data`` = a ``lidar_keyframes`` sequence ``.npz`` or ``kitti00_sample.npz``, or a folder of them with
+``--sequence``; :mod:`regtr_core.evaluation.lidar_sequences`): the KITTI registration protocol on one sequence
+with poses (:mod:`regtr_core.evaluation.lidar_pairs`): scan pairs whose sensor positions are ``--min-distance``
+(10 m) to ``--max-distance`` (none) apart, the first ``--limit`` (200) of a ``--seed``-ed draw, each label
+``inv(poses[tgt]) @ poses[src]`` checked by point-to-plane ICP from it (refused pairs are counted and listed
+in ``OUT/labels.csv``; the verified label is the ICP pose), with ``--random-yaw`` the source under a uniform
+random yaw; success RRE < 5° and RTE < 2 m, RRE / RTE of the successes, median latency
+(:mod:`regtr_core.evaluation.lidar_protocol`). Default methods: ``regtr,fpfh_ransac``.
+
+Outputs in ``--out``: ``pairs.csv``, ``summary.json``, ``summary.md`` (+ ``<scene>/est.log`` for 3DMatch,
+``labels.csv`` for LiDAR). Any method of :mod:`regtr_core.evaluation.baselines` can be benchmarked with
+``--method``. For 3DMatch and LiDAR several, comma-separated, run interleaved
+(:func:`regtr_core.evaluation.protocols.register_interleaved`: every pair registered by each method in turn, so
+that all are timed under the same machine conditions), each into ``OUT/<method>/``. ``regtr`` without
 ``--checkpoint`` is the bundled model of ``--profile`` (auto, lidar, rgbd; :mod:`regtr_core.inference.profiles`).
 Torch runs on ``--threads`` (2) CPU threads.
 """
@@ -43,6 +55,9 @@ from typing import Optional, Sequence
 
 from regtr_core.allocator import reuse_freed_memory
 from regtr_core.evaluation.baselines import PAIR_METHODS, method_list
+from regtr_core.evaluation.lidar_pairs import DEFAULT_LIMIT, MIN_DISTANCE_M, build_pairs
+from regtr_core.evaluation.lidar_protocol import format_lidar, run_lidar_interleaved, write_labels
+from regtr_core.evaluation.lidar_sequences import load_lidar_sequence
 from regtr_core.evaluation.protocols import (BENCHMARKS, LAYOUTS, MODELNET_PARTIALS, SCENE_SETS, build_method,
                                              format_3dmatch, format_modelnet, in_sensor_frames, locate_3dmatch,
                                              run_3dmatch_interleaved, run_modelnet, write_reports)
@@ -78,15 +93,26 @@ def build_parser() -> argparse.ArgumentParser:
     pm.add_argument("--data", required=True, type=Path)
     pm.add_argument("--partial", type=float, choices=MODELNET_PARTIALS, default=0.7)
     pm.add_argument("--categories", default="half2", help="half2 (default, test categories), half1, all, or a,b,c")
-    for p in (p3, pm):
+    pl = sub.add_parser("lidar", help="KITTI registration protocol on a LiDAR sequence with poses")
+    pl.add_argument("--data", required=True, type=Path,
+                    help="a lidar_keyframes or kitti00_sample .npz, or a folder of them (with --sequence)")
+    pl.add_argument("--sequence", help="sequence name (the npz's stem) in a --data folder")
+    pl.add_argument("--min-distance", type=float, default=MIN_DISTANCE_M,
+                    help=f"least distance of a pair's sensor positions, m (default {MIN_DISTANCE_M:g})")
+    pl.add_argument("--max-distance", type=float, help="largest distance, m (default: none)")
+    pl.add_argument("--random-yaw", action="store_true", help="rotate each source by a uniform random yaw")
+    pl.add_argument("--seed", type=int, default=0, help="seed of the pair draw and the yaws (default 0)")
+    for p in (p3, pm, pl):
         p.add_argument("--method", default="regtr",
-                       help=f"one of {', '.join(sorted(PAIR_METHODS))}; 3dmatch: several, comma-separated "
+                       help=f"one of {', '.join(sorted(PAIR_METHODS))}; 3dmatch, lidar: several, comma-separated "
                             "(e.g. regtr,fpfh_ransac), run interleaved pair by pair into OUT/<method>/")
         add_method_arguments(p)
-        p.add_argument("--limit", type=int, help="evaluate only the first N pairs / shapes")
+        p.add_argument("--limit", type=int, help="evaluate only the first N pairs / shapes (lidar: the first N "
+                                                 f"of the seeded draw, checked by ICP; default {DEFAULT_LIMIT})")
         p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
         p.add_argument("--out", required=True, type=Path)
         p.add_argument("--no-progress", action="store_true")
+    pl.set_defaults(method="regtr,fpfh_ransac", limit=DEFAULT_LIMIT)
     return parser
 
 
@@ -116,7 +142,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     set_threads(args.threads)
     reuse_freed_memory()
     try:
-        names = method_names(args.method, several=args.dataset == "3dmatch")
+        names = method_names(args.method, several=args.dataset != "modelnet")
         methods = [build_method(name, args.checkpoint, args.config, args.device, args.voxel_size, args.profile,
                                 sensor_frames=in_sensor_frames(args.dataset)) for name in names]
         outs = [args.out] if len(methods) == 1 else [args.out / name for name in names]
@@ -126,6 +152,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             summaries = run_3dmatch_interleaved(methods, layout, outs, args.benchmark, args.skip_missing, args.limit,
                                                 args.scenes, not args.no_progress, args.pairs_per_scene)
             texts = [format_3dmatch(summary) for summary in summaries]
+        elif args.dataset == "lidar":
+            sequence = load_lidar_sequence(args.data, args.sequence)
+            pair_set = build_pairs(sequence, args.min_distance, args.max_distance, args.limit, args.random_yaw,
+                                   args.seed, show_progress=not args.no_progress)
+            write_labels(args.out, pair_set)
+            summaries = run_lidar_interleaved(methods, sequence, pair_set, outs, not args.no_progress)
+            texts = [format_lidar(summary) for summary in summaries]
         else:
             summaries = [run_modelnet(methods[0], args.data, args.partial, args.out, args.categories, args.limit,
                                       not args.no_progress)]

@@ -1,7 +1,9 @@
 """The paper's evaluation protocols on the authors' data layouts (spec §12), as a library: 3DMatch / 3DLoMatch
 (:class:`ThreeDMatchLayout` = the authors' ``predator`` layout, :class:`RealLayout` = ``3dmatch_real``;
 :func:`locate_3dmatch`, :func:`run_3dmatch`, :func:`run_3dmatch_interleaved`) and ModelNet partial-to-partial
-(:func:`run_modelnet`), with their reports (:func:`format_3dmatch`, :func:`format_modelnet`, :func:`write_reports`).
+(:func:`run_modelnet`), with their reports (:func:`format_3dmatch`, :func:`format_modelnet`, :func:`write_reports`);
+:func:`register_interleaved` for several methods on one pair. The LiDAR protocol is
+:mod:`regtr_core.evaluation.lidar_protocol`.
 ``regtr-benchmark`` (:mod:`regtr_core.cli.benchmark`) documents the layouts, metrics and outputs.
 """
 from __future__ import annotations
