@@ -168,7 +168,8 @@ def build_pairs(sequence: LidarSequence, min_distance: float = MIN_DISTANCE_M, m
                 check: LabelCheck = LabelCheck(), show_progress: bool = True) -> PairSet:
     """The protocol's pairs of ``sequence`` (module docstring): candidates in the distance range, the first
     ``limit`` of the ``seed``-ed draw, each label checked by ICP, with a random yaw of the source when
-    ``random_yaw``. BenchmarkDataError when no pair is in the range."""
+    ``random_yaw``. BenchmarkDataError when no pair is in the range, ``max_distance`` < ``min_distance`` or
+    ``limit`` < 1."""
     if limit is not None and limit < 1:
         raise BenchmarkDataError(f"--limit must be at least 1, got {limit}")
     if max_distance is not None and max_distance < min_distance:
