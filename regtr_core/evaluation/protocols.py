@@ -1,7 +1,9 @@
 """The paper's evaluation protocols on the authors' data layouts (spec §12), as a library: 3DMatch / 3DLoMatch
 (:class:`ThreeDMatchLayout` = the authors' ``predator`` layout, :class:`RealLayout` = ``3dmatch_real``;
 :func:`locate_3dmatch`, :func:`run_3dmatch`, :func:`run_3dmatch_interleaved`) and ModelNet partial-to-partial
-(:func:`run_modelnet`), with their reports (:func:`format_3dmatch`, :func:`format_modelnet`, :func:`write_reports`).
+(:func:`run_modelnet`), with their reports (:func:`format_3dmatch`, :func:`format_modelnet`, :func:`write_reports`);
+:func:`register_interleaved` for several methods on one pair. The LiDAR protocol is
+:mod:`regtr_core.evaluation.lidar_protocol`.
 ``regtr-benchmark`` (:mod:`regtr_core.cli.benchmark`) documents the layouts, metrics and outputs.
 """
 from __future__ import annotations
@@ -104,6 +106,20 @@ def build_method(name: str, checkpoint: Optional[str] = None, config: Optional[s
         return make_pair_method(name, checkpoint=checkpoint, config=config, profile=profile, device=device,
                                 voxel_size=voxel_size, sensor_frames=sensor_frames)
     return make_pair_method(name, voxel_size=voxel_size)
+
+
+def register_interleaved(methods: Sequence[PairMethod], k: int, src_xyz: np.ndarray,
+                         tgt_xyz: np.ndarray) -> list[tuple[np.ndarray, float, dict[str, Any]]]:
+    """Pair number ``k`` (source (N, 3), target (M, 3), each in its own frame) registered by every method in
+    turn, starting with method ``k mod len(methods)``, so that over a run each method goes first equally
+    often; returns (pose (4, 4) source -> target, ms, outcome) per method, in the order of ``methods``, with
+    outcome the method's verdict on its pose (``outcome()``: ``{"status", "pose_source"}``; empty for methods
+    that give none)."""
+    results: list[tuple[np.ndarray, float, dict[str, Any]]] = [None] * len(methods)  # type: ignore[list-item]
+    for j in np.roll(np.arange(len(methods)), -k):
+        pose, ms = methods[j].register(src_xyz, tgt_xyz)
+        results[j] = (pose, ms, methods[j].outcome() if hasattr(methods[j], "outcome") else {})
+    return results
 
 
 # -------------------------------------------------------------------------------------- 3DMatch
@@ -345,10 +361,7 @@ def run_3dmatch_interleaved(methods: Sequence[PairMethod], layout: ThreeDMatchLa
     estimates: list[dict[str, list]] = [{} for _ in methods]
     label = " + ".join(m.name for m in methods)
     for k, pair in enumerate(progress(pairs, len(pairs), f"{benchmark} {label}", show_progress)):
-        clouds = layout.clouds(pair)
-        for j in np.roll(np.arange(len(methods)), -k):
-            pose, ms = methods[j].register(*clouds)
-            outcome = methods[j].outcome() if hasattr(methods[j], "outcome") else {}
+        for j, (pose, ms, outcome) in enumerate(register_interleaved(methods, k, *layout.clouds(pair))):
             estimates[j].setdefault(pair.scene, []).append((pair, pose, ms, outcome))
     return [_score_3dmatch(method, est, layout, out, benchmark, len(pairs), len(missing), skip_missing, subset)
             for method, est, out in zip(methods, estimates, outs)]
@@ -410,6 +423,16 @@ def acceptance_summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "accepted_by_source": by_source(accepted), "correct_by_source": by_source(hits)}
 
 
+def acceptance_line(summary: dict[str, Any]) -> str:
+    """The summary.md line of a summary's ``acceptance`` (:func:`acceptance_summary`; "" without one)."""
+    if "acceptance" not in summary:
+        return ""
+    acc = summary["acceptance"]
+    sources = ", ".join(f"{n} {name}" for name, n in acc["accepted_by_source"].items()) or "none"
+    return (f"\nAcceptance (all pairs): {acc['accepted']} accepted ({sources}), precision "
+            f"{100 * acc['precision']:.1f} %, recall {100 * acc['recall']:.1f} % of the correct poses.\n")
+
+
 def format_3dmatch(summary: dict[str, Any]) -> str:
     """summary.md text for :func:`run_3dmatch`."""
     partial = ""
@@ -430,15 +453,9 @@ def format_3dmatch(summary: dict[str, Any]) -> str:
         rows.append(row("**all pairs**", summary["all_pairs"]))
     table = markdown_table(["scene", "pairs", "ok", "RR %", "RRE ° (median)", "RTE m (median)",
                             f"RR % (RRE<{DGR_RRE_DEG:g}°, RTE<{DGR_RTE_M:g} m)", "time ms"], rows)
-    verdicts = ""
-    if "acceptance" in summary:
-        acc = summary["acceptance"]
-        sources = ", ".join(f"{n} {name}" for name, n in acc["accepted_by_source"].items()) or "none"
-        verdicts = (f"\nAcceptance (all pairs): {acc['accepted']} accepted ({sources}), precision "
-                    f"{100 * acc['precision']:.1f} %, recall {100 * acc['recall']:.1f} % of the correct poses.\n")
     return (f"# {summary['benchmark']} — {summary['method']}\n\nCriterion: {summary['criterion']}; RR = mean of "
             "scene recalls, RRE/RTE = mean over scenes of medians over successful pairs (all pairs: one pool, "
-            f"medians); time = median per pair.\n{partial}\n{table}{verdicts}")
+            f"medians); time = median per pair.\n{partial}\n{table}{acceptance_line(summary)}")
 
 
 # -------------------------------------------------------------------------------------- ModelNet
