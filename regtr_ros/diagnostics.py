@@ -13,6 +13,9 @@ of the published odometry pose) (the diagnostics published right after each job 
 that job's outcome). ``count/predicted`` counts scans whose odometry came from the motion model, and
 ``count/reverse_confirmed`` the accepted pairs that the registration the other way round confirmed
 (``RegistrationRecord.reverse_confirmed``; pair mode, ``confirmed_max_inlier_rms``).
+
+Relocalisation (:class:`Relocalizations`, docs/NODE.md "Relocalisation"): ``relocalize/{references, requests,
+accepted, rejected, invalid, timeouts}`` (since start), ``relocalize/last_status`` and ``relocalize/last_reason``.
 """
 from __future__ import annotations
 
@@ -108,6 +111,37 @@ class Stats:
             problems = any(self.counts.get(k, 0) for k in ("rejected", "invalid", "errors", "bad_messages"))
             message = self.last_reject_reason or self.last_invalid_reason or "ok"
         return (WARN if problems else OK), message, out
+
+
+class Relocalizations:
+    """Thread-safe counts and the last outcome of the node's relocalisations: ``references`` received,
+    service ``requests``, ``timeouts`` (the service answered before the registration ended), and the
+    ``accepted`` / ``rejected`` / ``invalid`` registrations."""
+
+    KEYS = ("references", "requests", "accepted", "rejected", "invalid", "timeouts")
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.counts: collections.Counter = collections.Counter()
+        self.last_status = ""
+        self.last_reason = ""
+
+    def count(self, key: str) -> None:
+        """One more ``key`` (one of KEYS)."""
+        with self._lock:
+            self.counts[key] += 1
+
+    def record(self, record: Any) -> None:
+        """Account one relocalisation :class:`regtr_core.inference.records.RegistrationRecord`."""
+        with self._lock:
+            self.counts[record.status] += 1
+            self.last_status, self.last_reason = record.status, record.reason
+
+    def values(self) -> list[tuple[str, Any]]:
+        """``/diagnostics`` key-values ``relocalize/...``."""
+        with self._lock:
+            return ([(f"relocalize/{k}", self.counts.get(k, 0)) for k in self.KEYS]
+                    + [("relocalize/last_status", self.last_status), ("relocalize/last_reason", self.last_reason)])
 
 
 def parse_values(status: Any) -> dict[str, str]:

@@ -13,6 +13,7 @@ Topic layouts (docs/NODE.md):
 * ``markers``: MarkerArray with one LINE_LIST in the target frame, both directions drawn in the
   target frame, lines of keypoints with overlap > ``min_overlap``, per-vertex colour red (0) -> green (1).
 * ``odometry`` / ``path`` / tf: odom -> base.
+* ``relocalize/pose``: PoseWithCovarianceStamped of an accepted relocalisation (:func:`relocalization_msg`).
 """
 from __future__ import annotations
 
@@ -188,6 +189,24 @@ def marker_msg(record: RegistrationRecord, min_overlap: float, line_width: float
     marker.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in verts.tolist()]
     marker.colors = [ColorRGBA(r=float(1.0 - o), g=float(o), b=0.0, a=1.0) for o in vert_ov.tolist()]
     return MarkerArray(markers=[marker])
+
+
+def relocalization_msg(record: RegistrationRecord, odom_frame: str,
+                       base_to_sensor: Optional[np.ndarray] = None) -> Any:
+    """geometry_msgs.msg.PoseWithCovarianceStamped of an accepted relocalisation record
+    (:mod:`regtr_core.inference.relocalization`), stamped with the sweep's stamp. Against a reference cloud
+    (``record.odometry`` None): :func:`pose_msg`, the sweep's sensor frame in the reference cloud's frame. Against
+    the odometry keyframe: the pose of the base in ``odom_frame``, as ``~/odometry`` gives it (``base_to_sensor``
+    (4, 4) ``T_base_sensor``, None = the base is the sensor; :func:`regtr_core.inference.odometry.in_base_frame`)."""
+    from geometry_msgs.msg import PoseWithCovariance, PoseWithCovarianceStamped
+
+    state = record.odometry
+    if state is None:
+        return pose_msg(record)
+    if base_to_sensor is not None:
+        state = in_base_frame(state, base_to_sensor)
+    return PoseWithCovarianceStamped(header=header(state.stamp_ns, odom_frame), pose=PoseWithCovariance(
+        pose=_pose(state.pose), covariance=covariance_list(state.covariance)))
 
 
 def odometry_msg(record: RegistrationRecord, odom_frame: str, base_frame: str) -> Any:

@@ -5,7 +5,8 @@ ROS-free except :func:`declare`, which takes an rclpy node.
 
 Names: what a newcomer sets is at the top level (``checkpoint``, ``profile``, ``config``, ``device``,
 ``num_threads``, ``mode``, ``refine``); the rest is grouped: ``input.*`` (pairing, QoS, subsampling),
-``acceptance.*`` (the pair-mode rule, docs/ACCEPTANCE.md), ``output.*``, ``frames.*``, ``odometry.*``. One
+``acceptance.*`` (the pair-mode rule, docs/ACCEPTANCE.md), ``output.*``, ``frames.*``, ``odometry.*``,
+``relocalize.*``. One
 convention for every parameter: -1 = the model's calibrated value, 0 = off / never (for a size: automatic). The
 flat names of the previous release (:data:`DEPRECATED`) are still accepted, with a deprecation warning logged once.
 
@@ -152,6 +153,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "fitness of the last 20 accepted steps"),
     _pipeline("odometry.relocalize_after", "odometry local_map: after this many rejected scans in a row the local "
               "map restarts at the predicted pose (0 = never)"),
+    ParamSpec("relocalize.service_timeout", 30.0, "~/relocalize service: answer 'timed out' when the registration has "
+              "not ended after this many seconds (an accepted pose is still published on ~/relocalize/pose)", 0.1,
+              3600.0),
 )
 SPECS = {p.name: p for p in PARAMETERS}
 DEFAULTS = {p.name: p.default for p in PARAMETERS}

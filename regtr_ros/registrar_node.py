@@ -5,10 +5,11 @@ Topics, parameters, frames and the confidence rule: docs/NODE.md.
 
 Threads: the executor thread runs the subscription callbacks (convert + validate + pair + enqueue),
 the diagnostics timer, the inputs' timer (:mod:`regtr_ros.inputs`: the subscription's QoS follows the
-publishers, the watch for clouds that do not arrive) and the reset service; one worker thread runs the registrations and publishes
+publishers, the watch for clouds that do not arrive), the reset service and the relocalisation entry point
+(:mod:`regtr_ros.relocalize`); one worker thread runs the registrations and publishes
 the results. Between them sits a short queue of the newest pending jobs (one in pair mode, two scans in
 odometry mode; older pending jobs are dropped and counted), so latency stays bounded when input
-outpaces the model.
+outpaces the model; relocalisations wait in a lane of their own, taken first.
 """
 from __future__ import annotations
 
@@ -37,6 +38,7 @@ from regtr_ros.parameters import (ParameterValueError, declare, load_registrar, 
 from regtr_core.inference.pipeline import Pipeline
 from regtr_core.inference.records import INVALID, REJECTED, Cloud
 from regtr_ros.messages import cloud_from_msg
+from regtr_ros.relocalize import QUEUE_DEPTH as RELOCALIZE_QUEUE_DEPTH, RelocalizeJob, Relocalizer
 from regtr_ros.tf_output import TfOutput
 
 LOG_THROTTLE_S = 2.0
@@ -54,27 +56,34 @@ class Job:
 
 class LatestSlot:
     """Queue of at most ``depth`` pending jobs, oldest first: :meth:`put` into a full queue drops the oldest
-    pending job (returns True), so the newest input always wins and the latency stays bounded."""
+    pending job (and returns it), so the newest input always wins and the latency stays bounded. ``urgent`` jobs
+    (relocalisations) have a lane of their own, of ``urgent_depth``, taken first and not cleared by :meth:`clear`."""
 
-    def __init__(self, depth: int = 1) -> None:
+    def __init__(self, depth: int = 1, urgent_depth: int = 1) -> None:
         import collections
 
         self._cond = threading.Condition()
         self._jobs: collections.deque = collections.deque(maxlen=max(1, int(depth)))
+        self._urgent: collections.deque = collections.deque(maxlen=max(1, int(urgent_depth)))
         self._closed = False
 
-    def put(self, job: Job) -> bool:
+    def put(self, job: Any, urgent: bool = False) -> Optional[Any]:
+        """Queue ``job``; returns the job it dropped for it, or None."""
         with self._cond:
-            dropped = len(self._jobs) == self._jobs.maxlen
-            self._jobs.append(job)
+            lane = self._urgent if urgent else self._jobs
+            dropped = lane[0] if len(lane) == lane.maxlen else None
+            lane.append(job)
             self._cond.notify()
             return dropped
 
-    def take(self, timeout: float) -> Optional[Job]:
+    def take(self, timeout: float) -> Optional[Any]:
         with self._cond:
-            if not self._jobs and not self._closed:
+            if not self._jobs and not self._urgent and not self._closed:
                 self._cond.wait(timeout)
-            return self._jobs.popleft() if self._jobs else None
+            for lane in (self._urgent, self._jobs):
+                if lane:
+                    return lane.popleft()
+            return None
 
     def clear(self) -> bool:
         with self._cond:
@@ -88,7 +97,7 @@ class LatestSlot:
             self._cond.notify_all()
 
     def __len__(self) -> int:
-        return len(self._jobs)
+        return len(self._jobs) + len(self._urgent)
 
 
 class RegistrarNode(Node):
@@ -105,7 +114,8 @@ class RegistrarNode(Node):
         self._generation = 0
         self._pipeline_generation = 0
         # odometry: one more pending scan absorbs a slow step of a sensor-rate stream without losing a scan
-        self._slot = LatestSlot(ODOMETRY_QUEUE_DEPTH if self.values["mode"] == "odometry" else 1)
+        self._slot = LatestSlot(ODOMETRY_QUEUE_DEPTH if self.values["mode"] == "odometry" else 1,
+                                RELOCALIZE_QUEUE_DEPTH)
         self._sync = self._new_sync()
         self.outputs = messages.output_builder(self.values)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -126,6 +136,10 @@ class RegistrarNode(Node):
                     self.get_logger().warning("neither tf2_ros nor tf2_msgs is importable: odom -> base is not "
                                               "broadcast on /tf (scripts/build_tf2_msgs.sh builds tf2_msgs)")
         self.create_service(Trigger, "~/reset", self._on_reset)
+        self.relocalizer = Relocalizer(self, lambda msg: self._to_cloud(msg, "reference"),
+                                       lambda job: self._slot.put(job, urgent=True),
+                                       keyframe_fallback=self.mode == "odometry",
+                                       timeout_s=lambda: self.values["relocalize.service_timeout"])
         self.create_timer(1.0, self._publish_diagnostics)
         self.create_timer(POLL_PERIOD_S, self._poll_inputs)
         self._worker = threading.Thread(target=self._work, name="registrar-worker", daemon=True)
@@ -180,7 +194,7 @@ class RegistrarNode(Node):
         self.get_logger().warning(reason, throttle_duration_sec=LOG_THROTTLE_S)
 
     def _enqueue(self, source: Cloud, target: Optional[Cloud]) -> None:
-        if self._slot.put(Job(source, target, self._generation)):
+        if self._slot.put(Job(source, target, self._generation)) is not None:
             self.stats.count("queue_drops")
 
     def _on_pair_cloud(self, index: int, msg: PointCloud2) -> None:
@@ -197,12 +211,15 @@ class RegistrarNode(Node):
             dropped = sum(self._sync.stats.dropped) - before
         if dropped:
             self.stats.count("sync_drops", dropped)
+        if index == 0:
+            self.relocalizer.on_sweep(cloud)
         for source, target in emitted:
             self._enqueue(source, target)
 
     def _on_scan(self, msg: PointCloud2) -> None:
         cloud = self._to_cloud(msg, "points")
         if cloud is not None:
+            self.relocalizer.on_sweep(cloud)
             self._enqueue(cloud, None)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -220,6 +237,7 @@ class RegistrarNode(Node):
     def _publish_diagnostics(self) -> None:
         level, message, values = self.stats.values([("mode", self.mode), ("weights", self.weights)],
                                                    len(self._slot))
+        values += self.relocalizer.stats.values()
         now = time.monotonic()
         for cloud_input in self.inputs:
             values += cloud_input.health.values(now)
@@ -243,13 +261,23 @@ class RegistrarNode(Node):
                                         throttle_duration_sec=LOG_THROTTLE_S)
             self._publish_diagnostics()
 
-    def _process(self, job: Job) -> None:
-        if job.generation != self._generation:
-            return
-        if self._pipeline_generation != job.generation:
+    def _apply_reset(self, generation: int) -> None:
+        """Forget the odometry state and the outputs' path once per reset (``generation``)."""
+        if self._pipeline_generation != generation:
             self.pipeline.reset()
             self.outputs.reset()
-            self._pipeline_generation = job.generation
+            self._pipeline_generation = generation
+
+    def _process(self, job: Any) -> None:
+        if isinstance(job, RelocalizeJob):
+            if job.reference is None:  # against the keyframe: a reset asked for meanwhile applies first
+                self._apply_reset(self._generation)
+            self.relocalizer.process(job, self.pipeline, self.outputs.odom_frame, self.outputs.base_to_sensor,
+                                     self.outputs.base_frame)
+            return
+        if job.generation != self._generation:
+            return
+        self._apply_reset(job.generation)
         record = (self.pipeline.register_pair(job.source, job.target) if job.target is not None
                   else self.pipeline.odometry_step(job.source))
         if job.generation != self._generation:  # reset while registering: drop the result

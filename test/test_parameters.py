@@ -100,12 +100,12 @@ def test_base_to_sensor_normalises_a_nearly_unit_quaternion():
 
 def test_names_are_grouped_with_one_convention_for_off_and_the_models_value():
     """Newcomers' parameters at the top level, the rest in input.* / acceptance.* / output.* / frames.* /
-    odometry.*; every acceptance threshold: -1 = the model's value, 0 = off (a maximum's 0 reaches the pipeline as
-    the bound every fraction passes, so 0 everywhere turns the rule off exactly)."""
+    odometry.* / relocalize.*; every acceptance threshold: -1 = the model's value, 0 = off (a maximum's 0 reaches the
+    pipeline as the bound every fraction passes, so 0 everywhere turns the rule off exactly)."""
     top = {p.name for p in PARAMETERS if "." not in p.name}
     assert top == {"checkpoint", "profile", "config", "device", "num_threads", "mode", "refine"}
     assert {p.name.partition(".")[0] for p in PARAMETERS if "." in p.name} == {
-        "input", "acceptance", "output", "frames", "odometry"}
+        "input", "acceptance", "output", "frames", "odometry", "relocalize"}
     rule = [p for p in PARAMETERS if p.name.startswith("acceptance.") and p.default == -1.0]
     assert len(rule) == 7 and all(p.low == -1.0 and "-1 = the model's calibrated value, 0 = off" in p.description
                                   for p in rule)
