@@ -269,6 +269,16 @@ class ClientSession:
             self.node.destroy_client(client)
 
 
+    def set_parameter(self, name: str, value: Any, node_name: str = "registrar", timeout: float = 10.0) -> Any:
+        """Set one parameter of ``node_name`` through its ``set_parameters`` service; returns the
+        rcl_interfaces/SetParametersResult (``successful``, ``reason``)."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+        return self.call(SetParameters, f"/{node_name}/set_parameters", request, timeout).results[0]
+
+
 def cloud_msg(xyz: Any, stamp_ns: int, frame_id: str) -> Any:
     """sensor_msgs.msg.PointCloud2 (float32 x y z) of (N, 3) points."""
     from msg_tools.pointcloud2 import create_cloud_xyz32

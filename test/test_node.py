@@ -124,22 +124,14 @@ def test_diagnostics(pair_node):
     assert session.spin_until(lambda: len(rec.on("/diagnostics")) >= n + 2, 5.0)  # >= 1 Hz
 
 
-def _set_param(session, name, value):
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.parameter import Parameter
-
-    req = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
-    return session.call(SetParameters, "/registrar/set_parameters", req).results[0]
-
-
 def test_rejection_and_runtime_parameters(pair_node, clouds):
     proc, session, rec, pubs = pair_node
     src, tgt = clouds
-    bad = _set_param(session, "acceptance.min_confidence", 2.0)
+    bad = session.set_parameter("acceptance.min_confidence", 2.0)
     assert not bad.successful and "acceptance.min_confidence" in bad.reason
-    static = _set_param(session, "mode", "odometry")
+    static = session.set_parameter("mode", "odometry")
     assert not static.successful
-    assert _set_param(session, "acceptance.min_confidence", 1.0).successful
+    assert session.set_parameter("acceptance.min_confidence", 1.0).successful
     try:
         before = rec.count("rejected")
         stamp = 20 * SEC
@@ -149,7 +141,7 @@ def test_rejection_and_runtime_parameters(pair_node, clouds):
         session.spin_until(lambda: False, 1.0)
         assert not _transform_at(rec, stamp)
     finally:
-        assert _set_param(session, "acceptance.min_confidence", 0.0).successful
+        assert session.set_parameter("acceptance.min_confidence", 0.0).successful
 
 
 def test_reset_service(pair_node, clouds):
