@@ -154,7 +154,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _pipeline("odometry.relocalize_after", "odometry local_map: after this many rejected scans in a row the local "
               "map restarts at the predicted pose (0 = never)"),
     ParamSpec("relocalize.service_timeout", 30.0, "~/relocalize service: answer 'timed out' when the registration has "
-              "not ended after this many seconds (an accepted pose is still published on ~/relocalize/pose)", 0.1,
+              "not ended after this many seconds (an accepted pose is still published on ~/relocalize/pose)", 0.01,
               3600.0),
 )
 SPECS = {p.name: p for p in PARAMETERS}

@@ -117,6 +117,13 @@ def test_pair_mode_relocalises_a_sweep_on_a_latched_reference_and_refuses_a_wron
         session.spin_until(lambda: False, 1.5)  # a late pose would show here
         assert len(rec.on(POSE)) == 2 and _count(rec, "accepted") == 2
         assert _count(rec, "requests") == 4 and _count(rec, "timeouts") == 0
+
+        # a wait shorter than any registration: the service answers "timed out" while the worker goes on
+        assert session.set_parameter("relocalize.service_timeout", 0.01).successful
+        answer = _relocalize(session)
+        assert not answer.success and answer.message.startswith("timed out after 0.01 s"), answer.message
+        _wait_for(session, rec, lambda: _count(rec, "rejected") >= 3, proc)  # ... and finished the registration
+        assert _count(rec, "timeouts") == 1 and len(rec.on(POSE)) == 2
         assert rec.count("accepted") == 0  # the pair outputs saw no pair (no target cloud was sent)
         assert proc.alive(), proc.log()[-3000:]
 

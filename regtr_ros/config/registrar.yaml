@@ -88,5 +88,5 @@ registrar:
       # odometry local_map: after this many rejected scans in a row the local map restarts at the predicted pose (0 = never) [0 .. 2.14748e+09]
       relocalize_after: 5
     relocalize:
-      # ~/relocalize service: answer 'timed out' when the registration has not ended after this many seconds (an accepted pose is still published on ~/relocalize/pose) [0.1 .. 3600]
+      # ~/relocalize service: answer 'timed out' when the registration has not ended after this many seconds (an accepted pose is still published on ~/relocalize/pose) [0.01 .. 3600]
       service_timeout: 30.0
