@@ -18,6 +18,9 @@ that job's outcome). ``count/predicted`` counts scans whose odometry came from t
 ``count/pose_source/<source>`` counts the accepted results by the method that produced their pose
 (``RegistrationRecord.pose_source``: pair mode "network" or "fpfh_ransac", the classical fallback; odometry also
 "local_map", "network+local_map", "initial_guess"), so a user sees how often the fallback carries the pair mode.
+
+Relocalisation (:class:`Relocalizations`, docs/NODE.md "Relocalisation"): ``relocalize/{references, requests,
+accepted, rejected, invalid, timeouts}`` (since start), ``relocalize/last_status`` and ``relocalize/last_reason``.
 """
 from __future__ import annotations
 
@@ -140,6 +143,37 @@ def pose_from_text(text: str) -> Any:
     pose = np.eye(4)
     pose[:3, :3], pose[:3, 3] = Rotation.from_quat(values[3:]).as_matrix(), values[:3]
     return pose
+
+
+class Relocalizations:
+    """Thread-safe counts and the last outcome of the node's relocalisations: ``references`` received,
+    service ``requests``, ``timeouts`` (the service answered before the registration ended), and the
+    ``accepted`` / ``rejected`` / ``invalid`` registrations."""
+
+    KEYS = ("references", "requests", "accepted", "rejected", "invalid", "timeouts")
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.counts: collections.Counter = collections.Counter()
+        self.last_status = ""
+        self.last_reason = ""
+
+    def count(self, key: str) -> None:
+        """One more ``key`` (one of KEYS)."""
+        with self._lock:
+            self.counts[key] += 1
+
+    def record(self, record: Any) -> None:
+        """Account one relocalisation :class:`regtr_core.inference.records.RegistrationRecord`."""
+        with self._lock:
+            self.counts[record.status] += 1
+            self.last_status, self.last_reason = record.status, record.reason
+
+    def values(self) -> list[tuple[str, Any]]:
+        """``/diagnostics`` key-values ``relocalize/...``."""
+        with self._lock:
+            return ([(f"relocalize/{k}", self.counts.get(k, 0)) for k in self.KEYS]
+                    + [("relocalize/last_status", self.last_status), ("relocalize/last_reason", self.last_reason)])
 
 
 def parse_values(status: Any) -> dict[str, str]:
