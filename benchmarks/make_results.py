@@ -8,8 +8,10 @@ Runs, each as its own process (progress bars on stderr):
    bags: bags/3dmatch_demo and bags/synthetic_pairs (pair mode, GT topic /ground_truth) and
    bags/synthetic_sequence (odometry mode, GT from /tf); its per-method folders hold the full
    ``regtr-eval`` reports (REGTR runs once per bag);
-2. ``regtr-benchmark 3dmatch --method regtr,fpfh_ransac`` (interleaved pair by pair) on the two real test scenes of
-   ``../shared/data/3dmatch_real`` (3DMatch and 3DLoMatch protocols; scenes no model was trained on);
+2. ``regtr-benchmark 3dmatch --method regtr,regtr_network,fpfh_ransac`` (interleaved pair by pair: the node's pair
+   mode, the network alone, FPFH + RANSAC at the literature's settings) on the two real test scenes of
+   ``../shared/data/3dmatch_real`` (3DMatch and 3DLoMatch protocols; scenes no model was trained on), and from them
+   the table of issue #24's targets (:func:`targets_table`: recall, latency ratio, acceptance precision / recall);
 3. ``regtr-compare`` on the shared ModelNet airplane shapes (partial 0.7 and 0.5, first
    ``--modelnet-limit`` test shapes; airplane is one of REGTR's *training* categories).
 Every number in the generated text comes from the tools' summary.json / comparison.json files: the section between
@@ -32,7 +34,7 @@ from typing import Any, Optional
 
 REPO = Path(__file__).resolve().parents[1]
 PAIR_METHODS = "regtr,fpfh_ransac,icp,gicp"
-REAL_METHODS = "regtr,fpfh_ransac"
+REAL_METHODS = "regtr,regtr_network,fpfh_ransac"
 ODOM_METHODS = "regtr,fpfh_ransac,icp,gicp,kiss_icp"
 
 
@@ -95,7 +97,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     bags = [("3dmatch_demo", "pair", ["--gt-topic", "/ground_truth"]),
             ("synthetic_pairs", "pair", ["--gt-topic", "/ground_truth"]),
             ("synthetic_sequence", "odometry", ["--gt-tf"])]
-    sections, readme_rows = [], []
+    sections, readme_rows, real_summaries = [], [], {}
     for bag, mode, gt in bags:
         path = REPO / "bags" / bag
         if not path.exists():
@@ -136,6 +138,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         table = []
         for method in REAL_METHODS.split(","):
             summary = load(out / method / "summary.json")
+            real_summaries.setdefault(bench, {})[method] = summary
             table.append({"method": method, "success_rate": summary["registration_recall"],
                           "time_ms_median": summary["time_ms_median"],
                           "markdown": (out / method / "summary.md").read_text()})
@@ -148,6 +151,10 @@ def main(argv: Optional[list[str]] = None) -> int:
                         "calibrated on them ([real 3DMatch](#real-3dmatch--3dlomatch-bundled-regtr-vs-fpfh--ransac-3dmatch_real)).\n" + per_method)
         readme_rows.append((f"{bench} real test scenes (2)", table))
 
+    if real_summaries:
+        targets = targets_table(real_summaries)
+        sections.insert(len(sections) - len(real_summaries), "## Pair mode against FPFH + RANSAC on the real test "
+                        "scenes (issue #24's targets)\n\n" + targets)
     modelnet = args.shared / "data" / "modelnet_airplane_2048.npz"
     for partial in (0.7, 0.5):
         if not modelnet.is_file():
@@ -173,6 +180,8 @@ def main(argv: Optional[list[str]] = None) -> int:
               "[BASELINES.md](BASELINES.md). Do not edit by hand: rerun the script.\n\n")
     replace_between(docs / "RESULTS.md", demote(header + "\n".join(sections)), EVAL_BEGIN, EVAL_END)
     replace_between(REPO / "README.md", readme_snippet(readme_rows))
+    if real_summaries:
+        replace_between(REPO / "README.md", targets, TARGETS_BEGIN, TARGETS_END)
     print(f"wrote the evaluation section of {docs / 'RESULTS.md'}, the README table and {figures}/eval_*.png",
           file=sys.stderr)
     return 0
@@ -180,6 +189,44 @@ def main(argv: Optional[list[str]] = None) -> int:
 
 README_BEGIN, README_END = "<!-- results:begin -->", "<!-- results:end -->"
 EVAL_BEGIN, EVAL_END = "<!-- eval:begin -->", "<!-- eval:end -->"
+TARGETS_BEGIN, TARGETS_END = "<!-- targets:begin -->", "<!-- targets:end -->"
+#: issue #24's musts on the two real test scenes: registration recall at least FPFH + RANSAC's and these
+TARGET_RECALL = {"3DMatch": 0.85, "3DLoMatch": 0.35}
+TARGET_LATENCY_RATIO, TARGET_PRECISION, TARGET_RECALL_AT = 1 / 3, 0.95, 0.85
+
+
+def targets_table(summaries: dict[str, dict[str, dict[str, Any]]]) -> str:
+    """Markdown: per benchmark, the pair mode's (``regtr``) and the network's (``regtr_network``) registration recall
+    against FPFH + RANSAC's, median latencies and their ratio, the acceptance rule's precision and recall with the
+    accepted poses per method, and whether each of issue #24's musts holds. ``summaries``: benchmark -> method ->
+    ``regtr-benchmark`` summary.json."""
+    rows, checks = [], []
+    for bench, by_method in summaries.items():
+        ours, net, fpfh = by_method["regtr"], by_method["regtr_network"], by_method["fpfh_ransac"]
+        acc = ours["acceptance"]
+        ratio = ours["time_ms_median"] / fpfh["time_ms_median"]
+        sources = ", ".join(f"{n} {name}" for name, n in acc["accepted_by_source"].items())
+        rows.append(f"| {bench} | **{100 * ours['registration_recall']:.1f} %** | "
+                    f"{100 * net['registration_recall']:.1f} % | {100 * fpfh['registration_recall']:.1f} % | {ours['time_ms_median']:.0f} / "
+                    f"{fpfh['time_ms_median']:.0f} ms ({ratio:.2f}) | {100 * acc['precision']:.1f} % / "
+                    f"{100 * acc['recall']:.1f} % | {sources} |")
+        floor = TARGET_RECALL[bench]
+        checks += [(f"{bench}: RR ≥ FPFH + RANSAC's and ≥ {100 * floor:.0f} %",
+                    ours["registration_recall"] >= max(fpfh["registration_recall"], floor)),
+                   (f"{bench}: median latency ≤ 1/3 of FPFH + RANSAC's", ratio <= TARGET_LATENCY_RATIO),
+                   (f"{bench}: acceptance precision ≥ {100 * TARGET_PRECISION:.0f} % at recall ≥ "
+                    f"{100 * TARGET_RECALL_AT:.0f} %", acc["precision"] >= TARGET_PRECISION
+                    and acc["recall"] >= TARGET_RECALL_AT)]
+    lines = ["<!-- generated by benchmarks/make_results.py; do not edit -->",
+             "| benchmark (2 test scenes) | pair mode RR | network alone RR | FPFH + RANSAC RR | median latency: "
+             "pair mode / FPFH + RANSAC (ratio) | acceptance precision / recall | accepted poses by method |",
+             "|---|---:|---:|---:|---:|---:|---|", *rows, "",
+             "Pair mode = the node's defaults (`Pipeline.register_pair`: the network, the acceptance rule and the "
+             "classical fallback for refused pairs); RR = 3DMatch registration recall, mean of the two scenes; "
+             "precision = accepted poses that are correct, recall = correct poses that are accepted (all pairs of "
+             "both scenes); the three methods interleaved pair by pair in one run, 2 CPU threads.", "", "| must (issue #24) | holds |", "|---|---|",
+             *(f"| {text} | {'yes' if ok else '**no**'} |" for text, ok in checks)]
+    return "\n".join(lines) + "\n"
 
 
 def replace_between(path: Path, snippet: str, begin: str = README_BEGIN, end: str = README_END) -> None:

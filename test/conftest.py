@@ -58,6 +58,25 @@ def conformance_weights(shared_dir: Path, tmp_path_factory: pytest.TempPathFacto
 
 
 @pytest.fixture(scope="session")
+def real_scene(shared_dir: Path):
+    """Factory: ``real_scene(name)`` -> the ``SceneFragments`` of a ``3dmatch_real`` scene (loaded once); skips
+    when ../shared lacks it."""
+    from regtr_core.training.datasets.scene_fragments import SceneFragments
+
+    root = shared_dir / "data" / "3dmatch_real"
+    cache: dict[str, SceneFragments] = {}
+
+    def load(name: str) -> SceneFragments:
+        if not (root / f"{name}.npz").is_file():
+            pytest.skip(f"3dmatch_real scene {name} is not in ../shared")
+        if name not in cache:
+            cache[name] = SceneFragments.load(root, name)
+        return cache[name]
+
+    return load
+
+
+@pytest.fixture(scope="session")
 def modelnet_cloud(shared_dir: Path):
     """(717, 3) float32 ModelNet demo cloud of the shared conformance data (source frame)."""
     from regtr_core.pointcloud_io import load_points

@@ -3,7 +3,6 @@ a pair whose network pose the rule refuses is registered by FPFH + RANSAC, polis
 and the record and the diagnostics say which method produced the pose."""
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,15 +16,15 @@ from regtr_core.inference.records import ACCEPTED, REJECTED, Cloud
 SCENE = "sun3d-hotel_umd-maryland_hotel1"
 #: 3DLoMatch pairs (source, target) of SCENE: the network's pose is wrong and refused, FPFH + RANSAC's is right ...
 RESCUED = (9, 0)
+#: ... one where FPFH + RANSAC's pose is refused for its conditioning alone and confirmed the other way round ...
+CONFIRMED = (33, 5)
 #: ... and one where both poses are refused
 BOTH_REFUSED = (29, 14)
 
 
 @pytest.fixture(scope="module")
-def scene(shared_dir: Path):
-    from regtr_core.training.datasets.scene_fragments import SceneFragments
-
-    return SceneFragments.load(shared_dir / "data" / "3dmatch_real", SCENE)
+def scene(real_scene):
+    return real_scene(SCENE)
 
 
 @pytest.fixture(scope="module")
@@ -63,6 +62,14 @@ def test_the_fallback_registers_a_pair_whose_network_pose_is_refused(registrar, 
     assert record.confidence == pytest.approx(record.result.fitness)  # geometric evidence only
     assert record.covariance.shape == (6, 6) and record.timings_ms["fallback"] > 0
     assert record.timings_ms["total"] >= record.timings_ms["fallback"] + record.timings_ms["register"] - 1e-6
+
+
+def test_a_fallback_pose_refused_for_its_conditioning_is_confirmed_the_other_way_round(registrar, scene):
+    record = register(registrar, scene, CONFIRMED)
+    assert record.status == ACCEPTED and record.pose_source == "fpfh_ransac" and record.reverse_confirmed
+    rre, rte = errors(scene, CONFIRMED, record.pose)
+    assert rre < 5.0 and rte < 0.2
+    assert record.result.translation_conditioning < 0.15  # below the model's threshold: waived by the confirmation
 
 
 def test_a_fallback_pose_the_rule_refuses_too_keeps_the_network_pose_and_says_why(registrar, scene):
@@ -106,8 +113,9 @@ def test_overlap_filter_keeps_the_points_near_confident_keypoints():
 
 def test_fallback_settings_come_from_the_pipeline_config():
     assert (PipelineConfig().pair_fallback, PipelineConfig().fallback_max_iterations,
-            PipelineConfig().fallback_min_overlap) == ("fpfh_ransac", 200_000, 0.3)
-    assert ClassicalFallback().max_iteration == PipelineConfig().fallback_max_iterations
+            PipelineConfig().fallback_min_overlap) == ("fpfh_ransac", 200_000, 0.5)
+    assert (ClassicalFallback().max_iteration, ClassicalFallback().min_overlap) == (
+        PipelineConfig().fallback_max_iterations, PipelineConfig().fallback_min_overlap)
     with pytest.raises(ValueError, match="pair_fallback"):
         PipelineConfig(pair_fallback="icp")
 

@@ -24,14 +24,9 @@ OTHER_SCENE, OTHER_FRAGMENT = "sun3d-hotel_umd-maryland_hotel3", 8
 
 
 @pytest.fixture(scope="module")
-def real_pair(shared_dir):
-    from regtr_core.training.datasets.scene_fragments import SceneFragments
-
-    root = shared_dir / "data" / "3dmatch_real"
-    if not (root / f"{SCENE}.npz").is_file():
-        pytest.skip("3dmatch_real is not in ../shared")
-    scene = SceneFragments.load(root, SCENE)
-    other = SceneFragments.load(root, OTHER_SCENE).fragment(OTHER_FRAGMENT)
+def real_pair(real_scene):
+    scene = real_scene(SCENE)
+    other = real_scene(OTHER_SCENE).fragment(OTHER_FRAGMENT)
     return {"src_xyz": scene.fragment(SOURCE), "tgt_xyz": scene.fragment(TARGET),
             "pose": scene.relative_pose(TARGET, SOURCE)}, other
 

@@ -18,13 +18,8 @@ SEC = 1_000_000_000
 
 
 @pytest.fixture(scope="module")
-def scene(shared_dir):
-    from regtr_core.training.datasets.scene_fragments import SceneFragments
-
-    root = shared_dir / "data" / "3dmatch_real"
-    if not (root / f"{SCENE}.npz").is_file():
-        pytest.skip("3dmatch_real is not in ../shared")
-    return SceneFragments.load(root, SCENE)
+def scene(real_scene):
+    return real_scene(SCENE)
 
 
 @pytest.fixture(scope="module")

@@ -39,16 +39,11 @@ POSE, DIAGNOSTICS = "/registrar/relocalize/pose", "/diagnostics"
 
 
 @pytest.fixture(scope="module")
-def fragments(shared_dir):
-    from regtr_core.training.datasets.scene_fragments import SceneFragments
-
-    root = shared_dir / "data" / "3dmatch_real"
-    if not (root / f"{SCENE}.npz").is_file():
-        pytest.skip("3dmatch_real is not in ../shared")
-    scene = SceneFragments.load(root, SCENE)
+def fragments(real_scene):
+    scene = real_scene(SCENE)
     return {"sweep": scene.fragment(SOURCE), "reference": scene.fragment(TARGET),
             "pose": scene.relative_pose(TARGET, SOURCE),  # sweep (source) frame -> reference (target) frame
-            "other": SceneFragments.load(root, OTHER_SCENE).fragment(OTHER_FRAGMENT)}
+            "other": real_scene(OTHER_SCENE).fragment(OTHER_FRAGMENT)}
 
 
 def _within_ground_truth(pose: np.ndarray, truth: np.ndarray) -> bool:

@@ -34,22 +34,30 @@ def overlap_filter(keypoints: np.ndarray, overlap: np.ndarray, min_overlap: floa
     return keep
 
 
+#: a cloud's network keypoints (K, 3) in its frame and their predicted overlap (K,), which guide the matching
+KeypointOverlap = tuple[np.ndarray, np.ndarray]
+
+
+def keypoint_overlap(result: Any, side: str) -> KeypointOverlap:
+    """The ``side`` ("src" / "tgt") keypoints and predicted overlap of a network ``RegistrationResult``."""
+    return getattr(result, f"{side}_keypoints"), getattr(result, f"{side}_overlap")
+
+
 @dataclass(frozen=True)
 class ClassicalFallback:
     """FPFH + RANSAC + ICP with at most ``max_iteration`` RANSAC hypotheses, matching only the points of each cloud
     whose nearest network keypoint has a predicted overlap of at least ``min_overlap`` (0 = every point)."""
 
     max_iteration: int = 200_000
-    min_overlap: float = 0.3
+    min_overlap: float = 0.5
     name: str = FPFH_RANSAC
 
-    def pose(self, src_xyz: np.ndarray, tgt_xyz: np.ndarray, network: Optional[Any] = None) -> np.ndarray:
+    def pose(self, src_xyz: np.ndarray, tgt_xyz: np.ndarray, src_guide: Optional[KeypointOverlap] = None,
+             tgt_guide: Optional[KeypointOverlap] = None) -> np.ndarray:
         """(4, 4) float64 pose source -> target; src_xyz (N, 3) / tgt_xyz (M, 3) finite, each in its own frame;
-        ``network``: the network's ``RegistrationResult`` of this pair (its keypoints' overlap guides the matching;
-        None = unguided)."""
-        keep: tuple[Optional[PointFilter], Optional[PointFilter]] = (None, None)
-        if network is not None and self.min_overlap > 0:
-            keep = (overlap_filter(network.src_keypoints, network.src_overlap, self.min_overlap),
-                    overlap_filter(network.tgt_keypoints, network.tgt_overlap, self.min_overlap))
+        ``src_guide`` / ``tgt_guide``: each cloud's network keypoints and their predicted overlap
+        (:func:`keypoint_overlap`), which restrict the matching (None = that cloud unguided)."""
+        keep = [None if guide is None or self.min_overlap <= 0 else overlap_filter(*guide, self.min_overlap)
+                for guide in (src_guide, tgt_guide)]
         return fpfh_ransac_pose(src_xyz, tgt_xyz, standard_voxel_size(tgt_xyz), RansacSettings(self.max_iteration),
                                 *keep)

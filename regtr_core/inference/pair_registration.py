@@ -16,7 +16,8 @@
 5. a pose still refused goes to the classical fallback (``pair_fallback``,
    :class:`regtr_core.inference.classical_fallback.ClassicalFallback`: FPFH + RANSAC guided by the network's
    overlap), whose pose is polished on the same clouds (``Registrar.polish_pose``) and accepted when the geometric
-   rule accepts it (``pose_source`` then names the fallback); only refused pairs pay for it.
+   rule accepts it, or confirmed by the fallback the other way round as in step 4 (``pose_source`` then names the
+   fallback); only refused pairs pay for it.
 
 The rule and its calibration: docs/ACCEPTANCE.md. Every call returns a record, never raises for bad data: a cloud
 that cannot be registered gives ``status == "invalid"``, a refused result ``"rejected"`` (both with a reason).
@@ -26,18 +27,32 @@ from __future__ import annotations
 
 import inspect
 import time
-from typing import Any, Optional
+from contextlib import contextmanager
+from typing import Any, Iterator, Optional
 
 import numpy as np
 
 from regtr_core.inference.acceptance import (RULE_KEYS, Evidence, Thresholds, needs_confirmation, rejection,
                                             reverse_agreement)
-from regtr_core.inference.classical_fallback import NONE, ClassicalFallback
+from regtr_core.inference.classical_fallback import NONE, ClassicalFallback, keypoint_overlap
 from regtr_core.inference.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.inference.pipeline_config import PipelineConfig
 from regtr_core.inference.records import ACCEPTED, INVALID, REJECTED, Cloud, RegistrationRecord, registrar_timings
 from regtr_core.inference.refine import refine_flag
 from regtr_core.inference.subsample import finite_points, subsample
+
+
+@contextmanager
+def timed_stage(record: RegistrationRecord, stage: str, *clouds: Cloud) -> Iterator[None]:
+    """Time the block as ``record.timings_ms[stage]``, add it to the total and update the latency from ``clouds``
+    (also when the block raises)."""
+    t0 = time.perf_counter()
+    try:
+        yield
+    finally:
+        record.timings_ms[stage] = (time.perf_counter() - t0) * 1e3
+        record.timings_ms["total"] += record.timings_ms[stage]
+        record.finish(record.timings_ms, *clouds)
 
 
 class PairRegistration:
@@ -169,16 +184,12 @@ class PairRegistration:
         evidence = Evidence.of(result)
         if evidence is None or not needs_confirmation(evidence, self.thresholds(result)):
             return  # refused by the confidence tests, or by a test a confirmation does not waive
-        t0 = time.perf_counter()
         try:
-            reverse = self._registrar_call(tgt, src)
+            with timed_stage(record, "reverse", source, target):
+                reverse = self._registrar_call(tgt, src)
         except ValueError as exc:
             record.reason += f"; the reverse registration failed: {exc}"
             return
-        finally:
-            record.timings_ms["reverse"] = (time.perf_counter() - t0) * 1e3
-            record.timings_ms["total"] += record.timings_ms["reverse"]
-            record.finish(record.timings_ms, source, target)
         agrees, degrees, distance = reverse_agreement(record.pose, reverse.pose,
                                                        float(getattr(result, "polish_gate", float("nan"))))
         if not agrees:
@@ -194,26 +205,29 @@ class PairRegistration:
     def _classical_fallback(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray,
                             source: Cloud, target: Cloud) -> None:
         """Register the prepared ``src`` (N, 3) onto ``tgt`` (M, 3) with the classical fallback, polish its pose
-        like the network's and accept ``record`` with it when the geometric rule accepts it (the network's
-        confidence tests do not apply to a pose it did not produce); else add why not to the reason. Nothing
-        happens with ``pair_fallback`` "none" or without a polish to judge the pose (no refinement)."""
-        cfg = self.config
-        if (cfg.pair_fallback == NONE or Evidence.of(record.result) is None
-                or not hasattr(self.registrar, "polish_pose")):
+        like the network's and accept ``record`` with it when the geometric rule accepts it, directly or, refused
+        for its fitness or conditioning alone, confirmed by the fallback's registration the other way round (as
+        for the network's poses; the network's confidence tests do not apply to a pose it did not produce); else add
+        why not to the reason. Nothing happens with ``pair_fallback`` "none" or without a polish to judge the pose
+        (no refinement)."""
+        cfg, network = self.config, record.result
+        if cfg.pair_fallback == NONE or Evidence.of(network) is None or not hasattr(self.registrar, "polish_pose"):
             return
         fallback = ClassicalFallback(cfg.fallback_max_iterations, cfg.fallback_min_overlap)
-        t0 = time.perf_counter()
+        guides = keypoint_overlap(network, "src"), keypoint_overlap(network, "tgt")
         try:
-            pose = fallback.pose(src, tgt, record.result)
-            result = self.registrar.polish_pose(src, tgt, pose, record.result, fallback.name, cfg.sensor_frames)
+            with timed_stage(record, "fallback", source, target):
+                pose = fallback.pose(src, tgt, *guides)
+                result = self.registrar.polish_pose(src, tgt, pose, network, fallback.name, cfg.sensor_frames)
+                evidence, rule = Evidence.of(result), self.thresholds(result)
+                confirmed = False
+                if needs_confirmation(evidence, rule):
+                    back = fallback.pose(tgt, src, *reversed(guides))
+                    confirmed = reverse_agreement(result.pose, back, result.polish_gate)[0]
         except ValueError as exc:
             record.reason += f"; the {fallback.name} fallback failed: {exc}"
             return
-        finally:
-            record.timings_ms["fallback"] = (time.perf_counter() - t0) * 1e3
-            record.timings_ms["total"] += record.timings_ms["fallback"]
-            record.finish(record.timings_ms, source, target)
-        reason = rejection(Evidence.of(result), self.thresholds(result))
+        reason = rejection(evidence, rule, confirmed)
         if reason:
             record.reason += f"; the {fallback.name} fallback's pose is refused too: {reason}"
             return
@@ -221,3 +235,4 @@ class PairRegistration:
         record.pose, record.covariance, record.result, record.detail = result.pose, detail.covariance, result, detail
         record.confidence, record.inlier_keypoints = result.fitness, detail.inlier_keypoints
         record.status, record.reason, record.pose_source = ACCEPTED, "", fallback.name
+        record.reverse_confirmed = confirmed
