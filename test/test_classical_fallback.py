@@ -113,7 +113,7 @@ def test_overlap_filter_keeps_the_points_near_confident_keypoints():
 
 def test_fallback_settings_come_from_the_pipeline_config():
     assert (PipelineConfig().pair_fallback, PipelineConfig().fallback_max_iterations,
-            PipelineConfig().fallback_min_overlap) == ("fpfh_ransac", 200_000, 0.5)
+            PipelineConfig().fallback_min_overlap) == ("fpfh_ransac", 200_000, 0.3)
     assert (ClassicalFallback().max_iteration, ClassicalFallback().min_overlap) == (
         PipelineConfig().fallback_max_iterations, PipelineConfig().fallback_min_overlap)
     with pytest.raises(ValueError, match="pair_fallback"):

@@ -49,7 +49,7 @@ class ClassicalFallback:
     whose nearest network keypoint has a predicted overlap of at least ``min_overlap`` (0 = every point)."""
 
     max_iteration: int = 200_000
-    min_overlap: float = 0.5
+    min_overlap: float = 0.3
     name: str = FPFH_RANSAC
 
     def pose(self, src_xyz: np.ndarray, tgt_xyz: np.ndarray, src_guide: Optional[KeypointOverlap] = None,

@@ -73,7 +73,7 @@ class PipelineConfig:
     confirmed_max_inlier_rms: float = option(-1.0, -1.0, 1.0)
     pair_fallback: str = option("fpfh_ransac", choices=PAIR_FALLBACKS)
     fallback_max_iterations: int = option(200_000, 1, INT_MAX)
-    fallback_min_overlap: float = option(0.5, 0.0, 1.0)
+    fallback_min_overlap: float = option(0.3, 0.0, 1.0)
     keyframe_min_translation: float = option(0.0, 0.0, MAX_LENGTH)
     keyframe_min_rotation_deg: float = option(0.0, 0.0, 180.0)
     odometry_fallback: str = option("constant_velocity", choices=FALLBACKS)

@@ -19,8 +19,10 @@ def _fmt(v: Any, spec: str = ".3f") -> str:
 
 def pair_markdown(summary: dict[str, Any], title: str) -> str:
     """summary.md of a pair-mode evaluation."""
-    lines = [f"# {title}\n", f"Pairs: {summary['pairs']} (with pose {summary['with_pose']}, accepted "
-             f"{summary['accepted']}). Latency median {_fmt(summary['latency_ms_median'], '.1f')} ms, "
+    sources = ", ".join(f"{n} {name}" for name, n in summary.get("accepted_by_source", {}).items())
+    accepted = f"{summary['accepted']}" + (f": {sources}" if sources else "")
+    lines = [f"# {title}\n", f"Pairs: {summary['pairs']} (with pose {summary['with_pose']}, accepted {accepted}). "
+             f"Latency median {_fmt(summary['latency_ms_median'], '.1f')} ms, "
              f"p95 {_fmt(summary['latency_ms_p95'], '.1f')} ms.\n"]
     if not summary["has_ground_truth"]:
         lines.append("No ground truth given: errors and recall not computed.\n")

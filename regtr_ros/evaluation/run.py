@@ -30,7 +30,8 @@ OVERLAP_FACTOR = 1.5
 class PairOutcome:
     """One registered pair. pose (4, 4) source -> target (None when invalid); confidence nan when the
     method has none; corr_errors: predicted-correspondence errors of keypoints inside the GT overlap
-    (both directions; empty without GT or keypoints)."""
+    (both directions; empty without GT or keypoints); pose_source: the method that produced the pose
+    (``RegistrationRecord.pose_source``; "" for baselines)."""
 
     source_stamp_ns: int
     target_stamp_ns: int
@@ -42,6 +43,7 @@ class PairOutcome:
     time_ms: float
     reason: str = ""
     corr_errors: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    pose_source: str = ""
 
 
 @dataclass
@@ -106,7 +108,7 @@ class RegtrRunner:
         return PairOutcome(source.stamp_ns, target.stamp_ns, record.status, record.pose,
                            float(record.confidence) if record.result is not None else float("nan"),
                            record.accepted, record.latency_ms, record.timings_ms.get("total", 0.0),
-                           record.reason, corr)
+                           record.reason, corr, record.pose_source)
 
     def scan(self, cloud: Cloud) -> ScanOutcome:
         """One odometry step (scan against the reference scan, chained)."""

@@ -7,6 +7,7 @@ frame-to-frame, drift follows the KITTI devkit (or the available length for shor
 """
 from __future__ import annotations
 
+from collections import Counter
 from typing import Any, Optional, Sequence
 
 import numpy as np
@@ -68,7 +69,7 @@ def score_pairs(outcomes: Sequence[PairOutcome], gt_poses: Optional[np.ndarray],
     for k, o in enumerate(outcomes):
         errs = o.corr_errors
         row = {"source_stamp_ns": o.source_stamp_ns, "target_stamp_ns": o.target_stamp_ns, "status": o.status,
-               "accepted": o.accepted, "confidence": o.confidence, "latency_ms": o.latency_ms, "time_ms": o.time_ms,
+               "accepted": o.accepted, "pose_source": o.pose_source, "confidence": o.confidence, "latency_ms": o.latency_ms, "time_ms": o.time_ms,
                "rre_deg": rre[k], "rte_m": rte[k],
                "corr_rmse_m": float(np.sqrt(np.mean(errs**2))) if errs.size else float("nan"),
                "overlap_keypoints": int(errs.size)}
@@ -78,6 +79,8 @@ def score_pairs(outcomes: Sequence[PairOutcome], gt_poses: Optional[np.ndarray],
         rows.append(row)
     summary: dict[str, Any] = {
         "pairs": n, "with_pose": int(has_pose.sum()), "accepted": int(sum(o.accepted for o in outcomes)),
+        "accepted_by_source": dict(sorted(Counter(o.pose_source for o in outcomes if o.accepted and o.pose_source)
+                                          .items())),
         "has_ground_truth": gt_poses is not None,
         **_stats(np.array([o.latency_ms for o in outcomes]), "latency_ms"),
         **_stats(np.array([o.time_ms for o in outcomes]), "time_ms"),
