@@ -127,6 +127,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _pipeline("fallback.min_overlap", "pair mode: the fallback matches only points whose nearest network keypoint "
               "has at least this predicted overlap (0 = off: every point)", field="fallback_min_overlap",
               flat_name=False),
+    _pipeline("fallback.max_extent", "pair mode: the fallback runs only for pairs whose target cloud is at most this "
+              "wide (robust extent, m; 0 = any size); the default keeps it to indoor / RGB-D clouds, where it was "
+              "validated (on LiDAR sweeps FPFH + RANSAC settles near identity)", field="fallback_max_extent",
+              flat_name=False),
     ParamSpec("output.marker_min_overlap", 0.5, "draw correspondence lines of keypoints with a higher overlap", 0.0,
               1.0, deprecated="marker_min_overlap"),
     ParamSpec("frames.odom", "odom", "odometry mode: fixed frame of ~/odometry, ~/path and tf", static=True,

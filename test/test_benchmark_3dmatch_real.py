@@ -119,3 +119,24 @@ def test_real_data_slice(shared_dir: Path, tmp_path: Path):
         assert summary["layout"] == "3dmatch_real" and summary["partial"]
         assert list(summary["per_scene"]) == ["sun3d-hotel_umd-maryland_hotel1"]
         assert summary["pairs_evaluated"] == int(extra[1]) and summary["time_ms_median"] > 0
+        assert ("acceptance" in summary) == (method == "regtr")  # the node's pair mode says what it accepted
+    verdicts = json.loads((out / "regtr" / "summary.json").read_text())["acceptance"]
+    assert set(verdicts) == {"accepted", "precision", "recall", "accepted_by_source", "correct_by_source"}
+    assert sum(verdicts["accepted_by_source"].values()) == verdicts["accepted"]
+    row = (out / "regtr" / "pairs.csv").read_text().splitlines()
+    assert "status" in row[0] and "pose_source" in row[0]
+
+
+def test_acceptance_summary_counts_verdicts_against_the_ground_truth():
+    from regtr_core.evaluation.protocols import acceptance_summary
+
+    rows = [{"success": True, "status": "accepted", "pose_source": "network"},
+            {"success": True, "status": "accepted", "pose_source": "fpfh_ransac"},
+            {"success": False, "status": "accepted", "pose_source": "fpfh_ransac"},
+            {"success": True, "status": "rejected", "pose_source": "network"},
+            {"success": False, "status": "rejected", "pose_source": "network"}]
+    summary = acceptance_summary(rows)
+    assert summary["accepted"] == 3 and summary["precision"] == pytest.approx(2 / 3)
+    assert summary["recall"] == pytest.approx(2 / 3)
+    assert summary["accepted_by_source"] == {"fpfh_ransac": 2, "network": 1}
+    assert summary["correct_by_source"] == {"fpfh_ransac": 1, "network": 1}

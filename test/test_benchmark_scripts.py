@@ -50,3 +50,23 @@ def test_bench_real_stages_refuses_missing_data_and_no_pairs(tmp_path, capsys):
     with pytest.raises(SystemExit) as none:
         bench.main(["--pairs", "0"])
     assert none.value.code == 2 and "--pairs must be at least 1" in capsys.readouterr().err
+
+
+def test_targets_table_says_which_of_issue_24s_musts_hold():
+    make_results = load_script("make_results")
+
+    def summary(recall: float, ms: float, precision: float = float("nan"), correct: float = float("nan")) -> dict:
+        return {"registration_recall": recall, "time_ms_median": ms,
+                "acceptance": {"precision": precision, "recall": correct,
+                               "accepted_by_source": {"fpfh_ransac": 3, "network": 40}}}
+
+    table = make_results.targets_table({
+        "3DMatch": {"regtr": summary(0.9, 300, 0.97, 0.9), "regtr_network": summary(0.8, 150),
+                    "fpfh_ransac": summary(0.85, 3000)},
+        "3DLoMatch": {"regtr": summary(0.3, 1200, 0.99, 0.7), "regtr_network": summary(0.2, 150),
+                      "fpfh_ransac": summary(0.25, 9000)}})
+    assert ("| 3DMatch | **90.0 %** | 80.0 % | 85.0 % | 300 / 3000 ms (0.10) | 97.0 % / 90.0 % | 3 fpfh_ransac, "
+            "40 network |") in table
+    assert "| 3DMatch: RR ≥ FPFH + RANSAC's and ≥ 85 % | yes |" in table
+    assert "| 3DLoMatch: RR ≥ FPFH + RANSAC's and ≥ 35 % | **no** |" in table
+    assert "| 3DLoMatch: acceptance precision ≥ 95 % at recall ≥ 85 % | **no** |" in table

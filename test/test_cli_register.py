@@ -54,6 +54,9 @@ def test_modelnet_pair_as_a_program(tmp_path, data, shared_dir, conformance_weig
     assert np.abs(pose[:3, 3] - expected[:3, 3]).max() <= TRANS_TOL
     assert report["num_keypoints"] == [601, 612] and report["num_points"] == [717, 717]
     assert report["scale"] == 1.0 and report["device"] == "cpu"
+    # the node's pair mode: the verdict and the method behind the pose (no ICP polish here, so no geometric rule)
+    assert (report["status"], report["reason"], report["pose_source"]) == ("accepted", "", "network")
+    assert "from network, accepted:" in lines[0]
     assert {"read_files", "load_model", "preprocess", "total"} <= set(report["timings_ms"])
 
 

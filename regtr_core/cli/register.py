@@ -1,4 +1,4 @@
-"""``regtr-register``: register two point-cloud files with REGTR and print the 4x4 pose.
+"""``regtr-register``: register two point-cloud files as the node's pair mode does and print the 4x4 pose.
 
     regtr-register SRC TGT [--checkpoint CK] [--config NAME|YAML] [--profile auto|lidar|rgbd]
                    [--device cpu|cuda|auto] [--voxel-size V] [--refine auto|on|off] [--not-sensor-frames]
@@ -7,8 +7,10 @@
 SRC and TGT: .ply, .pcd, .npy, .npz or 3DMatch .pth fragments (``regtr_core.pointcloud_io``).
 Without ``--checkpoint`` the bundled model of ``--profile`` (``Registrar.default``; auto = picked from the
 clouds, :mod:`regtr_core.inference.profiles`) is used; an official-layout checkpoint needs ``--config`` (preset name ``3dmatch`` / ``modelnet`` or a yaml file).
-The printed pose maps SRC points into the TGT frame (``x_tgt = R x_src + t``), in the files'
-units.  Exit codes: 0 success, 2 unusable input (file, checkpoint, config, point cloud).
+The registration is the node's pair mode on the whole files (``PairRegistration.register_pair``: the network, the
+acceptance rule and, for a refused pose, the classical fallback); the output says whether the rule accepts the pose,
+why not, and which method produced it (``pose_source``). The printed pose maps SRC points into the TGT frame
+(``x_tgt = R x_src + t``), in the files' units.  Exit codes: 0 success, 2 unusable input (file, checkpoint, config, point cloud).
 """
 from __future__ import annotations
 
@@ -25,7 +27,7 @@ from regtr_core.allocator import reuse_freed_memory
 from regtr_core.errors import PointCloudFileError
 from regtr_core.pointcloud_io import SUFFIXES, load_points
 from regtr_core.inference.profiles import add_profile_argument
-from regtr_core.inference.refine import REFINE_MODES, refine_flag
+from regtr_core.inference.refine import REFINE_MODES
 
 EXIT_BAD_INPUT = 2
 
@@ -82,6 +84,29 @@ def read_pose(path: Path) -> np.ndarray:
     return numbers.reshape(4, 4)
 
 
+def register_files(registrar: Any, src: np.ndarray, tgt: np.ndarray, args: argparse.Namespace,
+                   guess: Optional[np.ndarray]) -> Any:
+    """The pair registration of the node's pair mode (``PairRegistration``: acceptance rule, reverse confirmation,
+    classical fallback) on the whole files (no subsampling), with ``--voxel-size`` / ``--refine`` /
+    ``--not-sensor-frames``; with ``guess`` (4, 4) the motion-prior path instead (``register(..., initial_guess)``,
+    no fallback). Returns the ``RegistrationRecord``; ValueError when the clouds cannot be registered."""
+    from regtr_core.inference.pair_registration import PairRegistration
+    from regtr_core.inference.pipeline_config import PipelineConfig
+    from regtr_core.inference.records import Cloud
+
+    if args.voxel_size is not None and not args.voxel_size > 0:
+        raise ValueError(f"--voxel-size must be a positive number, got {args.voxel_size}")
+    free_space_off = {} if args.sensor_frames else {"max_free_space_violation": 1.0}  # as docs/NODE.md says
+    pairs = PairRegistration(registrar, PipelineConfig(max_points=0, voxel_size=args.voxel_size or 0.0,
+                                                       refine=args.refine, sensor_frames=args.sensor_frames,
+                                                       **free_space_off))
+    clouds = Cloud(src, 0, str(args.src)), Cloud(tgt, 0, str(args.tgt))
+    record = pairs.register_pair(*clouds) if guess is None else pairs.register(*clouds, initial_guess=guess)[0]
+    if record.pose is None:
+        raise ValueError(record.reason)
+    return record
+
+
 def _run(args: argparse.Namespace) -> dict[str, Any]:
     from regtr_core.inference.registrar import Registrar  # torch import only once the arguments are valid
 
@@ -101,10 +126,12 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
         registrar = Registrar.from_checkpoint(args.checkpoint, config=args.config, device=args.device)
     timings["load_model"] = (time.perf_counter() - t0) * 1e3
     guess = None if args.initial_guess is None else read_pose(args.initial_guess)
-    result = registrar.register(src, tgt, voxel_size=args.voxel_size, refine=refine_flag(args.refine),
-                                initial_guess=guess, sensor_frames=args.sensor_frames)
+    record = register_files(registrar, src, tgt, args, guess)
+    result = record.result
     timings.update({k: float(v) for k, v in result.timings_ms.items()})
+    timings.update({f"pair/{k}": float(v) for k, v in record.timings_ms.items() if "/" not in k})
     return {
+        "status": record.status, "reason": record.reason,
         "src": str(args.src), "tgt": str(args.tgt),
         "checkpoint": str(args.checkpoint) if args.checkpoint is not None else "bundled",
         "profile": result.profile,
@@ -115,7 +142,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
         "pose": np.asarray(result.pose, dtype=np.float64).tolist(),
         "coarse_pose": np.asarray(result.coarse_pose, dtype=np.float64).tolist(),
         "refined": bool(result.refined),
-        "pose_source": result.pose_source,
+        "pose_source": record.pose_source,
         "timings_ms": timings,
     }
 
@@ -130,8 +157,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         # PointCloudFileError, RegistrationInputError and CheckpointMismatchError are ValueErrors
         print(f"regtr-register: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    verdict = report["status"] + (f" ({report['reason']})" if report["reason"] else "")
     print(f"pose (source -> target), {report['num_keypoints'][0]} / {report['num_keypoints'][1]} keypoints, "
-          f"profile {report['profile']}:")
+          f"profile {report['profile']}, from {report['pose_source']}, {verdict}:")
     print(format_pose(np.asarray(report["pose"])))
     print("timings [ms]: " + ", ".join(f"{k} {v:.1f}" for k, v in report["timings_ms"].items()))
     if args.json is not None:

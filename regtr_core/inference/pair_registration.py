@@ -37,6 +37,7 @@ from regtr_core.inference.acceptance import (RULE_KEYS, Evidence, Thresholds, ne
 from regtr_core.inference.classical_fallback import NONE, ClassicalFallback, keypoint_overlap
 from regtr_core.inference.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.inference.pipeline_config import PipelineConfig
+from regtr_core.inference.profiles import robust_extent
 from regtr_core.inference.records import ACCEPTED, INVALID, REJECTED, Cloud, RegistrationRecord, registrar_timings
 from regtr_core.inference.refine import refine_flag
 from regtr_core.inference.subsample import finite_points, subsample
@@ -208,10 +209,12 @@ class PairRegistration:
         like the network's and accept ``record`` with it when the geometric rule accepts it, directly or, refused
         for its fitness or conditioning alone, confirmed by the fallback's registration the other way round (as
         for the network's poses; the network's confidence tests do not apply to a pose it did not produce); else add
-        why not to the reason. Nothing happens with ``pair_fallback`` "none" or without a polish to judge the pose
-        (no refinement)."""
+        why not to the reason. Nothing happens with ``pair_fallback`` "none", without a polish to judge the pose (no
+        refinement) or for a target wider than ``fallback_max_extent``."""
         cfg, network = self.config, record.result
         if cfg.pair_fallback == NONE or Evidence.of(network) is None or not hasattr(self.registrar, "polish_pose"):
+            return
+        if cfg.fallback_max_extent > 0 and robust_extent(tgt) > cfg.fallback_max_extent:
             return
         fallback = ClassicalFallback(cfg.fallback_max_iterations, cfg.fallback_min_overlap)
         guides = keypoint_overlap(network, "src"), keypoint_overlap(network, "tgt")

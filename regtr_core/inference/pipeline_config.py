@@ -8,6 +8,7 @@ from typing import Any, Optional
 
 from regtr_core.inference.classical_fallback import PAIR_FALLBACKS
 from regtr_core.inference.odometry import FALLBACKS
+from regtr_core.inference.profiles import MAX_RGBD_EXTENT_M
 from regtr_core.inference.refine import REFINE_MODES
 from regtr_core.inference.subsample import SUBSAMPLE_METHODS
 
@@ -43,6 +44,9 @@ class PipelineConfig:
     pair_fallback: pair mode, "fpfh_ransac" (a refused pose is replaced by the classical fallback's when the rule
     accepts that one, :mod:`regtr_core.inference.classical_fallback`) or "none"; fallback_max_iterations,
     fallback_min_overlap: its RANSAC budget and the network overlap a point needs to be matched (0 = every point);
+    fallback_max_extent: the fallback runs only for pairs whose target's robust extent is at most this (metres; 0 = any
+    size): by default indoor / RGB-D-size clouds, where it was validated — on outdoor LiDAR sweeps FPFH + RANSAC
+    settles on poses near identity, where the sensor's ring pattern matches itself, which the rule cannot tell apart;
     keyframe_* and odometry_fallback:
     see regtr_core.inference.odometry; odometry_prior: "constant_velocity" gives the registrar the
     constant-velocity prediction of each scan's motion as ``initial_guess`` (refined next to the
@@ -74,6 +78,7 @@ class PipelineConfig:
     pair_fallback: str = option("fpfh_ransac", choices=PAIR_FALLBACKS)
     fallback_max_iterations: int = option(200_000, 1, INT_MAX)
     fallback_min_overlap: float = option(0.3, 0.0, 1.0)
+    fallback_max_extent: float = option(MAX_RGBD_EXTENT_M, 0.0, MAX_LENGTH)
     keyframe_min_translation: float = option(0.0, 0.0, MAX_LENGTH)
     keyframe_min_rotation_deg: float = option(0.0, 0.0, 180.0)
     odometry_fallback: str = option("constant_velocity", choices=FALLBACKS)

@@ -61,6 +61,8 @@ registrar:
       max_iterations: 200000
       # pair mode: the fallback matches only points whose nearest network keypoint has at least this predicted overlap (0 = off: every point) [0 .. 1]
       min_overlap: 0.3
+      # pair mode: the fallback runs only for pairs whose target cloud is at most this wide (robust extent, m; 0 = any size); the default keeps it to indoor / RGB-D clouds, where it was validated (on LiDAR sweeps FPFH + RANSAC settles near identity) [0 .. 1e+06]
+      max_extent: 12.0
     output:
       # draw correspondence lines of keypoints with a higher overlap [0 .. 1]
       marker_min_overlap: 0.5
