@@ -89,6 +89,19 @@ def test_the_fallback_does_not_run_for_accepted_pairs_or_without_a_polish(regist
     assert "fallback" not in record.timings_ms and record.pose_source == "network"
 
 
+def test_the_fallback_is_kept_to_indoor_size_pairs(registrar, scene):
+    """A pair wider than fallback.max_extent (here the rescued pair scaled to 30 m) gets no fallback; with no limit
+    it does."""
+    from regtr_core.inference.pair_registration import PairRegistration
+
+    src, tgt = (Cloud(scene.fragment(k) * 10, 0, name) for k, name in zip(RESCUED, ("src", "tgt")))
+    rgbd = registrar.registrar("rgbd")  # the model the unscaled pair gets
+    wide = PairRegistration(rgbd, PipelineConfig(voxel_size=0.25)).register_pair(src, tgt)
+    assert wide.status == REJECTED and "fallback" not in wide.timings_ms and "fallback" not in wide.reason
+    anywhere = PairRegistration(rgbd, PipelineConfig(voxel_size=0.25, fallback_max_extent=0.0)).register_pair(src, tgt)
+    assert "fallback" in anywhere.timings_ms
+
+
 def test_polish_pose_judges_a_given_pose_with_the_networks_evidence(registrar, scene):
     src, tgt = (scene.fragment(k) for k in (15, 0))
     network = registrar.register(src, tgt)
