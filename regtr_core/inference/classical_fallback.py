@@ -15,7 +15,8 @@ from typing import Any, Optional
 import numpy as np
 from scipy.spatial import cKDTree
 
-from regtr_core.inference.feature_ransac import PointFilter, RansacSettings, fpfh_ransac_pose, standard_voxel_size
+from regtr_core.inference.feature_ransac import (FeatureCloud, PointFilter, RansacSettings, fpfh_features, ransac_pose,
+                                                 standard_voxel_size)
 
 FPFH_RANSAC, NONE = "fpfh_ransac", "none"
 PAIR_FALLBACKS = (FPFH_RANSAC, NONE)
@@ -52,12 +53,17 @@ class ClassicalFallback:
     min_overlap: float = 0.3
     name: str = FPFH_RANSAC
 
-    def pose(self, src_xyz: np.ndarray, tgt_xyz: np.ndarray, src_guide: Optional[KeypointOverlap] = None,
+    def features(self, src_xyz: np.ndarray, tgt_xyz: np.ndarray) -> tuple[FeatureCloud, FeatureCloud]:
+        """Both clouds' FPFH features at the target's standard voxel (5 cm indoors, 0.3 m outdoors); src_xyz (N, 3) /
+        tgt_xyz (M, 3) finite, each in its own frame. Computed once per pair, for both directions."""
+        voxel = standard_voxel_size(tgt_xyz)
+        return fpfh_features(src_xyz, voxel), fpfh_features(tgt_xyz, voxel)
+
+    def pose(self, src: FeatureCloud, tgt: FeatureCloud, src_guide: Optional[KeypointOverlap] = None,
              tgt_guide: Optional[KeypointOverlap] = None) -> np.ndarray:
-        """(4, 4) float64 pose source -> target; src_xyz (N, 3) / tgt_xyz (M, 3) finite, each in its own frame;
-        ``src_guide`` / ``tgt_guide``: each cloud's network keypoints and their predicted overlap
-        (:func:`keypoint_overlap`), which restrict the matching (None = that cloud unguided)."""
+        """(4, 4) float64 pose source -> target from the clouds' :meth:`features`; ``src_guide`` / ``tgt_guide``:
+        each cloud's network keypoints and their predicted overlap (:func:`keypoint_overlap`), which restrict the
+        matching (None = that cloud unguided)."""
         keep = [None if guide is None or self.min_overlap <= 0 else overlap_filter(*guide, self.min_overlap)
                 for guide in (src_guide, tgt_guide)]
-        return fpfh_ransac_pose(src_xyz, tgt_xyz, standard_voxel_size(tgt_xyz), RansacSettings(self.max_iteration),
-                                *keep)
+        return ransac_pose(src, tgt, RansacSettings(self.max_iteration), *keep)

@@ -8,7 +8,7 @@ feature matches with inlier distance 1.5 v and the edge-length checker 0.9, then
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -59,39 +59,51 @@ def downsample_with_normals(xyz: np.ndarray, voxel: float, normal_radius: float,
     return down
 
 
-def _features(cloud: "o3d.geometry.PointCloud", voxel: float,  # noqa: F821
-              keep: Optional[PointFilter]) -> tuple:
-    """FPFH features of ``cloud`` (on all its points), then the points and features ``keep`` selects (all when it
-    selects fewer than ``MIN_FILTERED_POINTS``)."""
+@dataclass(frozen=True)
+class FeatureCloud:
+    """One cloud ready for FPFH matching: ``points`` its voxel-downsampled Open3D cloud with normals (its own frame),
+    ``features`` their FPFH features (33 x K), ``voxel`` the voxel v they were computed at (input units)."""
+
+    points: Any
+    features: Any
+    voxel: float
+
+
+def fpfh_features(xyz: np.ndarray, voxel: float) -> FeatureCloud:
+    """(N, 3) finite points -> their :class:`FeatureCloud` at voxel ``voxel``: normals 2 v, FPFH 5 v."""
     import open3d as o3d
 
-    reg = o3d.pipelines.registration
-    features = reg.compute_fpfh_feature(cloud, o3d.geometry.KDTreeSearchParamHybrid(
+    down = downsample_with_normals(xyz, voxel, NORMAL_RADIUS_VOXELS * voxel)
+    features = o3d.pipelines.registration.compute_fpfh_feature(down, o3d.geometry.KDTreeSearchParamHybrid(
         radius=FEATURE_RADIUS_VOXELS * voxel, max_nn=FEATURE_NEIGHBOURS))
+    return FeatureCloud(down, features, voxel)
+
+
+def _matchable(cloud: FeatureCloud, keep: Optional[PointFilter]) -> tuple:
+    """The points and features of ``cloud`` that ``keep`` selects (all without a filter, or when it selects fewer
+    than ``MIN_FILTERED_POINTS``)."""
     if keep is None:
-        return cloud, features
-    rows = np.flatnonzero(keep(np.asarray(cloud.points)))
+        return cloud.points, cloud.features
+    rows = np.flatnonzero(keep(np.asarray(cloud.points.points)))
     if len(rows) < MIN_FILTERED_POINTS:
-        return cloud, features
-    kept = reg.Feature()
-    kept.data = np.asarray(features.data)[:, rows]
-    return cloud.select_by_index(rows), kept
+        return cloud.points, cloud.features
+    import open3d as o3d
+
+    kept = o3d.pipelines.registration.Feature()
+    kept.data = np.asarray(cloud.features.data)[:, rows]
+    return cloud.points.select_by_index(rows), kept
 
 
-def fpfh_ransac_pose(src_xyz: np.ndarray, tgt_xyz: np.ndarray, voxel: float,
-                     settings: RansacSettings = RansacSettings(), src_keep: Optional[PointFilter] = None, tgt_keep: Optional[PointFilter] = None) -> np.ndarray:
-    """(4, 4) float64 pose source -> target of FPFH + RANSAC (+ ICP) at voxel ``voxel`` (input units).
-
-    src_xyz (N, 3), tgt_xyz (M, 3): finite points, each in its own frame. ``src_keep`` / ``tgt_keep``: optional
-    :data:`PointFilter` of the downsampled points whose features take part in the matching (features are computed
-    on the whole cloud; ICP uses the whole cloud)."""
+def ransac_pose(src: FeatureCloud, tgt: FeatureCloud, settings: RansacSettings = RansacSettings(),
+                src_keep: Optional[PointFilter] = None, tgt_keep: Optional[PointFilter] = None) -> np.ndarray:
+    """(4, 4) float64 pose source -> target of RANSAC over the FPFH matches of ``src`` / ``tgt`` (+ ICP), at the
+    target's voxel. ``src_keep`` / ``tgt_keep``: optional :data:`PointFilter` of the downsampled points whose features
+    take part in the matching (ICP uses the whole clouds)."""
     import open3d as o3d
 
     reg = o3d.pipelines.registration
-    src_down, tgt_down = (downsample_with_normals(p, voxel, NORMAL_RADIUS_VOXELS * voxel) for p in (src_xyz, tgt_xyz))
-    src_match, src_features = _features(src_down, voxel, src_keep)
-    tgt_match, tgt_features = _features(tgt_down, voxel, tgt_keep)
-    inlier = INLIER_DISTANCE_VOXELS * voxel
+    (src_match, src_features), (tgt_match, tgt_features) = _matchable(src, src_keep), _matchable(tgt, tgt_keep)
+    inlier = INLIER_DISTANCE_VOXELS * tgt.voxel
     o3d.utility.random.seed(settings.seed)
     result = reg.registration_ransac_based_on_feature_matching(
         src_match, tgt_match, src_features, tgt_features, settings.mutual_filter, inlier,
@@ -101,6 +113,13 @@ def fpfh_ransac_pose(src_xyz: np.ndarray, tgt_xyz: np.ndarray, voxel: float,
         reg.RANSACConvergenceCriteria(settings.max_iteration, settings.confidence))
     pose = result.transformation
     if settings.icp:
-        pose = reg.registration_icp(src_down, tgt_down, inlier, pose,
+        pose = reg.registration_icp(src.points, tgt.points, inlier, pose,
                                     reg.TransformationEstimationPointToPlane()).transformation
     return np.array(pose, dtype=np.float64)
+
+
+def fpfh_ransac_pose(src_xyz: np.ndarray, tgt_xyz: np.ndarray, voxel: float,
+                     settings: RansacSettings = RansacSettings()) -> np.ndarray:
+    """(4, 4) float64 pose source -> target of FPFH + RANSAC (+ ICP) at voxel ``voxel`` (input units); src_xyz (N, 3),
+    tgt_xyz (M, 3): finite points, each in its own frame."""
+    return ransac_pose(fpfh_features(src_xyz, voxel), fpfh_features(tgt_xyz, voxel), settings)

@@ -220,12 +220,13 @@ class PairRegistration:
         guides = keypoint_overlap(network, "src"), keypoint_overlap(network, "tgt")
         try:
             with timed_stage(record, "fallback", source, target):
-                pose = fallback.pose(src, tgt, *guides)
+                clouds = fallback.features(src, tgt)
+                pose = fallback.pose(*clouds, *guides)
                 result = self.registrar.polish_pose(src, tgt, pose, network, fallback.name, cfg.sensor_frames)
                 evidence, rule = Evidence.of(result), self.thresholds(result)
                 confirmed = False
                 if needs_confirmation(evidence, rule):
-                    back = fallback.pose(tgt, src, *reversed(guides))
+                    back = fallback.pose(*reversed(clouds), *reversed(guides))
                     confirmed = reverse_agreement(result.pose, back, result.polish_gate)[0]
         except ValueError as exc:
             record.reason += f"; the {fallback.name} fallback failed: {exc}"

@@ -332,8 +332,9 @@ class Registrar:
         pose (4, 4) source -> target; like: that registration's result, whose input scale and network outputs are
         kept. Returns ``like`` with ``pose`` (the polished pose), ``coarse_pose`` (the given one), ``pose_source``
         and the polish's evidence replaced, measured as for the network's own pose except that the ICP runs at
-        the polish's last gate only and that one seed cannot agree with another (``seeds_agree`` False). Raises ``RegistrationInputError`` for unusable input,
-        ValueError when this registrar has no refinement (nothing to measure the pose with)."""
+        the polish's last gate only and that one seed cannot agree with another (``seeds_agree`` False). Raises
+        ``RegistrationInputError`` for unusable input, ValueError when this registrar has no refinement (nothing to
+        measure the pose with)."""
         icp = self.refinement(None)
         if icp is None:
             raise ValueError("this model has no ICP refinement, so a pose from elsewhere cannot be checked")
