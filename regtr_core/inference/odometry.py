@@ -182,9 +182,14 @@ class ScanOdometry:
         return state
 
     def update(self, stamp_ns: int, relative_pose: np.ndarray, payload: Any,
-               relative_covariance: np.ndarray | None = None) -> OdometryState:
+               relative_covariance: np.ndarray | None = None, jump: bool = False) -> OdometryState:
         """Chain an accepted registration ``relative_pose`` = ``T_ref_scan`` (4,4) of the scan at
-        ``stamp_ns``; ``relative_covariance`` (6,6) in the reference frame (None = zeros)."""
+        ``stamp_ns``; ``relative_covariance`` (6,6) in the reference frame (None = zeros).
+
+        jump: the pose is a measured relocalisation, not a motion the stamps explain (the sensor jumped: a block
+        of sweeps missing, a kidnap). It is chained, but no velocity is measured from it and the old one is
+        forgotten (:meth:`predict` gives None until the next chained scan), the scan becomes the reference and
+        the status is "relocalized"."""
         if self._reference is None:
             raise RuntimeError("update() before initialize()")
         relative = np.asarray(relative_pose, dtype=np.float64)
@@ -193,12 +198,14 @@ class ScanOdometry:
         cov = chain_covariance(self._reference.pose, self._reference.covariance, relative, rel_cov)
         prev = self._last_chained
         dt = (int(stamp_ns) - prev.stamp_ns) * 1e-9
-        twist = twist_between(prev.pose, pose, dt)
-        if dt > 0.0:
+        twist = np.zeros(6) if jump else twist_between(prev.pose, pose, dt)
+        if jump:
+            self._velocity, self._velocity_measured = np.zeros(6), False
+        elif dt > 0.0:
             self._velocity = twist
             self._velocity_measured = True
-        keyframe = self._is_keyframe(relative)
-        state = OdometryState(int(stamp_ns), pose, twist, "chained", keyframe, cov)
+        keyframe = jump or self._is_keyframe(relative)
+        state = OdometryState(int(stamp_ns), pose, twist, "relocalized" if jump else "chained", keyframe, cov)
         if keyframe:
             self._reference = Keyframe(int(stamp_ns), pose, payload, cov)
         self._last = self._last_chained = state
