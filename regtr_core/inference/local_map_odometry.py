@@ -6,8 +6,14 @@
 of the last 20 accepted steps)``) decides. Where tracking cannot be trusted (a first motion tracked from identity
 with a fitness below :data:`FIRST_MOTION_FITNESS`, a fitness the gate refuses: sudden large motions, lost track) the
 network registers the scan against the reference scan, and the best-fitting of its pose, no motion and the
-prediction, each tracked on the map, is kept. An accepted scan joins the map; after ``relocalize_after`` refused
-scans in a row the map restarts at the predicted pose. docs/ODOMETRY.md has the calibration.
+prediction, each tracked on the map, is kept. Where the gate still refuses (the sensor jumped: a block of sweeps
+missing, a kidnap), the global recovery (``odometry_global_recovery``) registers the scan against the reference
+scan without any prior (``PairRegistration.register_pair``: the network, its acceptance rule, the FPFH + RANSAC
+fallback) and keeps an accepted pose only when, tracked on the map, the gate accepts it too: two independent
+checks, so that a wrong relocalisation is refused (predicted and flagged) rather than chained. An accepted scan
+joins the map; a pose found by the network or the global registration far from the prediction is chained as a
+jump (no velocity measured from it); after ``relocalize_after`` refused scans in a row the map restarts at the
+predicted pose. docs/ODOMETRY.md has the calibration and the jump-recovery evaluation.
 """
 from __future__ import annotations
 
@@ -18,7 +24,7 @@ import numpy as np
 
 from regtr_core.errors import RegistrationInputError
 from regtr_core.inference.frame_odometry import FrameOdometry
-from regtr_core.inference.odometry import ScanOdometry
+from regtr_core.inference.odometry import ScanOdometry, relative_motion
 from regtr_core.inference.pair_registration import PairRegistration
 from regtr_core.inference.records import ACCEPTED, INVALID, REJECTED, Cloud, RegistrationRecord, registrar_timings
 from regtr_core.inference.tracking import FitnessGate, LocalMapTracker, ScanPoints, TrackResult
@@ -26,6 +32,11 @@ from regtr_core.inference.tracking import FitnessGate, LocalMapTracker, ScanPoin
 #: the first motion (no velocity yet, tracked from identity) needs the network unless its fitness is at least this
 #: (98.8 % of wrong alignments refused on the calibration pairs, docs/ODOMETRY.md)
 FIRST_MOTION_FITNESS = 0.8
+#: pose sources of the rescues that can find a pose the motion prediction does not explain (a jump)
+NETWORK_SOURCE, GLOBAL_SOURCE = "network+local_map", "global+local_map"
+#: a pose from those sources is a jump (chained without measuring a velocity from it) when it departs from the
+#: prediction by more than the tracker's correspondence distance (3 voxels) or by more than this many degrees
+JUMP_VOXELS, JUMP_DEGREES = 3.0, 10.0
 
 
 class LocalMapOdometry(FrameOdometry):
@@ -68,6 +79,7 @@ class LocalMapOdometry(FrameOdometry):
                                     num_source_points=int(full.shape[0]))
         timings = {"prepare": (time.perf_counter() - t0) * 1e3}
         predicted = self.chain.predict(scan.stamp_ns)
+        unrecovered = ""  # why the global recovery found no pose, when it ran
         try:
             t1 = time.perf_counter()
             points = self.tracker.downsample(full)
@@ -78,6 +90,8 @@ class LocalMapOdometry(FrameOdometry):
             first_motion_unsure = predicted is None and track.fitness < FIRST_MOTION_FITNESS
             if first_motion_unsure or not self.gate.accepts(track.fitness):
                 track = self._network_rescue(scan, points, track, predicted, record, timings)
+            if cfg.odometry_global_recovery and not self.gate.accepts(track.fitness):
+                track, unrecovered = self._global_recovery(scan, points, track, record, timings)
         except RegistrationInputError as exc:
             record.reason = f"invalid input: {exc}"
             record.finish({**timings, "total": (time.perf_counter() - t0) * 1e3}, scan)
@@ -91,14 +105,15 @@ class LocalMapOdometry(FrameOdometry):
             self.gate.record(track.fitness)
             self._rejected_in_row = 0
             # the network's copy of the scan is subsampled only if the network ever needs it
-            record.odometry = self.chain.update(scan.stamp_ns, relative, (scan, None), record.covariance)
+            record.odometry = self.chain.update(scan.stamp_ns, relative, (scan, None), record.covariance,
+                                                jump=self._is_jump(record.pose_source, relative, predicted))
             t2 = time.perf_counter()
             self.tracker.integrate(points, track.pose)
             timings["integrate"] = (time.perf_counter() - t2) * 1e3
         elif cfg.relocalize_after and self._rejected_in_row >= cfg.relocalize_after:
             record.status, record.reason = REJECTED, (
                 f"track lost for {self._rejected_in_row} scans (fitness {track.fitness:.3f}): local map restarted at "
-                f"the predicted pose")
+                f"the predicted pose{unrecovered}")
             predicted_state = self.chain.reject(scan.stamp_ns)
             record.odometry = self.chain.restart_at(scan.stamp_ns, predicted_state.pose, (scan, None),
                                                     predicted_state.covariance)
@@ -109,7 +124,8 @@ class LocalMapOdometry(FrameOdometry):
             self._rejected_in_row += 1
             record.status, record.reason = REJECTED, (
                 f"local-map fitness {track.fitness:.3f} < threshold {self.gate.threshold:.3f} (min_tracking_fitness "
-                f"{cfg.min_tracking_fitness:.2f}, tracking_fitness_ratio {cfg.tracking_fitness_ratio:.2f} x recent)")
+                f"{cfg.min_tracking_fitness:.2f}, tracking_fitness_ratio {cfg.tracking_fitness_ratio:.2f} x recent)"
+                f"{unrecovered}")
             record.odometry = self.chain.reject(scan.stamp_ns)
         record.finish({**timings, "total": (time.perf_counter() - t0) * 1e3, **registrar_timings(record.result)}, scan)
         return record
@@ -130,7 +146,7 @@ class LocalMapOdometry(FrameOdometry):
             return track
         record.result, record.detail = net.result, net.detail
         record.inlier_keypoints = net.inlier_keypoints
-        seeds = [("network+local_map", ref.pose @ net.pose), ("local_map", ref.pose)]
+        seeds = [(NETWORK_SOURCE, ref.pose @ net.pose), ("local_map", ref.pose)]
         if predicted is not None:
             seeds.append(("local_map", ref.pose @ predicted))
         for source, seed in seeds:
@@ -138,3 +154,35 @@ class LocalMapOdometry(FrameOdometry):
             if rescued.fitness > track.fitness:
                 record.pose_source, track = source, rescued
         return track
+
+    def _global_recovery(self, scan: Cloud, points: ScanPoints, track: TrackResult, record: RegistrationRecord,
+                         timings: dict) -> tuple[TrackResult, str]:
+        """Register ``scan`` against the reference scan with no prior (both in their sensor frames, so the
+        acceptance rule's free-space test holds): the pair pipeline's network, acceptance rule, reverse
+        confirmation and classical fallback (:meth:`PairRegistration.register_pair`). An accepted pose is tracked
+        on the local map from ``T_odom_ref @ pose`` with wide correspondences. Returns (that result, "") when it
+        fits the map better than ``track`` (the caller's gate then decides; ``record`` gets the pair's result and
+        ``pose_source`` :data:`GLOBAL_SOURCE`), else (``track``, why not: "; global ..." for the reason)."""
+        ref = self.chain.reference
+        t0 = time.perf_counter()
+        pair = self.pairs.register_pair(scan, ref.payload[0])
+        timings["global"] = (time.perf_counter() - t0) * 1e3
+        if not pair.accepted:
+            return track, f"; global registration refused: {pair.reason}"
+        recovered = self.tracker.align(points, ref.pose @ pair.pose, wide=True)
+        if recovered.fitness <= track.fitness:
+            return track, (f"; the global registration's pose ({pair.pose_source}) fits the local map worse "
+                           f"({recovered.fitness:.3f})")
+        record.result, record.detail, record.inlier_keypoints = pair.result, pair.detail, pair.inlier_keypoints
+        record.pose_source = GLOBAL_SOURCE
+        return recovered, ""
+
+    def _is_jump(self, source: str, relative: np.ndarray, predicted: Optional[np.ndarray]) -> bool:
+        """Whether the accepted ``relative`` (4, 4) ``T_ref_scan`` from ``source`` is a jump rather than a motion:
+        found by the network or the global registration (not by tracking from the prediction) and more than
+        JUMP_VOXELS tracking voxels or JUMP_DEGREES from the prediction ``predicted`` (4, 4, None = no velocity
+        yet: the first motion, measured as usual)."""
+        if source not in (NETWORK_SOURCE, GLOBAL_SOURCE) or predicted is None:
+            return False
+        translation, degrees = relative_motion(np.linalg.inv(predicted) @ relative)
+        return translation > JUMP_VOXELS * float(self.tracker.voxel) or degrees > JUMP_DEGREES

@@ -53,7 +53,11 @@ class PipelineConfig:
     tracking_fitness_ratio x median fitness of the last 20 accepted steps)`` with fitness = the fraction of
     the scan's registration points within one voxel of the map (regtr_core.inference.tracking.FitnessGate,
     docs/ODOMETRY.md); relocalize_after: after this many rejected scans in a row (0 = never) the local map
-    restarts at the predicted pose of the next rejected scan ("relocalized", covariance kept inflated); seed: random subsampling seed (results are reproducible).
+    restarts at the predicted pose of the next rejected scan ("relocalized", covariance kept inflated);
+    odometry_global_recovery: local_map, a scan that neither tracking nor the network's rescue can place is
+    registered against the reference scan without a prior (the pair pipeline with its acceptance rule and
+    ``pair_fallback``) and relocalises the odometry when the local map's fitness gate accepts that pose too
+    (docs/ODOMETRY.md, "Jump recovery"); seed: random subsampling seed (results are reproducible).
     """
 
     max_points: int = option(20000, 0, INT_MAX)
@@ -83,6 +87,7 @@ class PipelineConfig:
     min_tracking_fitness: float = option(0.5, 0.0, 1.0)
     tracking_fitness_ratio: float = option(0.85, 0.0, 1.0)
     relocalize_after: int = option(5, 0, INT_MAX)
+    odometry_global_recovery: bool = True
     seed: int = 0
 
     def __post_init__(self) -> None:
