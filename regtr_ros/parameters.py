@@ -119,14 +119,15 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _pipeline("acceptance.min_confidence", "reject results with a lower network confidence (docs/COVARIANCE.md; "
               "0 = off)"),
     _pipeline("acceptance.min_inlier_keypoints", "reject results with fewer confident keypoints (0 = off)"),
-    _pipeline("fallback.method", "pair mode: a pose the acceptance rule refuses is replaced by this classical "
-              "registration's when the rule accepts that one: fpfh_ransac (FPFH + RANSAC, guided by the network's "
-              "overlap; ~1 s per refused pair) or none (docs/ACCEPTANCE.md)", field="pair_fallback", flat_name=False),
-    _pipeline("fallback.max_iterations", "pair mode: RANSAC hypotheses of the fallback at most",
-              field="fallback_max_iterations", flat_name=False),
-    _pipeline("fallback.min_overlap", "pair mode: the fallback matches only points whose nearest network keypoint "
-              "has at least this predicted overlap (0 = off: every point)", field="fallback_min_overlap",
-              flat_name=False),
+    _pipeline("fallback.method", "pair mode and the odometry's global recovery: a pose the acceptance rule refuses "
+              "is replaced by this classical registration's when the rule accepts that one: fpfh_ransac (FPFH + "
+              "RANSAC, guided by the network's overlap; ~1 s per refused pair) or none (docs/ACCEPTANCE.md)",
+              field="pair_fallback", flat_name=False),
+    _pipeline("fallback.max_iterations", "pair mode and the odometry's global recovery: RANSAC hypotheses of the "
+              "fallback at most", field="fallback_max_iterations", flat_name=False),
+    _pipeline("fallback.min_overlap", "pair mode and the odometry's global recovery: the fallback matches only "
+              "points whose nearest network keypoint has at least this predicted overlap (0 = off: every point)",
+              field="fallback_min_overlap", flat_name=False),
     ParamSpec("output.marker_min_overlap", 0.5, "draw correspondence lines of keypoints with a higher overlap", 0.0,
               1.0, deprecated="marker_min_overlap"),
     ParamSpec("frames.odom", "odom", "odometry mode: fixed frame of ~/odometry, ~/path and tf", static=True,
@@ -162,6 +163,11 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "fitness of the last 20 accepted steps"),
     _pipeline("odometry.relocalize_after", "odometry local_map: after this many rejected scans in a row the local "
               "map restarts at the predicted pose (0 = never)"),
+    _pipeline("odometry.global_recovery", "odometry local_map: a scan neither tracking nor the network's rescue can "
+              "place (a jump: sweeps missing, a kidnap) is registered against the reference scan without a prior "
+              "(the pair pipeline: network, acceptance rule, fallback.*) and relocalises the odometry when the local "
+              "map's fitness gate accepts that pose too; seconds per such scan (docs/ODOMETRY.md, Jump recovery)",
+              field="odometry_global_recovery", flat_name=False),
     ParamSpec("relocalize.service_timeout", 30.0, "~/relocalize service: answer 'timed out' when the registration has "
               "not ended after this many seconds (an accepted pose is still published on ~/relocalize/pose)", 0.01,
               3600.0),

@@ -55,11 +55,11 @@ registrar:
       # reject results with fewer confident keypoints (0 = off) [0 .. 2.14748e+09]
       min_inlier_keypoints: 0
     fallback:
-      # pair mode: a pose the acceptance rule refuses is replaced by this classical registration's when the rule accepts that one: fpfh_ransac (FPFH + RANSAC, guided by the network's overlap; ~1 s per refused pair) or none (docs/ACCEPTANCE.md) [fpfh_ransac, none]
+      # pair mode and the odometry's global recovery: a pose the acceptance rule refuses is replaced by this classical registration's when the rule accepts that one: fpfh_ransac (FPFH + RANSAC, guided by the network's overlap; ~1 s per refused pair) or none (docs/ACCEPTANCE.md) [fpfh_ransac, none]
       method: "fpfh_ransac"
-      # pair mode: RANSAC hypotheses of the fallback at most [1 .. 2.14748e+09]
+      # pair mode and the odometry's global recovery: RANSAC hypotheses of the fallback at most [1 .. 2.14748e+09]
       max_iterations: 200000
-      # pair mode: the fallback matches only points whose nearest network keypoint has at least this predicted overlap (0 = off: every point) [0 .. 1]
+      # pair mode and the odometry's global recovery: the fallback matches only points whose nearest network keypoint has at least this predicted overlap (0 = off: every point) [0 .. 1]
       min_overlap: 0.3
     output:
       # draw correspondence lines of keypoints with a higher overlap [0 .. 1]
@@ -94,6 +94,8 @@ registrar:
       tracking_fitness_ratio: 0.85
       # odometry local_map: after this many rejected scans in a row the local map restarts at the predicted pose (0 = never) [0 .. 2.14748e+09]
       relocalize_after: 5
+      # odometry local_map: a scan neither tracking nor the network's rescue can place (a jump: sweeps missing, a kidnap) is registered against the reference scan without a prior (the pair pipeline: network, acceptance rule, fallback.*) and relocalises the odometry when the local map's fitness gate accepts that pose too; seconds per such scan (docs/ODOMETRY.md, Jump recovery)
+      global_recovery: true
     relocalize:
       # ~/relocalize service: answer 'timed out' when the registration has not ended after this many seconds (an accepted pose is still published on ~/relocalize/pose) [0.01 .. 3600]
       service_timeout: 30.0
