@@ -36,7 +36,16 @@ FIRST_MOTION_FITNESS = 0.8
 NETWORK_SOURCE, GLOBAL_SOURCE = "network+local_map", "global+local_map"
 #: a pose from those sources is a jump (chained without measuring a velocity from it) when it departs from the
 #: prediction by more than the tracker's correspondence distance (3 voxels) or by more than this many degrees
-JUMP_VOXELS, JUMP_DEGREES = 3.0, 10.0
+#: (the network rescues fast real turns up to ~20 deg off the prediction on the handheld HKU_1 keyframes: a motion)
+JUMP_VOXELS, JUMP_DEGREES = 3.0, 45.0
+#: the global recovery's pose is accepted at ``max(min_tracking_fitness, RECOVERY_FITNESS_RATIO x median recent
+#: fitness)``, below the gate's ratio: a scan far from the mapped scans overlaps the map less (a correct pose 19.5 m
+#: on scores 0.82 where the stream's steps score 0.99, the wrong ones the pair rule let through 0.62-0.68); the
+#: pair acceptance and the agreement below are the other checks (docs/ODOMETRY.md, "Jump recovery")
+RECOVERY_FITNESS_RATIO = 0.75
+#: ... and only when tracking it on the map moves it by less than this many voxels and degrees (the pair pose and
+#: the map agree: correct poses move ~0.1 m, wrong ones 0.5-1.5 m on KITTI-360)
+RECOVERY_AGREEMENT_VOXELS, RECOVERY_AGREEMENT_DEGREES = 0.5, 2.0
 
 
 class LocalMapOdometry(FrameOdometry):
@@ -79,7 +88,7 @@ class LocalMapOdometry(FrameOdometry):
                                     num_source_points=int(full.shape[0]))
         timings = {"prepare": (time.perf_counter() - t0) * 1e3}
         predicted = self.chain.predict(scan.stamp_ns)
-        unrecovered = ""  # why the global recovery found no pose, when it ran
+        recovered, unrecovered = False, ""  # the global recovery's verdict, why it found no pose
         try:
             t1 = time.perf_counter()
             points = self.tracker.downsample(full)
@@ -91,7 +100,7 @@ class LocalMapOdometry(FrameOdometry):
             if first_motion_unsure or not self.gate.accepts(track.fitness):
                 track = self._network_rescue(scan, points, track, predicted, record, timings)
             if cfg.odometry_global_recovery and not self.gate.accepts(track.fitness):
-                track, unrecovered = self._global_recovery(scan, points, track, record, timings)
+                track, recovered, unrecovered = self._global_recovery(scan, points, track, record, timings)
         except RegistrationInputError as exc:
             record.reason = f"invalid input: {exc}"
             record.finish({**timings, "total": (time.perf_counter() - t0) * 1e3}, scan)
@@ -100,7 +109,7 @@ class LocalMapOdometry(FrameOdometry):
         rot_ref = np.kron(np.eye(2), ref.pose[:3, :3].T)  # odom-frame covariance -> reference frame
         record.pose, record.covariance = relative, rot_ref @ track.covariance @ rot_ref.T
         record.confidence = track.fitness
-        if self.gate.accepts(track.fitness):
+        if recovered or self.gate.accepts(track.fitness):
             record.status = ACCEPTED
             self.gate.record(track.fitness)
             self._rejected_in_row = 0
@@ -156,33 +165,43 @@ class LocalMapOdometry(FrameOdometry):
         return track
 
     def _global_recovery(self, scan: Cloud, points: ScanPoints, track: TrackResult, record: RegistrationRecord,
-                         timings: dict) -> tuple[TrackResult, str]:
-        """Register ``scan`` against the reference scan with no prior (both in their sensor frames, so the
+                         timings: dict) -> tuple[TrackResult, bool, str]:
+        """Register ``scan`` against the reference scan with no prior, both in their sensor frames (so the
         acceptance rule's free-space test holds): the pair pipeline's network, acceptance rule, reverse
-        confirmation and classical fallback (:meth:`PairRegistration.register_pair`). An accepted pose is tracked
-        on the local map from ``T_odom_ref @ pose`` with wide correspondences. Returns (that result, "") when it
-        fits the map better than ``track`` (the caller's gate then decides; ``record`` gets the pair's result and
-        ``pose_source`` :data:`GLOBAL_SOURCE`), else (``track``, why not: "; global ..." for the reason)."""
+        confirmation and classical fallback on the full scans (:meth:`PairRegistration.register_pair`). An
+        accepted pose is tracked on the local map from ``T_odom_ref @ pose`` with wide correspondences.
+
+        Returns (result, recovered, why not): (the tracked result, True, "") when the map accepts it too (fitness
+        at least ``max(min_tracking_fitness, RECOVERY_FITNESS_RATIO x recent)`` and moved by less than
+        RECOVERY_AGREEMENT_VOXELS / _DEGREES from the pair's pose; ``record`` then has the pair's result and
+        ``pose_source`` :data:`GLOBAL_SOURCE`), else (``track``, False, "; ..." for the reason)."""
         ref = self.chain.reference
         t0 = time.perf_counter()
-        pair = self.pairs.register_pair(scan, ref.payload[0])
+        pair = self.pairs.register_pair(scan, ref.payload[0], full_resolution_fallback=True)
         timings["global"] = (time.perf_counter() - t0) * 1e3
         if not pair.accepted:
-            return track, f"; global registration refused: {pair.reason}"
-        recovered = self.tracker.align(points, ref.pose @ pair.pose, wide=True)
-        if recovered.fitness <= track.fitness:
-            return track, (f"; the global registration's pose ({pair.pose_source}) fits the local map worse "
-                           f"({recovered.fitness:.3f})")
+            return track, False, f"; global registration refused: {pair.reason}"
+        seed = ref.pose @ pair.pose
+        recovered = self.tracker.align(points, seed, wide=True)
+        moved, degrees = relative_motion(np.linalg.inv(seed) @ recovered.pose)
+        threshold = self.gate.threshold_with(RECOVERY_FITNESS_RATIO)
+        if (recovered.fitness < threshold or moved > RECOVERY_AGREEMENT_VOXELS * float(self.tracker.voxel)
+                or degrees > RECOVERY_AGREEMENT_DEGREES):
+            return track, False, (f"; the global registration's pose ({pair.pose_source}) does not fit the local "
+                                  f"map: fitness {recovered.fitness:.3f} (needs {threshold:.3f}), tracking moved it "
+                                  f"{moved:.2f} / {degrees:.1f} deg")
         record.result, record.detail, record.inlier_keypoints = pair.result, pair.detail, pair.inlier_keypoints
         record.pose_source = GLOBAL_SOURCE
-        return recovered, ""
+        return recovered, True, ""
 
     def _is_jump(self, source: str, relative: np.ndarray, predicted: Optional[np.ndarray]) -> bool:
         """Whether the accepted ``relative`` (4, 4) ``T_ref_scan`` from ``source`` is a jump rather than a motion:
-        found by the network or the global registration (not by tracking from the prediction) and more than
-        JUMP_VOXELS tracking voxels or JUMP_DEGREES from the prediction ``predicted`` (4, 4, None = no velocity
-        yet: the first motion, measured as usual)."""
-        if source not in (NETWORK_SOURCE, GLOBAL_SOURCE) or predicted is None:
+        always when the global recovery found it; when the network's rescue did, if it is more than JUMP_VOXELS
+        tracking voxels or JUMP_DEGREES from the prediction ``predicted`` (4, 4; None = no velocity yet: the
+        first motion, measured as usual)."""
+        if source == GLOBAL_SOURCE:
+            return True
+        if source != NETWORK_SOURCE or predicted is None:
             return False
         translation, degrees = relative_motion(np.linalg.inv(predicted) @ relative)
         return translation > JUMP_VOXELS * float(self.tracker.voxel) or degrees > JUMP_DEGREES

@@ -71,15 +71,21 @@ class PairRegistration:
         Raises RegistrationInputError (empty, wrong shape, too few finite points)."""
         return subsample(self.finite_points(cloud), self.config.max_points, self.config.subsample, self._rng)
 
-    def register_pair(self, source: Cloud, target: Cloud) -> RegistrationRecord:
+    def register_pair(self, source: Cloud, target: Cloud, full_resolution_fallback: bool = False) -> RegistrationRecord:
         """Register ``source`` -> ``target``; the pose maps source-frame points into the target frame. A refused
         pose may be confirmed by the registration the other way round (``confirmed_max_inlier_rms``), else replaced
-        by the classical fallback's (``pair_fallback``) when the rule accepts that one."""
+        by the classical fallback's (``pair_fallback``) when the rule accepts that one.
+
+        full_resolution_fallback: the fallback matches every finite point of the clouds rather than the
+        ``max_points`` subsample the network gets (FPFH on a 120k-point HDL-64 sweep cut to 20k random points
+        finds no pose across a 17-20 m jump, on all of them it does: docs/ODOMETRY.md, "Jump recovery"; about
+        twice the time)."""
         record, src, tgt = self.register(source, target)
         if record.status == REJECTED and src is not None:
             self._confirm_by_reverse(record, src, tgt, source, target)
         if record.status == REJECTED and src is not None:
-            self._classical_fallback(record, src, tgt, source, target)
+            matched = (self.finite_points(source), self.finite_points(target)) if full_resolution_fallback else None
+            self._classical_fallback(record, src, tgt, source, target, matched)
         return record
 
     def register(self, source: Cloud, target: Cloud, target_xyz: Optional[np.ndarray] = None,
@@ -192,11 +198,13 @@ class PairRegistration:
             record.reason = f"{reason}; confirmed by the reverse registration, but {record.reason}"
 
     def _classical_fallback(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray,
-                            source: Cloud, target: Cloud) -> None:
-        """Register the prepared ``src`` (N, 3) onto ``tgt`` (M, 3) with the classical fallback, polish its pose
-        like the network's and accept ``record`` with it when the geometric rule accepts it (the network's
-        confidence tests do not apply to a pose it did not produce); else add why not to the reason. Nothing
-        happens with ``pair_fallback`` "none" or without a polish to judge the pose (no refinement)."""
+                            source: Cloud, target: Cloud,
+                            matched: Optional[tuple[np.ndarray, np.ndarray]] = None) -> None:
+        """Register the prepared ``src`` (N, 3) onto ``tgt`` (M, 3) with the classical fallback (matching the
+        clouds ``matched`` (N', 3), (M', 3) instead, when given), polish its pose on ``src`` / ``tgt`` like the
+        network's and accept ``record`` with it when the geometric rule accepts it (the network's confidence
+        tests do not apply to a pose it did not produce); else add why not to the reason. Nothing happens with
+        ``pair_fallback`` "none" or without a polish to judge the pose (no refinement)."""
         cfg = self.config
         if (cfg.pair_fallback == NONE or Evidence.of(record.result) is None
                 or not hasattr(self.registrar, "polish_pose")):
@@ -204,7 +212,7 @@ class PairRegistration:
         fallback = ClassicalFallback(cfg.fallback_max_iterations, cfg.fallback_min_overlap)
         t0 = time.perf_counter()
         try:
-            pose = fallback.pose(src, tgt, record.result)
+            pose = fallback.pose(*(matched or (src, tgt)), record.result)
             result = self.registrar.polish_pose(src, tgt, pose, record.result, fallback.name, cfg.sensor_frames)
         except ValueError as exc:
             record.reason += f"; the {fallback.name} fallback failed: {exc}"
