@@ -33,8 +33,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from msg_tools.real_sweeps import kitti360_sweeps, lidar_keyframes  # noqa: E402
-from regtr_core.evaluation.jump_streams import (JumpCase, JumpScore, full_stream, jump_stream,  # noqa: E402
-                                                resume_for_jump, run_stream, score)
+from regtr_core.evaluation.jump_streams import (JumpCase, JumpScore, expected_pose, full_stream,  # noqa: E402
+                                                jump_stream, pose_error, resume_for_jump, run_stream, score)
 from regtr_core.inference.pipeline import Pipeline  # noqa: E402
 from regtr_core.inference.pipeline_config import PipelineConfig  # noqa: E402
 from regtr_ros.shared_data import SHARED  # noqa: E402
@@ -77,26 +77,33 @@ def row(stream: str, case: JumpCase, result: JumpScore) -> str:
             f"{result.wrong} | {result.flagged} | {latency} | {', '.join(result.sources[:3])} |")
 
 
-def plot(path: Path, runs: list[tuple[str, list[np.ndarray], list[tuple[JumpCase, list]]]]) -> None:
-    """x-y of each stream's reference trajectory and of the jump runs (poses after the jump)."""
+def plot(path: Path, runs: list[tuple[str, list[np.ndarray], list[tuple[JumpCase, list, list]]]]) -> None:
+    """Per stream: x-y of the reference trajectory and of each jump run (top), and each run's position error
+    against the reference for the scans after the jump (bottom)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(runs), figsize=(5.5 * len(runs), 5), squeeze=False)
-    for ax, (name, reference, results) in zip(axes[0], runs):
+    fig, axes = plt.subplots(2, len(runs), figsize=(5.5 * len(runs), 9), squeeze=False)
+    for column, (name, reference, results) in enumerate(runs):
+        top, bottom = axes[0][column], axes[1][column]
         ref = np.array([pose[:3, 3] for pose in reference])
-        ax.plot(ref[:, 0], ref[:, 1], "k-", lw=3, alpha=0.35, label="full stream (reference)")
-        for case, poses in results:
-            xy = np.array([p[:3, 3] for p in poses])
-            ax.plot(xy[:, 0], xy[:, 1], ".-", ms=4, lw=1, label=case.name)
-        ax.set_title(name, fontsize=9)
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.axis("equal")
-        ax.legend(fontsize=7)
-    fig.suptitle("Odometry through a jump (sweeps removed, stamps continuous): positions of every scan")
+        top.plot(ref[:, 0], ref[:, 1], "k-", lw=4, alpha=0.3, label="full stream (reference)")
+        for case, items, records in results:
+            xy = np.array([r.odometry.pose[:3, 3] for r in records])
+            top.plot(xy[:, 0], xy[:, 1], ".-", ms=4, lw=1, label=case.name)
+            errors = [pose_error(r.odometry.pose, expected_pose(reference, item.index, case))[0]
+                      for item, r in zip(items, records) if item.after_jump and item.index is not None]
+            bottom.semilogy(range(1, len(errors) + 1), np.maximum(errors, 1e-3), ".-", label=case.name)
+        bottom.axhline(0.2, color="g", ls="--", lw=1, label="0.2 m")
+        bottom.axhline(0.5, color="r", ls=":", lw=1, label="0.5 m (wrong if accepted)")
+        top.set(title=name, xlabel="x (m)", ylabel="y (m)")
+        top.axis("equal")
+        top.legend(fontsize=7)
+        bottom.set(xlabel="sweep after the jump", ylabel="position error vs reference (m)")
+        bottom.legend(fontsize=7)
+    fig.suptitle("Odometry through a jump (sweeps removed, stamps going on)")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -131,8 +138,7 @@ def main() -> int:
             for position, (item, record) in enumerate(zip(items, records)):
                 if item.after_jump and record.status != "accepted":  # why, for the docs
                     print(f"  {case.name}, scan {position}: {record.reason}", file=sys.stderr)
-            # positions in the reference's odom frame (the turn moves no position)
-            results.append((case, [r.odometry.pose for r in records]))
+            results.append((case, items, records))
         runs.append((name, reference, results))
     plot(args.plot, runs)
     print(f"\n{time.time() - started:.0f} s; plot: {args.plot}", file=sys.stderr)

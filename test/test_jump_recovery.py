@@ -77,7 +77,7 @@ def test_odometry_recovers_from_a_jump_without_an_offset(kitti, registrar, refer
     assert result.max_error_m < 0.2 and result.max_error_deg < 1.0, result
     assert result.wrong == 0 and result.restarted_after is None, result
     recovering = records[len(records) - len(result.sources) + result.recovered_after - 1]
-    # chained as a jump: no velocity from it, so the next sweep is tracked as a first motion
+    # chained as a jump: no velocity measured from it (the one from before the jump goes on)
     assert recovering.odometry.status == "relocalized" and recovering.odometry.keyframe
     assert records[-1].status == "accepted" and records[-1].odometry.status == "chained"
 

@@ -93,13 +93,13 @@ def test_a_jump_is_chained_without_measuring_a_velocity_from_it():
     jumped = odo.update(2 * SEC, _step(8.0, 90.0), "c2", jump=True)  # 8 m and 90 deg in a second: a relocalisation
     assert (jumped.status, jumped.keyframe) == ("relocalized", True) and odo.reference.payload == "c2"
     np.testing.assert_allclose(jumped.pose, _step(8.0, 90.0), atol=1e-12)  # chained from k0 like any step
-    np.testing.assert_allclose(jumped.twist, 0.0)
-    assert odo.predict(3 * SEC) is None  # the old velocity is forgotten and none was measured from the jump
-    held = odo.reject(3 * SEC)  # unmeasured: stays where the jump put it
-    np.testing.assert_allclose(held.pose, jumped.pose, atol=1e-12)
+    np.testing.assert_allclose(jumped.twist, [0.1, 0, 0, 0, 0, 0], atol=1e-12)  # the velocity before the jump
+    # kept, applied from where the jump put the sensor (in its turned frame): not 8 m per second
+    np.testing.assert_allclose(odo.predict(3 * SEC), _step(0.1, 0.0), atol=1e-12)
+    predicted = odo.reject(3 * SEC)
+    np.testing.assert_allclose(predicted.pose, jumped.pose @ _step(0.1, 0.0), atol=1e-12)
     after = odo.update(4 * SEC, _step(0.4, 0.0), "c4")  # the next step measures the velocity again
     np.testing.assert_allclose(after.twist[0], 0.2)  # 0.4 m in the 2 s since the jump
-    assert odo.predict(5 * SEC) is not None
 
 
 def test_twist_roundtrip_and_motion():

@@ -9,10 +9,10 @@ network registers the scan against the reference scan, and the best-fitting of i
 prediction, each tracked on the map, is kept. Where the gate still refuses (the sensor jumped: a block of sweeps
 missing, a kidnap), the global recovery (``odometry_global_recovery``) registers the scan against the reference
 scan without any prior (``PairRegistration.register_pair``: the network, its acceptance rule, the FPFH + RANSAC
-fallback) and keeps an accepted pose only when, tracked on the map, the gate accepts it too: two independent
-checks, so that a wrong relocalisation is refused (predicted and flagged) rather than chained. An accepted scan
-joins the map; a pose found by the network or the global registration far from the prediction is chained as a
-jump (no velocity measured from it); after ``relocalize_after`` refused scans in a row the map restarts at the
+fallback on the full scans) and keeps an accepted pose only when the local map agrees too (tracked on it, its
+fitness and little movement): two independent checks, so that a wrong relocalisation is refused (predicted and
+flagged) rather than chained. An accepted scan joins the map; a pose of the global recovery, or of the network's
+rescue far from the prediction, is chained as a jump (no velocity measured from it); after ``relocalize_after`` refused scans in a row the map restarts at the
 predicted pose. docs/ODOMETRY.md has the calibration and the jump-recovery evaluation.
 """
 from __future__ import annotations

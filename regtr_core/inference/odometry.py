@@ -187,9 +187,9 @@ class ScanOdometry:
         ``stamp_ns``; ``relative_covariance`` (6,6) in the reference frame (None = zeros).
 
         jump: the pose is a measured relocalisation, not a motion the stamps explain (the sensor jumped: a block
-        of sweeps missing, a kidnap). It is chained, but no velocity is measured from it and the old one is
-        forgotten (:meth:`predict` gives None until the next chained scan), the scan becomes the reference and
-        the status is "relocalized"."""
+        of sweeps missing, a kidnap). It is chained, but no velocity is measured from it: the one from before the
+        jump is kept (a jump displaces the sensor, it says nothing of how it moves), the scan becomes the
+        reference and the status is "relocalized"."""
         if self._reference is None:
             raise RuntimeError("update() before initialize()")
         relative = np.asarray(relative_pose, dtype=np.float64)
@@ -198,10 +198,8 @@ class ScanOdometry:
         cov = chain_covariance(self._reference.pose, self._reference.covariance, relative, rel_cov)
         prev = self._last_chained
         dt = (int(stamp_ns) - prev.stamp_ns) * 1e-9
-        twist = np.zeros(6) if jump else twist_between(prev.pose, pose, dt)
-        if jump:
-            self._velocity, self._velocity_measured = np.zeros(6), False
-        elif dt > 0.0:
+        twist = self._velocity.copy() if jump else twist_between(prev.pose, pose, dt)
+        if not jump and dt > 0.0:
             self._velocity = twist
             self._velocity_measured = True
         keyframe = jump or self._is_keyframe(relative)
