@@ -49,7 +49,7 @@ def main() -> int:
         scans, verified, reference = lidar_keyframes(SHARED, name)
         count = min(len(scans), args.scans)
         pipe = Pipeline(registrar, PipelineConfig())
-        poses, times, accepted, network = [], [], 0, 0
+        poses, times, accepted, network, recovered = [], [], 0, 0, 0
         for k in tqdm(range(count), desc=name, unit="scan"):
             t0 = time.perf_counter()
             record = pipe.odometry_step(Cloud(scans[k], SEC + k * PERIOD, "lidar"))
@@ -57,11 +57,14 @@ def main() -> int:
             poses.append(None if record.odometry is None else record.odometry.pose)
             accepted += record.status == ACCEPTED
             network += record.pose_source.startswith("network")
+            recovered += record.accepted and record.pose_source == "global+local_map"
         errors = [relative_motion(np.linalg.inv(reference[k]) @ np.linalg.inv(poses[k]) @ poses[k + 1])
                   for k in range(count - 1) if verified[k] and poses[k] is not None and poses[k + 1] is not None]
         good = sum(t < 0.3 and r < 2.0 for t, r in errors)
         print(f"| {name} | {count} | {accepted} | {network} | {good} / {len(errors)} | "
               f"{np.median([t for t, _ in errors]):.3f} | {np.median(times):.0f} |")
+        print(f"{name}: {recovered} scans placed by the global recovery (docs/ODOMETRY.md, Jump recovery)",
+              file=sys.stderr)
     return 0
 
 

@@ -94,7 +94,8 @@ def jump_stream(sweeps: Sequence[np.ndarray], case: JumpCase) -> list[StreamItem
     if case.foreign is not None:
         items.append(StreamItem(None, np.asarray(case.foreign, dtype=np.float32), True))
     end = min(len(sweeps), case.resume + case.after)
-    items += [StreamItem(k, sweeps[k] @ turn.T if case.yaw_deg else sweeps[k], True) for k in range(case.resume, end)]
+    items += [StreamItem(k, sweeps[k] @ turn.T if case.yaw_deg else sweeps[k], True)
+              for k in range(case.resume, end)]
     return items
 
 
@@ -118,7 +119,8 @@ def pose_error(pose: np.ndarray, expected: np.ndarray) -> tuple[float, float]:
     return float(np.linalg.norm(pose[:3, 3] - expected[:3, 3])), float(np.degrees(np.arccos(cos)))
 
 
-def score(items: Sequence[StreamItem], records: Sequence, reference: Sequence[np.ndarray], case: JumpCase) -> JumpScore:
+def score(items: Sequence[StreamItem], records: Sequence, reference: Sequence[np.ndarray],
+          case: JumpCase) -> JumpScore:
     """Score the odometry ``records`` (one ``RegistrationRecord`` per item of ``items``, each with its
     ``odometry`` state) of ``case`` against ``reference``."""
     jump_m, jump_deg = pose_error(expected_pose(reference, case.resume, case), reference[case.last])

@@ -12,8 +12,9 @@ scan without any prior (``PairRegistration.register_pair``: the network, its acc
 fallback on the full scans) and keeps an accepted pose only when the local map agrees too (tracked on it, its
 fitness and little movement): two independent checks, so that a wrong relocalisation is refused (predicted and
 flagged) rather than chained. An accepted scan joins the map; a pose of the global recovery, or of the network's
-rescue far from the prediction, is chained as a jump (no velocity measured from it); after ``relocalize_after`` refused scans in a row the map restarts at the
-predicted pose. docs/ODOMETRY.md has the calibration and the jump-recovery evaluation.
+rescue far from the prediction, is chained as a jump (no velocity measured from it); after ``relocalize_after``
+refused scans in a row the map restarts at the predicted pose. docs/ODOMETRY.md has the calibration and the
+jump-recovery evaluation.
 """
 from __future__ import annotations
 

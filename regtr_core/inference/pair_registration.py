@@ -71,7 +71,8 @@ class PairRegistration:
         Raises RegistrationInputError (empty, wrong shape, too few finite points)."""
         return subsample(self.finite_points(cloud), self.config.max_points, self.config.subsample, self._rng)
 
-    def register_pair(self, source: Cloud, target: Cloud, full_resolution_fallback: bool = False) -> RegistrationRecord:
+    def register_pair(self, source: Cloud, target: Cloud,
+                      full_resolution_fallback: bool = False) -> RegistrationRecord:
         """Register ``source`` -> ``target``; the pose maps source-frame points into the target frame. A refused
         pose may be confirmed by the registration the other way round (``confirmed_max_inlier_rms``), else replaced
         by the classical fallback's (``pair_fallback``) when the rule accepts that one.
