@@ -15,7 +15,8 @@
    (:func:`regtr_core.inference.acceptance.reverse_agreement`); only such refused pairs pay for the second registration;
 5. a pose still refused goes to the classical fallback (``pair_fallback``,
    :class:`regtr_core.inference.classical_fallback.ClassicalFallback`: FPFH + RANSAC guided by the network's
-   overlap), whose pose is polished on the same clouds (``Registrar.polish_pose``) and accepted when the geometric
+   overlap; on the clouds' full finite points with ``full_resolution_fallback``, as the odometry's jump recovery
+   asks), whose pose is polished on the same clouds (``Registrar.polish_pose``) and accepted when the geometric
    rule accepts it (``pose_source`` then names the fallback); only refused pairs pay for it.
 
 The rule and its calibration: docs/ACCEPTANCE.md. Every call returns a record, never raises for bad data: a cloud
