@@ -39,13 +39,9 @@ NETWORK_SOURCE, GLOBAL_SOURCE = "network+local_map", "global+local_map"
 #: prediction by more than the tracker's correspondence distance (3 voxels) or by more than this many degrees
 #: (the network rescues fast real turns up to ~20 deg off the prediction on the handheld HKU_1 keyframes: a motion)
 JUMP_VOXELS, JUMP_DEGREES = 3.0, 45.0
-#: the global recovery's pose is accepted at ``max(min_tracking_fitness, RECOVERY_FITNESS_RATIO x median recent
-#: fitness)``, below the gate's ratio: a scan far from the mapped scans overlaps the map less (a correct pose 19.5 m
-#: on scores 0.82 where the stream's steps score 0.99, the wrong ones the pair rule let through 0.62-0.68); the
-#: pair acceptance and the agreement below are the other checks (docs/ODOMETRY.md, "Jump recovery")
-RECOVERY_FITNESS_RATIO = 0.75
-#: ... and only when tracking it on the map moves it by less than this many voxels and degrees (the pair pose and
-#: the map agree: correct poses move ~0.1 m, wrong ones 0.5-1.5 m on KITTI-360)
+#: the global recovery's pose must pass the fitness gate on the map and tracking it there must move it by less
+#: than this many voxels and degrees (the pair pose and the map agree: correct poses move ~0.1 m, the wrong ones
+#: the pair rule let through 0.5-1.5 m on KITTI-360; docs/ODOMETRY.md, "Jump recovery")
 RECOVERY_AGREEMENT_VOXELS, RECOVERY_AGREEMENT_DEGREES = 0.5, 2.0
 
 
@@ -172,10 +168,10 @@ class LocalMapOdometry(FrameOdometry):
         confirmation and classical fallback on the full scans (:meth:`PairRegistration.register_pair`). An
         accepted pose is tracked on the local map from ``T_odom_ref @ pose`` with wide correspondences.
 
-        Returns (result, recovered, why not): (the tracked result, True, "") when the map accepts it too (fitness
-        at least ``max(min_tracking_fitness, RECOVERY_FITNESS_RATIO x recent)`` and moved by less than
-        RECOVERY_AGREEMENT_VOXELS / _DEGREES from the pair's pose; ``record`` then has the pair's result and
-        ``pose_source`` :data:`GLOBAL_SOURCE`), else (``track``, False, "; ..." for the reason)."""
+        Returns (result, recovered, why not): (the tracked result, True, "") when the map accepts it too (the
+        fitness gate, and moved by less than RECOVERY_AGREEMENT_VOXELS / _DEGREES from the pair's pose; ``record``
+        then has the pair's result and ``pose_source`` :data:`GLOBAL_SOURCE`), else (``track``, False, "; ..."
+        for the reason)."""
         ref = self.chain.reference
         t0 = time.perf_counter()
         pair = self.pairs.register_pair(scan, ref.payload[0], full_resolution_fallback=True)
@@ -185,7 +181,7 @@ class LocalMapOdometry(FrameOdometry):
         seed = ref.pose @ pair.pose
         recovered = self.tracker.align(points, seed, wide=True)
         moved, degrees = relative_motion(np.linalg.inv(seed) @ recovered.pose)
-        threshold = self.gate.threshold_with(RECOVERY_FITNESS_RATIO)
+        threshold = self.gate.threshold
         if (recovered.fitness < threshold or moved > RECOVERY_AGREEMENT_VOXELS * float(self.tracker.voxel)
                 or degrees > RECOVERY_AGREEMENT_DEGREES):
             return track, False, (f"; the global registration's pose ({pair.pose_source}) does not fit the local "

@@ -213,13 +213,9 @@ class FitnessGate:
     @property
     def threshold(self) -> float:
         """The fitness a step needs now."""
-        return self.threshold_with(self.ratio)
-
-    def threshold_with(self, ratio: float) -> float:
-        """:attr:`threshold` with ``ratio`` in place of the gate's own (a check with its own ratio)."""
         if len(self._history) < self.min_history:
             return self.floor
-        return max(self.floor, ratio * float(np.median(self._history)))
+        return max(self.floor, self.ratio * float(np.median(self._history)))
 
     def accepts(self, fitness: float) -> bool:
         """Whether ``fitness`` passes :attr:`threshold` (does not record it)."""
