@@ -151,13 +151,17 @@ def score(items: Sequence[StreamItem], records: Sequence, reference: Sequence[np
 
 def run_stream(step: Callable, items: Sequence[StreamItem], frame_id: str = "lidar", start_ns: int = 10 ** 9,
                period_ns: int = 10 ** 8, progress: Optional[Callable] = None) -> list:
-    """``step(Cloud)`` (e.g. ``Pipeline.odometry_step`` of a fresh pipeline) on every item, stamped at
-    ``start_ns + i period_ns``; returns the records. ``progress``: called with the item count after each item."""
+    """``step(Cloud)`` (e.g. ``Pipeline.odometry_step`` of a fresh pipeline) on every item; the sweeps stamped at
+    ``start_ns + i period_ns`` (i counting the sweeps only: the removed block costs no time), the foreign scan
+    half a period after the sweep before it (an extra scan, not a missing sweep). Returns the records.
+    ``progress``: called with the item count after each item."""
     from regtr_core.inference.records import Cloud  # numpy only
 
-    records = []
-    for i, item in enumerate(items):
-        records.append(step(Cloud(item.xyz, start_ns + i * period_ns, frame_id)))
+    records, sweeps = [], 0
+    for item in items:
+        stamp = start_ns + (sweeps * period_ns if item.index is not None else (sweeps - 1) * period_ns + period_ns // 2)
+        sweeps += item.index is not None
+        records.append(step(Cloud(item.xyz, stamp, frame_id)))
         if progress is not None:
             progress(1)
     return records
