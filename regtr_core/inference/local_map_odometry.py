@@ -6,13 +6,13 @@
 of the last 20 accepted steps)``) decides. Where tracking cannot be trusted (a first motion tracked from identity
 with a fitness below :data:`FIRST_MOTION_FITNESS`, a fitness the gate refuses: sudden large motions, lost track) the
 network registers the scan against the reference scan, and the best-fitting of its pose, no motion and the
-prediction, each tracked on the map, is kept. Where the gate still refuses (the sensor jumped: a block of sweeps
+prediction, each tracked on the map, is kept unless it is a jump from the prediction. Where the gate still refuses (the sensor jumped: a block of sweeps
 missing, a kidnap), the global recovery (``odometry_global_recovery``) registers the scan against the reference
 scan without any prior (``PairRegistration.register_pair``: the network, its acceptance rule, the FPFH + RANSAC
 fallback on the full scans) and keeps an accepted pose only when the local map agrees too (tracked on it, its
 fitness and little movement): two independent checks, so that a wrong relocalisation is refused (predicted and
-flagged) rather than chained. An accepted scan joins the map; a pose of the global recovery, or of the network's
-rescue far from the prediction, is chained as a jump (no velocity measured from it); after ``relocalize_after``
+flagged) rather than chained. An accepted scan joins the map; a pose of the global recovery is chained as a
+jump (no velocity measured from it); after ``relocalize_after``
 refused scans in a row the map restarts at the predicted pose. docs/ODOMETRY.md has the calibration and the
 jump-recovery evaluation.
 """
@@ -33,11 +33,12 @@ from regtr_core.inference.tracking import FitnessGate, LocalMapTracker, ScanPoin
 #: the first motion (no velocity yet, tracked from identity) needs the network unless its fitness is at least this
 #: (98.8 % of wrong alignments refused on the calibration pairs, docs/ODOMETRY.md)
 FIRST_MOTION_FITNESS = 0.8
-#: pose sources of the rescues that can find a pose the motion prediction does not explain (a jump)
 NETWORK_SOURCE, GLOBAL_SOURCE = "network+local_map", "global+local_map"
-#: a pose from those sources is a jump (chained without measuring a velocity from it) when it departs from the
-#: prediction by more than the tracker's correspondence distance (3 voxels) or by more than this many degrees
-#: (the network rescues fast real turns up to ~20 deg off the prediction on the handheld HKU_1 keyframes: a motion)
+#: a pose departing from the motion prediction by more than the tracker's correspondence distance (3 voxels) or
+#: by more than this many degrees is a jump: the network's rescue does not accept one (on Riverside02 it accepted a
+#: pose 51 m off after a 30 m jump: a straight street repeats), only the global recovery's two checks may, and it
+#: is chained without measuring a velocity from it (the rescue takes fast real turns up to ~20 deg off the
+#: prediction on the handheld HKU_1 keyframes: motions)
 JUMP_VOXELS, JUMP_DEGREES = 3.0, 45.0
 #: the global recovery's pose must pass the fitness gate on the map and tracking it there must move it by less
 #: than this many voxels and degrees (the pair pose and the map agree: correct poses move ~0.1 m, the wrong ones
@@ -54,6 +55,7 @@ class LocalMapOdometry(FrameOdometry):
         self.tracker = LocalMapTracker(cfg.tracking_voxel_size or None)
         self.gate = FitnessGate(cfg.min_tracking_fitness, cfg.tracking_fitness_ratio)
         self._rejected_in_row = 0
+        self._jump_turn: Optional[np.ndarray] = None  # (3, 3) how the last jump turned the sensor, until a step
 
     def reset(self) -> None:
         """Forget the odometry and the local map."""
@@ -61,6 +63,7 @@ class LocalMapOdometry(FrameOdometry):
         self.tracker.reset()
         self.gate.reset()
         self._rejected_in_row = 0
+        self._jump_turn = None
 
     def _step(self, scan: Cloud) -> RegistrationRecord:
         """Track ``scan`` on the local map from the motion prediction; the network where that fails."""
@@ -90,6 +93,8 @@ class LocalMapOdometry(FrameOdometry):
             t1 = time.perf_counter()
             points = self.tracker.downsample(full)
             track = self.tracker.align(points, ref.pose @ (np.eye(4) if predicted is None else predicted))
+            if self._jump_turn is not None and predicted is not None:
+                track = self._track_after_jump(points, track, predicted)
             timings["track"] = (time.perf_counter() - t1) * 1e3
             record.pose_source = "local_map"
             self.gate.floor, self.gate.ratio = cfg.min_tracking_fitness, cfg.tracking_fitness_ratio
@@ -112,7 +117,8 @@ class LocalMapOdometry(FrameOdometry):
             self._rejected_in_row = 0
             # the network's copy of the scan is subsampled only if the network ever needs it
             record.odometry = self.chain.update(scan.stamp_ns, relative, (scan, None), record.covariance,
-                                                jump=self._is_jump(record.pose_source, relative, predicted))
+                                                jump=recovered)
+            self._jump_turn = self._turn(predicted, relative) if recovered else None
             t2 = time.perf_counter()
             self.tracker.integrate(points, track.pose)
             timings["integrate"] = (time.perf_counter() - t2) * 1e3
@@ -126,6 +132,7 @@ class LocalMapOdometry(FrameOdometry):
             self.tracker.restart(points, predicted_state.pose)
             self.gate.reset()
             self._rejected_in_row = 0
+            self._jump_turn = None
         else:
             self._rejected_in_row += 1
             record.status, record.reason = REJECTED, (
@@ -140,7 +147,8 @@ class LocalMapOdometry(FrameOdometry):
                         record: RegistrationRecord, timings: dict) -> TrackResult:
         """The network's pose of ``scan`` against the reference scan, the reference pose itself (no motion) and
         the motion prediction, each tracked on the local map with wide correspondences first; returns whichever
-        of them and ``track`` fits the map best (and notes the network's result and the winner in ``record``)."""
+        of them and ``track`` fits the map best, leaving out those that land more than a jump
+        (:meth:`_departs`) from the prediction (and notes the network's result and the winner in ``record``)."""
         ref = self.chain.reference
         ref_scan, ref_xyz = ref.payload
         t0 = time.perf_counter()
@@ -157,6 +165,8 @@ class LocalMapOdometry(FrameOdometry):
             seeds.append(("local_map", ref.pose @ predicted))
         for source, seed in seeds:
             rescued = self.tracker.align(points, seed, wide=True)
+            if predicted is not None and self._departs(ref.pose @ predicted, rescued.pose):
+                continue  # a jump: only the global recovery's two checks may accept one
             if rescued.fitness > track.fitness:
                 record.pose_source, track = source, rescued
         return track
@@ -191,14 +201,29 @@ class LocalMapOdometry(FrameOdometry):
         record.pose_source = GLOBAL_SOURCE
         return recovered, True, ""
 
-    def _is_jump(self, source: str, relative: np.ndarray, predicted: Optional[np.ndarray]) -> bool:
-        """Whether the accepted ``relative`` (4, 4) ``T_ref_scan`` from ``source`` is a jump rather than a motion:
-        always when the global recovery found it; when the network's rescue did, if it is more than JUMP_VOXELS
-        tracking voxels or JUMP_DEGREES from the prediction ``predicted`` (4, 4; None = no velocity yet: the
-        first motion, measured as usual)."""
-        if source == GLOBAL_SOURCE:
-            return True
-        if source != NETWORK_SOURCE or predicted is None:
-            return False
-        translation, degrees = relative_motion(np.linalg.inv(predicted) @ relative)
+    def _track_after_jump(self, points: ScanPoints, track: TrackResult, predicted: np.ndarray) -> TrackResult:
+        """The first steps after a jump: besides ``track`` (from the velocity kept in the sensor's frame), the scan
+        is tracked from the velocity kept in the odom frame (turned back by the jump's turn: the sensor turned,
+        not its path) and from no motion, with wide correspondences; returns the best-fitting. Which of them
+        holds is unknown after a jump (a kidnap turns the path with the sensor, a turned mount does not), and a
+        wrong guess metres off can hold a minimum the gate accepts."""
+        ref_pose, turn = self.chain.reference.pose, np.eye(4)
+        turn[:3, :3] = self._jump_turn
+        for seed in (ref_pose @ turn.T @ predicted @ turn, ref_pose):
+            other = self.tracker.align(points, seed, wide=True)
+            if other.fitness > track.fitness:
+                track = other
+        return track
+
+    @staticmethod
+    def _turn(predicted: Optional[np.ndarray], relative: np.ndarray) -> np.ndarray:
+        """(3, 3) rotation of the accepted ``relative`` (4, 4) against the ``predicted`` one (identity without a
+        prediction): how a jump turned the sensor beyond the motion model."""
+        expected = np.eye(4) if predicted is None else predicted
+        return expected[:3, :3].T @ relative[:3, :3]
+
+    def _departs(self, predicted: np.ndarray, pose: np.ndarray) -> bool:
+        """Whether ``pose`` (4, 4) ``T_odom_scan`` is a jump from ``predicted`` (4, 4): more than JUMP_VOXELS
+        tracking voxels or JUMP_DEGREES away."""
+        translation, degrees = relative_motion(np.linalg.inv(predicted) @ pose)
         return translation > JUMP_VOXELS * float(self.tracker.voxel) or degrees > JUMP_DEGREES
