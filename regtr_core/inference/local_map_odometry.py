@@ -24,6 +24,7 @@ from typing import Optional
 import numpy as np
 
 from regtr_core.errors import RegistrationInputError
+from regtr_core.inference.classical_fallback import FPFH_RANSAC
 from regtr_core.inference.frame_odometry import FrameOdometry
 from regtr_core.inference.odometry import ScanOdometry, relative_motion
 from regtr_core.inference.pair_registration import PairRegistration
@@ -178,28 +179,46 @@ class LocalMapOdometry(FrameOdometry):
         confirmation and classical fallback on the full scans (:meth:`PairRegistration.register_pair`). An
         accepted pose is tracked on the local map from ``T_odom_ref @ pose`` with wide correspondences.
 
-        Returns (result, recovered, why not): (the tracked result, True, "") when the map accepts it too (the
-        fitness gate, and moved by less than RECOVERY_AGREEMENT_VOXELS / _DEGREES from the pair's pose; ``record``
-        then has the pair's result and ``pose_source`` :data:`GLOBAL_SOURCE`), else (``track``, False, "; ..."
-        for the reason)."""
+        When the map refuses an accepted network pose, the fallback's pose is tried too
+        (:meth:`PairRegistration.fallback_pair`: the rule has accepted wrong network poses on real sweeps).
+        Returns (result, recovered, why not): (the tracked result, True, "") when the map accepts it too
+        (:meth:`_map_check`; ``record`` then has the pair's result and ``pose_source`` :data:`GLOBAL_SOURCE`), else
+        (``track``, False, "; ..." for the reason)."""
         ref = self.chain.reference
         t0 = time.perf_counter()
         pair = self.pairs.register_pair(scan, ref.payload[0], full_resolution_fallback=True)
+        if pair.accepted and pair.pose_source != FPFH_RANSAC:
+            recovered, why = self._map_check(points, ref.pose @ pair.pose, pair.pose_source)
+            if not why:
+                timings["global"] = (time.perf_counter() - t0) * 1e3
+                return self._recovered(record, pair, recovered)
+            pair = self.pairs.fallback_pair(scan, ref.payload[0], pair)  # the network's pose refused by the map
         timings["global"] = (time.perf_counter() - t0) * 1e3
         if not pair.accepted:
             return track, False, f"; global registration refused: {pair.reason}"
-        seed = ref.pose @ pair.pose
-        recovered = self.tracker.align(points, seed, wide=True)
-        moved, degrees = relative_motion(np.linalg.inv(seed) @ recovered.pose)
-        threshold = self.gate.threshold
-        if (recovered.fitness < threshold or moved > RECOVERY_AGREEMENT_VOXELS * float(self.tracker.voxel)
-                or degrees > RECOVERY_AGREEMENT_DEGREES):
-            return track, False, (f"; the global registration's pose ({pair.pose_source}) does not fit the local "
-                                  f"map: fitness {recovered.fitness:.3f} (needs {threshold:.3f}), tracking moved it "
-                                  f"{moved:.2f} / {degrees:.1f} deg")
+        recovered, why = self._map_check(points, ref.pose @ pair.pose, pair.pose_source)
+        return (track, False, why) if why else self._recovered(record, pair, recovered)
+
+    def _map_check(self, points: ScanPoints, seed: np.ndarray, source: str) -> tuple[TrackResult, str]:
+        """``points`` tracked on the map from ``seed`` (4, 4) ``T_odom_scan`` (the pair pose from ``source``) with
+        wide correspondences, and "" when the map agrees (the gate accepts the fitness, tracking moved it less
+        than RECOVERY_AGREEMENT_VOXELS / _DEGREES), else why not ("; ..." for the reason)."""
+        tracked = self.tracker.align(points, seed, wide=True)
+        moved, degrees = relative_motion(np.linalg.inv(seed) @ tracked.pose)
+        if (self.gate.accepts(tracked.fitness) and moved <= RECOVERY_AGREEMENT_VOXELS * float(self.tracker.voxel)
+                and degrees <= RECOVERY_AGREEMENT_DEGREES):
+            return tracked, ""
+        return tracked, (f"; the global registration's pose ({source}) does not fit the local map: fitness "
+                         f"{tracked.fitness:.3f} (needs {self.gate.threshold:.3f}), tracking moved it {moved:.2f} / "
+                         f"{degrees:.1f} deg")
+
+    @staticmethod
+    def _recovered(record: RegistrationRecord, pair: RegistrationRecord,
+                   tracked: TrackResult) -> tuple[TrackResult, bool, str]:
+        """Note the recovering ``pair`` in ``record`` (its result, ``pose_source`` GLOBAL_SOURCE)."""
         record.result, record.detail, record.inlier_keypoints = pair.result, pair.detail, pair.inlier_keypoints
         record.pose_source = GLOBAL_SOURCE
-        return recovered, True, ""
+        return tracked, True, ""
 
     def _track_after_jump(self, points: ScanPoints, track: TrackResult, predicted: np.ndarray) -> TrackResult:
         """The first steps after a jump: besides ``track`` (from the velocity kept in the sensor's frame), the scan

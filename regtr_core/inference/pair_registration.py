@@ -25,6 +25,7 @@ Not thread-safe: use one worker thread.
 """
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import time
 from typing import Any, Optional
@@ -89,6 +90,22 @@ class PairRegistration:
             matched = (self.finite_points(source), self.finite_points(target)) if full_resolution_fallback else None
             self._classical_fallback(record, src, tgt, source, target, matched)
         return record
+
+    def fallback_pair(self, source: Cloud, target: Cloud, record: RegistrationRecord) -> RegistrationRecord:
+        """A copy of ``record`` (of :meth:`register_pair` on ``source`` -> ``target``, with the network's result)
+        with the network's pose set aside: the classical fallback's on the clouds' full finite points, accepted
+        when the geometric rule accepts it, else rejected. For a caller whose own check refused the network's
+        pose (the odometry's global recovery)."""
+        redo = dataclasses.replace(record, status=REJECTED, reason="the network's pose set aside",
+                                   timings_ms=dict(record.timings_ms))
+        try:
+            src, tgt = self.prepare(source), self.prepare(target)
+            matched = (self.finite_points(source), self.finite_points(target))
+        except ValueError as exc:
+            redo.reason += f"; invalid input: {exc}"
+            return redo
+        self._classical_fallback(redo, src, tgt, source, target, matched)
+        return redo
 
     def register(self, source: Cloud, target: Cloud, target_xyz: Optional[np.ndarray] = None,
                  initial_guess: Optional[np.ndarray] = None) -> tuple[RegistrationRecord, Optional[np.ndarray],
