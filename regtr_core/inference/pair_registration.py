@@ -15,9 +15,10 @@
    (:func:`regtr_core.inference.acceptance.reverse_agreement`); only such refused pairs pay for the second registration;
 5. a pose still refused goes to the classical fallback (``pair_fallback``,
    :class:`regtr_core.inference.classical_fallback.ClassicalFallback`: FPFH + RANSAC guided by the network's
-   overlap), whose pose is polished on the same clouds (``Registrar.polish_pose``) and accepted when the geometric
-   rule accepts it, or confirmed by the fallback the other way round as in step 4 (``pose_source`` then names the
-   fallback); only refused pairs pay for it.
+   overlap; on the clouds' full finite points and at any extent with ``full_resolution_fallback``, as the
+   odometry's jump recovery asks), whose pose is polished on the same clouds (``Registrar.polish_pose``) and accepted
+   when the geometric rule accepts it, or confirmed by the fallback the other way round as in step 4 (``pose_source``
+   then names the fallback); only refused pairs pay for it.
 
 The rule and its calibration: docs/ACCEPTANCE.md. Every call returns a record, never raises for bad data: a cloud
 that cannot be registered gives ``status == "invalid"``, a refused result ``"rejected"`` (both with a reason).
@@ -25,6 +26,7 @@ Not thread-safe: use one worker thread.
 """
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import time
 from contextlib import contextmanager
@@ -87,16 +89,38 @@ class PairRegistration:
         Raises RegistrationInputError (empty, wrong shape, too few finite points)."""
         return subsample(self.finite_points(cloud), self.config.max_points, self.config.subsample, self._rng)
 
-    def register_pair(self, source: Cloud, target: Cloud) -> RegistrationRecord:
+    def register_pair(self, source: Cloud, target: Cloud,
+                      full_resolution_fallback: bool = False) -> RegistrationRecord:
         """Register ``source`` -> ``target``; the pose maps source-frame points into the target frame. A refused
         pose may be confirmed by the registration the other way round (``confirmed_max_inlier_rms``), else replaced
-        by the classical fallback's (``pair_fallback``) when the rule accepts that one."""
+        by the classical fallback's (``pair_fallback``) when the rule accepts that one.
+
+        full_resolution_fallback: for a caller that checks the pose again itself (the odometry's jump recovery):
+        the fallback matches every finite point of the clouds rather than the ``max_points`` subsample the network
+        gets (FPFH on a 120k-point HDL-64 sweep cut to 20k random points finds no pose across a 17-20 m jump, on
+        all of them it does: docs/ODOMETRY.md, "Jump recovery"; about twice the time), and runs at any extent
+        (``fallback_max_extent`` does not apply)."""
         record, src, tgt = self.register(source, target)
         if record.status == REJECTED and src is not None:
             self._confirm_by_reverse(record, src, tgt, source, target)
         if record.status == REJECTED and src is not None:
-            self._classical_fallback(record, src, tgt, source, target)
+            self._classical_fallback(record, src, tgt, source, target, full_resolution_fallback)
         return record
+
+    def fallback_pair(self, source: Cloud, target: Cloud, record: RegistrationRecord) -> RegistrationRecord:
+        """A copy of ``record`` (of :meth:`register_pair` on ``source`` -> ``target``, with the network's result)
+        with the network's pose set aside: the classical fallback's on the clouds' full finite points, accepted
+        when the geometric rule accepts it, else rejected. For a caller whose own check refused the network's
+        pose (the odometry's global recovery)."""
+        redo = dataclasses.replace(record, status=REJECTED, reason="the network's pose set aside",
+                                   timings_ms=dict(record.timings_ms))
+        try:
+            src, tgt = self.prepare(source), self.prepare(target)
+        except ValueError as exc:
+            redo.reason += f"; invalid input: {exc}"
+            return redo
+        self._classical_fallback(redo, src, tgt, source, target, full_resolution=True)
+        return redo
 
     def register(self, source: Cloud, target: Cloud, target_xyz: Optional[np.ndarray] = None,
                  initial_guess: Optional[np.ndarray] = None) -> tuple[RegistrationRecord, Optional[np.ndarray],
@@ -204,23 +228,28 @@ class PairRegistration:
             record.reason = f"{reason}; confirmed by the reverse registration, but {record.reason}"
 
     def _classical_fallback(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray,
-                            source: Cloud, target: Cloud) -> None:
+                            source: Cloud, target: Cloud, full_resolution: bool = False) -> None:
         """Register the prepared ``src`` (N, 3) onto ``tgt`` (M, 3) with the classical fallback, polish its pose
         like the network's and accept ``record`` with it when the geometric rule accepts it, directly or, refused
         for its fitness or conditioning alone, confirmed by the fallback's registration the other way round (as
         for the network's poses; the network's confidence tests do not apply to a pose it did not produce); else add
         why not to the reason. Nothing happens with ``pair_fallback`` "none", without a polish to judge the pose (no
-        refinement) or for a target wider than ``fallback_max_extent``."""
+        refinement) or for a target wider than ``fallback_max_extent``.
+
+        full_resolution: the fallback matches every finite point of ``source`` / ``target`` instead of ``src`` /
+        ``tgt``, at any extent: for a caller that checks the pose again itself (the odometry's jump recovery, at
+        its local map's fitness gate); ``fallback_max_extent`` guards the poses nothing else checks."""
         cfg, network = self.config, record.result
         if cfg.pair_fallback == NONE or Evidence.of(network) is None or not hasattr(self.registrar, "polish_pose"):
             return
-        if cfg.fallback_max_extent > 0 and robust_extent(tgt) > cfg.fallback_max_extent:
+        if not full_resolution and cfg.fallback_max_extent > 0 and robust_extent(tgt) > cfg.fallback_max_extent:
             return
         fallback = ClassicalFallback(cfg.fallback_max_iterations, cfg.fallback_min_overlap)
         guides = keypoint_overlap(network, "src"), keypoint_overlap(network, "tgt")
         try:
             with timed_stage(record, "fallback", source, target):
-                clouds = fallback.features(src, tgt)
+                matched = (self.finite_points(source), self.finite_points(target)) if full_resolution else (src, tgt)
+                clouds = fallback.features(*matched)
                 pose = fallback.pose(*clouds, *guides)
                 result = self.registrar.polish_pose(src, tgt, pose, network, fallback.name, cfg.sensor_frames)
                 evidence, rule = Evidence.of(result), self.thresholds(result)
