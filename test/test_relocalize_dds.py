@@ -9,7 +9,10 @@ mit_lab_hj, pair 33 <- 37, ground truth from the scene's fragment poses):
 * odometry mode: without a reference the service registers the newest scan against the odometry's keyframe
   (refusing while the newest scan is the keyframe itself) and gives the pose in ``frames.odom``.
 
-Each node runs on one torch thread; the test ends by itself in about a minute (CPU)."""
+The nodes run with their defaults but for the mode-specific parameters below, and the sweeps come best effort
+(``qos_profile_sensor_data``, what drivers use; the node's ``auto`` input follows it). The fragments are
+under Fast DDS's 512 KiB shared-memory segment, so no profile is needed; sensor-size clouds from another process
+are test_large_clouds_dds.py's. The test ends by itself in about a minute (CPU)."""
 from __future__ import annotations
 
 import numpy as np
@@ -18,7 +21,7 @@ import pytest
 pytest.importorskip("rclpy")
 pytestmark = pytest.mark.timeout(300)  # the waits below are bounded; this is a backstop
 
-from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import PoseWithCovarianceStamped  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
@@ -59,6 +62,14 @@ def _count(rec: Recorder, key: str) -> int:
     return int(rec.diagnostics().get(f"relocalize/{key}", 0))
 
 
+def _sweep_publisher(session: ClientSession, rec: Recorder, topic: str, proc: NodeProcess):
+    """A best-effort publisher of ``topic``, returned once the node's input subscribes best effort to it."""
+    pub = session.node.create_publisher(PointCloud2, topic, qos_profile_sensor_data)
+    _wait_for(session, rec, lambda: rec.diagnostics().get(f"input{topic}/subscription") == "best_effort"
+              and pub.get_subscription_count() > 0, proc)
+    return pub
+
+
 def _wait_for(session: ClientSession, rec: Recorder, predicate, proc: NodeProcess) -> None:
     assert session.spin_until(predicate, WAIT_S), (
         {k: v for k, v in rec.diagnostics().items() if k.startswith(("relocalize", "count", "last"))},
@@ -66,7 +77,7 @@ def _wait_for(session: ClientSession, rec: Recorder, predicate, proc: NodeProces
 
 
 def test_pair_mode_relocalises_a_sweep_on_a_latched_reference_and_refuses_a_wrong_one(fragments, tmp_path):
-    proc = NodeProcess({"num_threads": 1}, log_path=tmp_path / "node.log")
+    proc = NodeProcess({}, log_path=tmp_path / "node.log")
     with proc, ClientSession("test_relocalize_client") as session:
         session.wait_for_node(proc)
         rec = Recorder(session.node, {POSE: PoseWithCovarianceStamped, DIAGNOSTICS: DiagnosticArray})
@@ -80,9 +91,7 @@ def test_pair_mode_relocalises_a_sweep_on_a_latched_reference_and_refuses_a_wron
         answer = _relocalize(session)
         assert (answer.success, answer.message) == (False, "no sweep received yet")
 
-        sweep_pub = session.node.create_publisher(PointCloud2, "/source/points",
-                                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        assert session.spin_until(lambda: sweep_pub.get_subscription_count() > 0, 20.0)
+        sweep_pub = _sweep_publisher(session, rec, "/source/points", proc)
         stamp = 20 * SEC
         sweep_pub.publish(cloud_msg(fragments["sweep"], stamp, "cam"))
         _wait_for(session, rec, lambda: rec.on(POSE), proc)
@@ -126,15 +135,13 @@ def test_pair_mode_relocalises_a_sweep_on_a_latched_reference_and_refuses_a_wron
 def test_odometry_mode_relocalises_the_newest_scan_on_the_keyframe(fragments, tmp_path):
     # a tracking floor of 1 refuses every local-map step, so the first scan stays the keyframe and the second
     # scan is the one the odometry lost; the RGB-D weights, as the auto profile picks for these fragments in pair mode
-    proc = NodeProcess({"num_threads": 1, "mode": "odometry", "profile": "rgbd", "odometry.min_tracking_fitness": 1.0,
+    proc = NodeProcess({"mode": "odometry", "profile": "rgbd", "odometry.min_tracking_fitness": 1.0,
                         "odometry.relocalize_after": 0}, log_path=tmp_path / "node.log")
     with proc, ClientSession("test_relocalize_odometry_client") as session:
         session.wait_for_node(proc)
         rec = Recorder(session.node, {POSE: PoseWithCovarianceStamped, "/registrar/odometry": Odometry,
                                       DIAGNOSTICS: DiagnosticArray})
-        scans = session.node.create_publisher(PointCloud2, "/points",
-                                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        assert session.spin_until(lambda: scans.get_subscription_count() > 0, 20.0)
+        scans = _sweep_publisher(session, rec, "/points", proc)
         scans.publish(cloud_msg(fragments["reference"], 10 * SEC, "cam"))
         _wait_for(session, rec, lambda: len(rec.on("/registrar/odometry")) >= 1, proc)
         answer = _relocalize(session)
