@@ -96,3 +96,34 @@ def test_odometry_refuses_an_unrelated_scan_and_keeps_predicting(shared_dir, kit
     result = score(items, records, reference, case)
     assert result.wrong == 0 and result.flagged == 1, result
     assert result.recovered_after == 1 and result.max_error_m < 0.2, result  # the stream goes on as before
+
+
+def test_a_pose_along_a_repeating_street_is_refused_as_ambiguous(shared_dir, registrar):
+    """Riverside02 (Ouster, a straight street): the keyframe 5 m on from keyframe 9, put 10 m further along the
+    street, settles on the map of keyframes 0-9 at a pose about 9 m off whose fitness the gate accepts and that
+    tracking no longer moves (as a wrong global registration there would). The recovery's map check refuses it as
+    ambiguous, since the right pose fits clearly better, and accepts the right pose."""
+    from msg_tools.real_sweeps import lidar_keyframes
+    from regtr_core.inference.pipeline import Pipeline
+    from regtr_core.inference.pipeline_config import PipelineConfig
+
+    if not (shared_dir / "data" / "lidar_keyframes").is_dir():
+        pytest.skip("../shared/data/lidar_keyframes is not available")
+    scans = lidar_keyframes(shared_dir, "new_Riverside02_bag_281")[0][:20]
+    reference = [r.odometry.pose for r in run_stream(Pipeline(registrar, PipelineConfig()).odometry_step,
+                                                     full_stream(scans))]
+    later = resume_for_jump(np.array([pose[:3, 3] for pose in reference]), 9, 5.0)
+    pipeline = Pipeline(registrar, PipelineConfig())
+    run_stream(pipeline.odometry_step, full_stream(scans[:10]))
+    odometry = pipeline.frames
+    points = odometry.tracker.downsample(scans[later])
+    truth = reference[later]
+    along = truth.copy()
+    along[:3, 3] += 10.0 * truth[:3, 0]  # 10 m further along the sensor's x axis, the street
+    wrong = odometry.tracker.align(points, along, wide=True)
+    assert np.linalg.norm(wrong.pose[:3, 3] - truth[:3, 3]) > 5.0 and odometry.gate.accepts(wrong.fitness), wrong
+
+    tracked, why = odometry._map_check(points, wrong.pose, "test")
+    assert "ambiguous" in why, why
+    tracked, why = odometry._map_check(points, truth, "test")
+    assert why == "" and np.linalg.norm(tracked.pose[:3, 3] - truth[:3, 3]) < 0.2, why

@@ -10,7 +10,7 @@ prediction, each tracked on the map, is kept unless it is a jump from the predic
 missing, a kidnap), the global recovery (``odometry_global_recovery``) registers the scan against the reference
 scan without any prior (``PairRegistration.register_pair``: the network, its acceptance rule, the FPFH + RANSAC
 fallback on the full scans) and keeps an accepted pose only when the local map agrees too (tracked on it, its
-fitness and little movement): two independent checks, so that a wrong relocalisation is refused (predicted and
+fitness, little movement, and no pose elsewhere along the sensor's axes fitting nearly as well): two independent checks, so that a wrong relocalisation is refused (predicted and
 flagged) rather than chained. An accepted scan joins the map; a pose of the global recovery is chained as a
 jump (no velocity measured from it); after ``relocalize_after``
 refused scans in a row the map restarts at the predicted pose. docs/ODOMETRY.md has the calibration and the
@@ -45,6 +45,12 @@ JUMP_VOXELS, JUMP_DEGREES = 3.0, 45.0
 #: than this many voxels and degrees (the pair pose and the map agree: correct poses move ~0.1 m, the wrong ones
 #: the pair rule let through 0.5-1.5 m on KITTI-360; docs/ODOMETRY.md, "Jump recovery")
 RECOVERY_AGREEMENT_VOXELS, RECOVERY_AGREEMENT_DEGREES = 0.5, 2.0
+#: ... and no other pose may fit the map nearly as well: tracked from seeds this many voxels away along the
+#: sensor's x and y axes, every pose it converges to more than a jump away (:meth:`LocalMapOdometry._departs`)
+#: must score below DISTINCT_RATIO x the recovery's fitness. A straight street repeats: on Riverside02 poses 9-24
+#: m along it reached a map fitness of 0.77-0.84, some above the gate, where the right ones had 0.84-0.96 (at
+#: most 0.90 x the right one's wherever the jump was recoverable; benchmarks/map_ambiguity.py, docs/ODOMETRY.md)
+DISTINCT_OFFSETS_VOXELS, DISTINCT_RATIO = (5.0, 10.0, 17.0, 25.0), 0.95
 
 
 class LocalMapOdometry(FrameOdometry):
@@ -110,7 +116,9 @@ class LocalMapOdometry(FrameOdometry):
             return record
         relative = np.linalg.inv(ref.pose) @ track.pose
         rot_ref = np.kron(np.eye(2), ref.pose[:3, :3].T)  # odom-frame covariance -> reference frame
-        record.pose, record.covariance = relative, rot_ref @ track.covariance @ rot_ref.T
+        finite = np.all(np.isfinite(track.covariance))  # not without inliers (a fitness of 0, refused below)
+        record.pose = relative
+        record.covariance = rot_ref @ track.covariance @ rot_ref.T if finite else np.full((6, 6), np.inf)
         record.confidence = track.fitness
         if recovered or self.gate.accepts(track.fitness):
             record.status = ACCEPTED
@@ -202,15 +210,33 @@ class LocalMapOdometry(FrameOdometry):
     def _map_check(self, points: ScanPoints, seed: np.ndarray, source: str) -> tuple[TrackResult, str]:
         """``points`` tracked on the map from ``seed`` (4, 4) ``T_odom_scan`` (the pair pose from ``source``) with
         wide correspondences, and "" when the map agrees (the gate accepts the fitness, tracking moved it less
-        than RECOVERY_AGREEMENT_VOXELS / _DEGREES), else why not ("; ..." for the reason)."""
+        than RECOVERY_AGREEMENT_VOXELS / _DEGREES, no other pose fits nearly as well: :meth:`_ambiguity`), else why
+        not ("; ..." for the reason)."""
         tracked = self.tracker.align(points, seed, wide=True)
         moved, degrees = relative_motion(np.linalg.inv(seed) @ tracked.pose)
         if (self.gate.accepts(tracked.fitness) and moved <= RECOVERY_AGREEMENT_VOXELS * float(self.tracker.voxel)
                 and degrees <= RECOVERY_AGREEMENT_DEGREES):
-            return tracked, ""
+            return tracked, self._ambiguity(points, tracked, source)
         return tracked, (f"; the global registration's pose ({source}) does not fit the local map: fitness "
                          f"{tracked.fitness:.3f} (needs {self.gate.threshold:.3f}), tracking moved it {moved:.2f} / "
                          f"{degrees:.1f} deg")
+
+    def _ambiguity(self, points: ScanPoints, tracked: TrackResult, source: str) -> str:
+        """"" when ``points`` fit the map at ``tracked.pose`` clearly better than at any other pose reached from
+        seeds DISTINCT_OFFSETS_VOXELS along the sensor's x and y axes (module constants), else why not."""
+        best, where = 0.0, 0.0
+        for axis in (0, 1):
+            for offset in DISTINCT_OFFSETS_VOXELS:
+                for sign in (-1.0, 1.0):
+                    seed = tracked.pose.copy()
+                    seed[:3, 3] += sign * offset * float(self.tracker.voxel) * tracked.pose[:3, axis]
+                    other = self.tracker.align(points, seed, wide=True)
+                    if other.fitness > best and self._departs(tracked.pose, other.pose):
+                        best, where = other.fitness, relative_motion(np.linalg.inv(tracked.pose) @ other.pose)[0]
+        if best < DISTINCT_RATIO * tracked.fitness:
+            return ""
+        return (f"; the global registration's pose ({source}) is ambiguous on the local map: a pose {where:.1f} away "
+                f"fits it nearly as well ({best:.3f} against {tracked.fitness:.3f}, needs < {DISTINCT_RATIO:.2f} x)")
 
     @staticmethod
     def _recovered(record: RegistrationRecord, pair: RegistrationRecord,
