@@ -128,11 +128,13 @@ def lidar_pairs(shared: Path) -> Iterable[tuple[dict, np.ndarray, np.ndarray, Ca
 
 
 def write_acceptance(path: Path, values: dict[str, float]) -> Path:
-    """Set ``metadata["acceptance"] = values`` in the our-format checkpoint at ``path`` (weights unchanged)."""
+    """Set ``values`` in ``metadata["acceptance"]`` of the our-format checkpoint at ``path`` (weights and the
+    thresholds ``values`` does not name unchanged: ``min_rival_margin`` is chosen elsewhere, docs/ACCEPTANCE.md)."""
     import torch
 
     ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    ckpt.setdefault("metadata", {})["acceptance"] = dict(values)
+    metadata = ckpt.setdefault("metadata", {})
+    metadata["acceptance"] = {**metadata.get("acceptance", {}), **values}
     torch.save(ckpt, path)
     return path
 

@@ -116,6 +116,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _rule("confirmed_max_inlier_rms", "pair mode: a result refused for its fitness or conditioning alone, whose ICP "
           "inliers' RMS is at most this fraction of the gate, is registered the other way round too and published "
           "when that registration confirms the pose"),
+    _pipeline("acceptance.min_rival_margin", "pair mode, searched poses (search.*): reject results whose polish "
+              "score is less than this above that of the best pose the search ended at elsewhere (a repeating "
+              "street); -1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md)", flat_name=False),
     _pipeline("acceptance.min_confidence", "reject results with a lower network confidence (docs/COVARIANCE.md; "
               "0 = off)"),
     _pipeline("acceptance.min_inlier_keypoints", "reject results with fewer confident keypoints (0 = off)"),
@@ -132,6 +135,13 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "wide (robust extent, m; 0 = any size); the default keeps it to indoor / RGB-D clouds, where it was "
               "validated (on LiDAR sweeps FPFH + RANSAC settles near identity); the odometry's global recovery "
               "ignores it, its local map checks the pose again", field="fallback_max_extent", flat_name=False),
+    _pipeline("search.headings", "pair mode, outdoor-size pairs (target wider than search.min_extent): the network "
+              "registers the source turned to this many headings about its z axis, and the polish searches around "
+              "each pose along the target's x and y axes; the best-scoring pose wins (LiDAR sweeps far apart and at "
+              "any yaw; ~1.5 s per pair on 2 cores; 1 = off; docs/ACCEPTANCE.md)", field="search_headings",
+              flat_name=False),
+    _pipeline("search.min_extent", "pair mode: the search runs for pairs whose target cloud is wider than this "
+              "(robust extent, m)", field="search_min_extent", flat_name=False),
     ParamSpec("output.marker_min_overlap", 0.5, "draw correspondence lines of keypoints with a higher overlap", 0.0,
               1.0, deprecated="marker_min_overlap"),
     ParamSpec("frames.odom", "odom", "odometry mode: fixed frame of ~/odometry, ~/path and tf", static=True,

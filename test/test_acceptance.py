@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from regtr_core.inference.acceptance import (CONFIRMED_MAX_INLIER_RMS, MAX_FREE_SPACE_VIOLATION, MAX_INLIER_RMS, MIN_FITNESS,
-                                   MIN_TRANSLATION_CONDITIONING, REVERSE_AGREE_DEG, REVERSE_AGREE_GATES, RULE_KEYS,
+                                   MIN_TRANSLATION_CONDITIONING, MIN_RIVAL_MARGIN, REVERSE_AGREE_DEG, REVERSE_AGREE_GATES, RULE_KEYS,
                                    Evidence, Thresholds, accepts, decide, needs_confirmation, rejection,
                                    reverse_agreement)
 from regtr_core.inference.pipeline import Pipeline
@@ -141,20 +141,36 @@ def test_reverse_agreement_compares_a_pose_with_the_inverse_of_the_reverse_pose(
 def test_thresholds_come_from_the_model_unless_given():
     model = {"min_fitness": 0.4, "max_inlier_rms": 0.45, "max_free_space_violation": 0.07,
              "min_translation_conditioning": 0.04, "agreed_min_fitness": 0.2, "agreed_min_translation_conditioning": 0.02,
-             "confirmed_max_inlier_rms": 0.42}
+             "confirmed_max_inlier_rms": 0.42, "min_rival_margin": 0.05}
     off = (-1.0,) * len(RULE_KEYS)
-    assert rule_thresholds(model, *off) == (0.4, 0.45, 0.07, 0.04, 0.2, 0.02, 0.42)
-    assert rule_thresholds(model, 0.2, -1.0, 1.0, 0.0, 0.1, -1.0, 0.0) == (0.2, 0.45, 1.0, 0.0, 0.1, 0.02, 0.0)
+    assert rule_thresholds(model, *off) == (0.4, 0.45, 0.07, 0.04, 0.2, 0.02, 0.42, 0.05)
+    assert rule_thresholds(model, 0.2, -1.0, 1.0, 0.0, 0.1, -1.0, 0.0, 0.0) == (0.2, 0.45, 1.0, 0.0, 0.1, 0.02, 0.0,
+                                                                              0.0)
     base_only = {k: model[k] for k in RULE_KEYS[:4]}  # calibrated before the later keys: no relaxation, no confirming
-    assert rule_thresholds(base_only, *off) == (0.4, 0.45, 0.07, 0.04, 0.4, 0.04, CONFIRMED_MAX_INLIER_RMS)
-    assert rule_thresholds(base_only, 0.25, -1.0, -1.0, 0.08, -1.0, -1.0, -1.0)[4:6] == (0.25, 0.08)
-    assert rule_thresholds({}, -1.0, 0.6, -1.0, -1.0, -1.0, -1.0, -1.0) == (
+    assert rule_thresholds(base_only, *off) == (0.4, 0.45, 0.07, 0.04, 0.4, 0.04, CONFIRMED_MAX_INLIER_RMS,
+                                                MIN_RIVAL_MARGIN)
+    assert rule_thresholds(base_only, 0.25, -1.0, -1.0, 0.08, -1.0, -1.0, -1.0, -1.0)[4:6] == (0.25, 0.08)
+    assert rule_thresholds({}, -1.0, 0.6, -1.0, -1.0, -1.0, -1.0, -1.0, -1.0) == (
         MIN_FITNESS, 0.6, MAX_FREE_SPACE_VIOLATION, MIN_TRANSLATION_CONDITIONING, MIN_FITNESS,
-        MIN_TRANSLATION_CONDITIONING, CONFIRMED_MAX_INLIER_RMS)
+        MIN_TRANSLATION_CONDITIONING, CONFIRMED_MAX_INLIER_RMS, MIN_RIVAL_MARGIN)
     for name in ("max_inlier_rms", "max_free_space_violation", "min_translation_conditioning", "agreed_min_fitness",
-                 "agreed_min_translation_conditioning", "confirmed_max_inlier_rms"):
+                 "agreed_min_translation_conditioning", "confirmed_max_inlier_rms", "min_rival_margin"):
         with pytest.raises(ValueError, match=name):
             PipelineConfig(**{name: 1.5})
+
+
+def test_a_searched_pose_needs_its_rival_margin():
+    """The rival test refuses a searched pose that another pose nearly matches, and never a pose that was not
+    searched (rival_margin inf: the network's own polish, the fallback's)."""
+    rule = Thresholds(0.3, 0.5, 0.1, 0.05, 0.3, 0.05, 0.0, 0.05)
+    good = (0.8, 0.4, 0.05, 0.2, False)
+    assert rejection(Evidence(*good), rule) == ""  # rival_margin inf
+    assert rejection(Evidence(*good, 0.2), rule) == ""
+    assert "rival margin 0.030 < min_rival_margin 0.050" in rejection(Evidence(*good, 0.03), rule)
+    assert "rival margin" in rejection(Evidence(*good, float("nan")), rule)
+    assert rejection(Evidence(*good, 0.03), Thresholds(0.3, 0.5, 0.1, 0.05, 0.3, 0.05, 0.0, 0.0)) == ""  # off
+    np.testing.assert_array_equal(accepts(Evidence(*(np.array([v, v]) for v in good), np.array([0.2, 0.01])), rule),
+                                  [True, False])
 
 
 def test_translation_conditioning_sees_a_corridor():

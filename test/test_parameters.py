@@ -105,9 +105,9 @@ def test_names_are_grouped_with_one_convention_for_off_and_the_models_value():
     top = {p.name for p in PARAMETERS if "." not in p.name}
     assert top == {"checkpoint", "profile", "config", "device", "num_threads", "mode", "refine"}
     assert {p.name.partition(".")[0] for p in PARAMETERS if "." in p.name} == {
-        "input", "acceptance", "fallback", "output", "frames", "odometry", "relocalize"}
+        "input", "acceptance", "fallback", "search", "output", "frames", "odometry", "relocalize"}
     rule = [p for p in PARAMETERS if p.name.startswith("acceptance.") and p.default == -1.0]
-    assert len(rule) == 7 and all(p.low == -1.0 and "-1 = the model's calibrated value, 0 = off" in p.description
+    assert len(rule) == 8 and all(p.low == -1.0 and "-1 = the model's calibrated value, 0 = off" in p.description
                                   for p in rule)
     from regtr_core.inference.acceptance import RULE_OFF
     from regtr_core.inference.pipeline_config import PipelineConfig

@@ -79,6 +79,17 @@ def test_polish_best_keeps_the_seed_that_fits_best():
         polish_best(src, tgt, [], 0.5, 0.05)
 
 
+def test_polish_best_measures_the_margin_over_poses_found_elsewhere():
+    tgt = room().astype(np.float32)
+    gt = make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03))
+    src = moved_room(gt)
+    far = make_pose((0, 0, 0), (50.0, 0, 0))  # a run that ends elsewhere, explaining nothing
+    _, fit = polish_best(src, tgt, [np.eye(4), far], max_distance=0.5, min_distance=0.05, iterations=20)
+    assert fit.rival_margin == pytest.approx(fit.fitness)  # its score less the far run's 0
+    _, alone = polish_best(src, tgt, [np.eye(4), make_pose((0, 0, 0), (0.01, 0, 0))], 0.5, 0.05, 20)
+    assert alone.rival_margin == float("inf")  # both runs end at one pose: no rival
+
+
 def test_refine_modes_map_to_register_flags():
     assert [refine_flag(mode) for mode in ("auto", "on", "off")] == [None, True, False]
     with pytest.raises(ValueError, match="refine"):

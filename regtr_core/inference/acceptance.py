@@ -25,7 +25,7 @@ from regtr_core.evaluation.metrics import (invert_poses, relative_rotation_error
 __all__ = ["pair_evidence", "Thresholds", "Evidence", "accepts", "rejection", "needs_confirmation", "decide",
            "reverse_agreement",
            "MIN_FITNESS", "MAX_INLIER_RMS", "MAX_FREE_SPACE_VIOLATION", "MIN_TRANSLATION_CONDITIONING",
-           "CONFIRMED_MAX_INLIER_RMS", "RULE_KEYS", "RULE_OFF", "REVERSE_AGREE_DEG", "REVERSE_AGREE_GATES"]
+           "CONFIRMED_MAX_INLIER_RMS", "MIN_RIVAL_MARGIN", "RULE_KEYS", "RULE_OFF", "REVERSE_AGREE_DEG", "REVERSE_AGREE_GATES"]
 
 #: library defaults of the geometric rule, for checkpoints whose metadata has no ``acceptance`` block; the
 #: bundled models carry their own, calibrated by benchmarks/calibrate_pair_acceptance.py (docs/ACCEPTANCE.md)
@@ -38,20 +38,25 @@ MAX_FREE_SPACE_VIOLATION = 1.0
 MIN_TRANSLATION_CONDITIONING = 0.0
 #: 0.0 = no pose is confirmed by the reverse registration, which then never runs (a checkpoint's calibration sets it)
 CONFIRMED_MAX_INLIER_RMS = 0.0
+#: 0.0 = the rival test off; it applies to searched poses only (``RegistrationResult.rival_margin``,
+#: :meth:`~regtr_core.inference.registrar.Registrar.search_pose`; a checkpoint's calibration sets it)
+MIN_RIVAL_MARGIN = 0.0
 #: the thresholds of the rule, in the order of :class:`Thresholds`' fields; the
 #: ``agreed_*`` two relax ``min_fitness`` / ``min_translation_conditioning`` for poses the polish's seeds
 #: converged to (``RegistrationResult.seeds_agree``); ``confirmed_max_inlier_rms``: the inlier RMS at most which a
-#: pose the reverse registration confirms needs neither test
+#: pose the reverse registration confirms needs neither test; ``min_rival_margin``: how much better than any pose
+#: elsewhere a searched pose must score
 RULE_KEYS = ("min_fitness", "max_inlier_rms", "max_free_space_violation", "min_translation_conditioning",
-             "agreed_min_fitness", "agreed_min_translation_conditioning", "confirmed_max_inlier_rms")
+             "agreed_min_fitness", "agreed_min_translation_conditioning", "confirmed_max_inlier_rms",
+             "min_rival_margin")
 _DEFAULTS = {"min_fitness": MIN_FITNESS, "max_inlier_rms": MAX_INLIER_RMS,
              "max_free_space_violation": MAX_FREE_SPACE_VIOLATION,
              "min_translation_conditioning": MIN_TRANSLATION_CONDITIONING,
-             "confirmed_max_inlier_rms": CONFIRMED_MAX_INLIER_RMS}
+             "confirmed_max_inlier_rms": CONFIRMED_MAX_INLIER_RMS, "min_rival_margin": MIN_RIVAL_MARGIN}
 #: an ``agreed_*`` threshold the model does not set defaults to the base threshold it relaxes (no relaxation)
 _RELAXES = {"agreed_min_fitness": "min_fitness", "agreed_min_translation_conditioning": "min_translation_conditioning"}
 #: thresholds that accept every measured pose (scoring every pose, showing untrained weights' poses)
-RULE_OFF = dict(zip(RULE_KEYS, (0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0)))
+RULE_OFF = dict(zip(RULE_KEYS, (0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
 #: the reverse registration confirms a pose when the inverse of its pose lies within this rotation (degrees) and
 #: this many of the polish's last gates of it: the tolerance of seeds that agree (regtr_core.inference.refine.AGREE_DEG)
 REVERSE_AGREE_DEG = 2.0
@@ -96,7 +101,8 @@ class Thresholds:
     unitless). ``agreed_*`` relax ``min_fitness`` / ``min_translation_conditioning`` for poses the polish's seeds
     converged to (the smaller of each pair applies); ``confirmed_max_inlier_rms`` > 0: the RMS a pose the reverse
     registration confirms needs at most, which then waives the fitness and conditioning tests (0 = no
-    confirmation)."""
+    confirmation); ``min_rival_margin``: the score margin over the best pose found elsewhere that a searched pose
+    needs (0 = off)."""
 
     min_fitness: float = MIN_FITNESS
     max_inlier_rms: float = MAX_INLIER_RMS
@@ -105,6 +111,7 @@ class Thresholds:
     agreed_min_fitness: float = MIN_FITNESS
     agreed_min_translation_conditioning: float = MIN_TRANSLATION_CONDITIONING
     confirmed_max_inlier_rms: float = CONFIRMED_MAX_INLIER_RMS
+    min_rival_margin: float = MIN_RIVAL_MARGIN
 
     @classmethod
     def in_force(cls, model_values: Mapping[str, float], given: Mapping[str, float]) -> "Thresholds":
@@ -130,6 +137,7 @@ class Evidence:
     free_space_violation: Any
     translation_conditioning: Any
     seeds_agree: Any = False
+    rival_margin: Any = float("inf")
 
     @classmethod
     def of(cls, result: Any) -> Optional["Evidence"]:
@@ -140,7 +148,7 @@ class Evidence:
             return None
         return cls(fitness, *(float(getattr(result, key, float("nan"))) for key in (
             "inlier_rms_ratio", "free_space_violation", "translation_conditioning")),
-                   bool(getattr(result, "seeds_agree", False)))
+                   bool(getattr(result, "seeds_agree", False)), float(getattr(result, "rival_margin", float("inf"))))
 
 
 def _tests(evidence: Evidence, rule: Thresholds, reverse_confirmed: Any) -> list[tuple[Any, str]]:
@@ -155,10 +163,11 @@ def _tests(evidence: Evidence, rule: Thresholds, reverse_confirmed: Any) -> list
     max_rms = np.where(waived, min(rule.max_inlier_rms, rule.confirmed_max_inlier_rms), rule.max_inlier_rms)
     fitness, rms, free_space, conditioning = (evidence.fitness, evidence.inlier_rms_ratio,
                                               evidence.free_space_violation, evidence.translation_conditioning)
+    margin = evidence.rival_margin
     with np.errstate(invalid="ignore"):
         passes = (fitness >= min_fitness, rms <= max_rms, free_space <= rule.max_free_space_violation,
-                  conditioning >= min_conditioning)
-    if any(np.ndim(value) for value in (fitness, rms, free_space, conditioning, min_fitness, max_rms)):
+                  conditioning >= min_conditioning, margin >= rule.min_rival_margin)
+    if any(np.ndim(value) for value in (fitness, rms, free_space, conditioning, margin, min_fitness, max_rms)):
         return [(ok, "") for ok in passes]  # several poses: no reasons
     seeds = " (seeds agree)" if agreed else ""
     confirmed = " (confirmed by the reverse registration)" if waived else ""
@@ -166,7 +175,9 @@ def _tests(evidence: Evidence, rule: Thresholds, reverse_confirmed: Any) -> list
                f"inlier RMS {rms:.3f} of the ICP gate > max_inlier_rms {float(max_rms):.3f}{confirmed}",
                f"free-space violation {free_space:.3f} > max_free_space_violation {rule.max_free_space_violation:.3f}",
                f"translation conditioning {conditioning:.3f} < min_translation_conditioning "
-               f"{float(min_conditioning):.3f}{seeds} (the matched surfaces let the clouds slide)")
+               f"{float(min_conditioning):.3f}{seeds} (the matched surfaces let the clouds slide)",
+               f"rival margin {margin:.3f} < min_rival_margin {rule.min_rival_margin:.3f} (a pose elsewhere fits "
+               "nearly as well: a repeating structure)")
     return list(zip(passes, reasons))
 
 
@@ -186,7 +197,8 @@ def accepts(evidence: Evidence, rule: Thresholds, reverse_confirmed: Any = False
     and its ``agreed_*`` one. When ``reverse_confirmed`` (the registration the other way round reached the same
     pose, :func:`reverse_agreement`) and ``confirmed_max_inlier_rms`` is positive, they are not applied, and the
     RMS test uses the smaller of ``max_inlier_rms`` and ``confirmed_max_inlier_rms``; the free-space test is never
-    relaxed. NaN evidence fails its test.
+    relaxed. A searched pose (``rival_margin`` finite) must also score at least ``min_rival_margin`` better than
+    the best pose the search ended at elsewhere. NaN evidence fails its test.
     """
     passes = [ok for ok, _ in _tests(evidence, rule, reverse_confirmed)]
     out = np.logical_and.reduce(np.broadcast_arrays(*passes))

@@ -5,7 +5,10 @@
 1. :meth:`~PairRegistration.prepare` both clouds (finite rows, subsampled to ``max_points``:
    :mod:`regtr_core.inference.subsample`);
 2. ``registrar.register`` (the network and its ICP polish, :class:`regtr_core.Registrar`) and the network's
-   confidence and covariance (:mod:`regtr_core.inference.confidence`);
+   confidence and covariance (:mod:`regtr_core.inference.confidence`); for an outdoor-size pair (target wider than
+   ``search_min_extent``: LiDAR sweeps) the network also registers the source turned to the other
+   ``search_headings`` headings, and ``Registrar.search_pose`` searches around every heading's pose along the
+   target's axes; the best-scoring pose replaces the first (``pose_source`` "network+search");
 3. the acceptance decision (:meth:`~PairRegistration.decide`): the geometric rule of
    :func:`regtr_core.inference.acceptance.accepts` on the polish's :class:`~regtr_core.inference.acceptance.Evidence` with the
    :class:`~regtr_core.inference.acceptance.Thresholds` in force, then, without a motion prior, the network's own confidence
@@ -43,6 +46,22 @@ from regtr_core.inference.profiles import robust_extent
 from regtr_core.inference.records import ACCEPTED, INVALID, REJECTED, Cloud, RegistrationRecord, registrar_timings
 from regtr_core.inference.refine import refine_flag
 from regtr_core.inference.subsample import finite_points, subsample
+
+
+#: pose_source of pair mode's searched poses (PairRegistration._search)
+SEARCH_SOURCE = "network+search"
+#: the search's moves of every heading's pose along the target's x and y axes, in level-0 voxels (the model's
+#: ``first_subsampling_dl``: 1 m for a LiDAR sweep with the bundled model): the network's translation of sweeps 10-30 m
+#: apart falls short by up to their distance, and the polish's first gate (8 voxels) pulls in what lies between
+SEARCH_OFFSETS_VOXELS = (5.0, 10.0, 17.0, 25.0)
+
+
+def heading_turn(degrees: float) -> np.ndarray:
+    """(4, 4) rotation by ``degrees`` about the z axis."""
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    turn = np.eye(4)
+    turn[:2, :2] = [[c, -s], [s, c]]
+    return turn
 
 
 @contextmanager
@@ -101,6 +120,8 @@ class PairRegistration:
         all of them it does: docs/ODOMETRY.md, "Jump recovery"; about twice the time), and runs at any extent
         (``fallback_max_extent`` does not apply)."""
         record, src, tgt = self.register(source, target)
+        if src is not None and self._searches(tgt):
+            self._search(record, src, tgt, source, target)
         if record.status == REJECTED and src is not None:
             self._confirm_by_reverse(record, src, tgt, source, target)
         if record.status == REJECTED and src is not None:
@@ -226,6 +247,42 @@ class PairRegistration:
         record.reverse_confirmed = record.accepted
         if not record.accepted:
             record.reason = f"{reason}; confirmed by the reverse registration, but {record.reason}"
+
+    def _searches(self, tgt: np.ndarray) -> bool:
+        """Whether pair mode searches the pair whose prepared target is ``tgt`` (M, 3): an outdoor-size target
+        (robust extent above ``search_min_extent``), ``search_headings`` above 1 and a registrar that searches."""
+        cfg = self.config
+        return (cfg.search_headings > 1 and hasattr(self.registrar, "search_pose")
+                and robust_extent(tgt) > cfg.search_min_extent)
+
+    def _search(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray, source: Cloud,
+                target: Cloud) -> None:
+        """Step 2 (module docstring): register the prepared ``src`` (N, 3), turned to each further heading about its
+        z axis, onto ``tgt`` (M, 3) with the network; search around every heading's pose
+        (``Registrar.search_pose``, SEARCH_OFFSETS_VOXELS) and decide ``record`` anew with the winner (``pose_source``
+        SEARCH_SOURCE; its ``rival_margin`` is tested too). The network orients sweeps within about 45 deg of their
+        relative yaw and places them metres short; the search covers the rest. Nothing happens without a
+        polished network pose; a failure is added to the reason."""
+        cfg, network = self.config, record.result
+        if Evidence.of(network) is None:
+            return
+        poses = [np.asarray(network.pose, dtype=np.float64)]
+        try:
+            with timed_stage(record, "search", source, target):
+                for k in range(1, cfg.search_headings):
+                    turn = heading_turn(360.0 * k / cfg.search_headings)
+                    turned = (src @ turn[:3, :3].T).astype(np.float32)
+                    poses.append(np.asarray(self._registrar_call(turned, tgt).pose, dtype=np.float64) @ turn)
+                result = self.registrar.search_pose(src, tgt, poses, SEARCH_OFFSETS_VOXELS, network, SEARCH_SOURCE,
+                                                    cfg.sensor_frames)
+        except ValueError as exc:
+            record.reason += f"; the search failed: {exc}"
+            return
+        detail = self._confidence(result)
+        record.pose, record.covariance, record.result, record.detail = result.pose, detail.covariance, result, detail
+        record.confidence, record.inlier_keypoints = detail.score, detail.inlier_keypoints
+        record.pose_source = SEARCH_SOURCE
+        self.decide(record, False)
 
     def _classical_fallback(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray,
                             source: Cloud, target: Cloud, full_resolution: bool = False) -> None:

@@ -38,9 +38,13 @@ class PipelineConfig:
     chooses its pose without the free-space test; set ``max_free_space_violation`` 1.0 as well);
     min_points: fewer finite points than this -> invalid;
     min_fitness, max_inlier_rms, max_free_space_violation, min_translation_conditioning, agreed_min_fitness,
-    agreed_min_translation_conditioning, confirmed_max_inlier_rms, min_confidence, min_inlier_keypoints: acceptance
-    rule (docs/ACCEPTANCE.md, :mod:`regtr_core.inference.pair_registration`; negative for the first seven = the
-    model's calibrated value, ``RegistrationResult.acceptance``);
+    agreed_min_translation_conditioning, confirmed_max_inlier_rms, min_rival_margin, min_confidence,
+    min_inlier_keypoints: acceptance rule (docs/ACCEPTANCE.md, :mod:`regtr_core.inference.pair_registration`;
+    negative for the first eight = the model's calibrated value, ``RegistrationResult.acceptance``);
+    search_headings, search_min_extent: pair mode, pairs whose target's robust extent is above ``search_min_extent``
+    (metres; LiDAR sweeps) are registered with the source turned to ``search_headings`` headings about its z axis and
+    searched along the target's axes (:meth:`regtr_core.inference.pair_registration.PairRegistration.register_pair`;
+    1 = off);
     pair_fallback: pair mode, "fpfh_ransac" (a refused pose is replaced by the classical fallback's when the rule
     accepts that one, :mod:`regtr_core.inference.classical_fallback`) or "none"; fallback_max_iterations,
     fallback_min_overlap: its RANSAC budget and the network overlap a point needs to be matched (0 = every point);
@@ -79,6 +83,9 @@ class PipelineConfig:
     agreed_min_fitness: float = option(-1.0, -1.0, 1.0)
     agreed_min_translation_conditioning: float = option(-1.0, -1.0, 1.0)
     confirmed_max_inlier_rms: float = option(-1.0, -1.0, 1.0)
+    min_rival_margin: float = option(-1.0, -1.0, 1.0)
+    search_headings: int = option(4, 1, 36)
+    search_min_extent: float = option(MAX_RGBD_EXTENT_M, 0.0, MAX_LENGTH)
     pair_fallback: str = option("fpfh_ransac", choices=PAIR_FALLBACKS)
     fallback_max_iterations: int = option(200_000, 1, INT_MAX)
     fallback_min_overlap: float = option(0.3, 0.0, 1.0)

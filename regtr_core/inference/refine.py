@@ -40,6 +40,9 @@ _DAMPING = 1e-6
 SAME_SEED_DEG = 0.5
 #: polished poses closer than this rotation (degrees) and the last gate have converged to one pose (polish_best)
 AGREE_DEG = 2.0
+#: polished poses farther apart than this many last gates or this rotation (degrees) are rivals: distinct fits of
+#: the clouds, whose score difference is the returned pose's ``rival_margin`` (polish_best)
+RIVAL_GATES, RIVAL_DEG = 2.0, 10.0
 #: ICP gates up to this many last gates query the target by fixed-radius search (TargetIndex: faster there, measured
 #: on real fragments up to about 2.75; PERFORMANCE.md)
 BOUNDED_SEARCH_GATES = 2.75
@@ -68,7 +71,9 @@ class RefineResult:
     translation_conditioning: :func:`translation_conditioning` of the returned pose (0.0 when too small
     clouds skipped the refinement); seeds_agree: :func:`polish_best` ran from two or more seeds and the other
     witness seeds' runs all ended within ``AGREE_DEG`` and the last gate of this pose (False for a single
-    seed)."""
+    seed); rival_margin: :func:`polish_best`'s score of this pose less the best score of a run that ended at a
+    rival pose (``RIVAL_GATES`` / ``RIVAL_DEG`` away; inf when no run did): how clearly the clouds fit here rather
+    than elsewhere."""
 
     pose: np.ndarray
     accepted: bool
@@ -77,6 +82,7 @@ class RefineResult:
     inlier_rms_ratio: float = 1.0
     translation_conditioning: float = 0.0
     seeds_agree: bool = False
+    rival_margin: float = float("inf")
 
     @property
     def fitness(self) -> float:
@@ -220,7 +226,8 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     evidence that the pose is pinned down, where a pose free to slide along a corridor stays wherever each start
     put it. A seed within ``SAME_SEED_DEG`` and a tenth of ``min_distance`` of an earlier one, and a run that
     comes within ``AGREE_DEG`` and ``min_distance`` of an earlier one after any ICP step, share that run's
-    result (and agree with it).
+    result (and agree with it). ``rival_margin``: the returned score less the best score of the runs that ended
+    at a rival pose (farther than ``RIVAL_GATES`` last gates or ``RIVAL_DEG``; inf without one).
     """
     if not (max_distance > 0 and min_distance > 0):
         raise ValueError(f"ICP distances must be positive, got {max_distance}, {min_distance}")
@@ -241,7 +248,10 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     others = [i for i in (range(len(results)) if witnesses is None else witnesses) if i != best]
     agree = bool(others) and all(_same_pose(results[i].pose, results[best].pose, min_distance, AGREE_DEG)
                                  for i in others)
-    return best, replace(results[best], seeds_agree=agree)
+    rivals = [score[i] for i in range(len(results)) if np.isfinite(score[i])
+              and not _same_pose(results[i].pose, results[best].pose, RIVAL_GATES * min_distance, RIVAL_DEG)]
+    margin = score[best] - max(rivals) if rivals else float("inf")
+    return best, replace(results[best], seeds_agree=agree, rival_margin=float(margin))
 
 
 def _same_pose(a: np.ndarray, b: np.ndarray, translation: float, degrees: float = SAME_SEED_DEG) -> bool:

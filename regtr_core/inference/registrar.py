@@ -12,7 +12,7 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Optional, Union
+from typing import Any, Iterator, Mapping, Optional, Sequence, Union
 
 import numpy as np
 import torch
@@ -27,7 +27,7 @@ from regtr_core.inference.matching import mutual_nearest
 from regtr_core.inference.model import RegTR
 from regtr_core.inference.preprocess import build_pyramid, grid_subsample
 from regtr_core.inference.profiles import AUTO, CUSTOM, PROFILES, bundled_weights, check_profile, choose_profile
-from regtr_core.inference.refine import polish_best
+from regtr_core.inference.refine import point_to_plane_icp, polish_best
 
 # Kabsch needs at least 3 correspondences; fewer coarsest-level points per cloud cannot give a pose.
 MIN_KEYPOINTS = 3
@@ -37,6 +37,9 @@ ROBUST_KABSCH_STEPS = 8
 FREE_SPACE_MARGIN = 2.0
 #: the polish keeps the seed with the highest fitness minus this times its free-space violation (docs/TRAINING.md)
 FREE_SPACE_WEIGHT = 4.0
+#: the search's winner is finished by ICP on the full input clouds, from the polish's last gate down to this fraction
+#: of it (the polish runs on the network's level-0 grid: 1.4 m cells for a LiDAR sweep with the bundled model)
+FINISH_GATE_RATIO = 0.1
 #: names of the polish's seeds fitted to one correspondence direction each (Registrar._seed_poses)
 DIRECTIONS = ("source", "target")
 #: inlier distance of the consensus seed of the polish, in first polish gates (regtr_core.inference.kabsch.consensus_weights)
@@ -75,6 +78,8 @@ class RegistrationResult:
     (:func:`regtr_core.inference.refine.polish_best`, :meth:`Registrar._seed_poses`); False when no refinement ran.
     polish_gate: the polish's last gate (its inlier distance ``min_distance``) in input units; NaN when no
     refinement ran.
+    rival_margin: :meth:`Registrar.search_pose` only: the polish's score of ``pose`` less that of the best pose
+    found elsewhere (:func:`regtr_core.inference.refine.polish_best`); inf otherwise (nothing else was searched).
     acceptance: the model's calibrated thresholds of the pair acceptance rule (checkpoint metadata
     ``acceptance``, e.g. ``{"min_fitness": 0.3, "max_inlier_rms": 0.47}``; empty = the library defaults,
     :mod:`regtr_core.inference.acceptance`).
@@ -100,6 +105,7 @@ class RegistrationResult:
     translation_conditioning: float = float("nan")
     seeds_agree: bool = False
     polish_gate: float = float("nan")
+    rival_margin: float = float("inf")
     profile: str = CUSTOM
     acceptance: dict[str, float] = field(default_factory=dict)
 
@@ -335,23 +341,63 @@ class Registrar:
         the polish's last gate only and that one seed cannot agree with another (``seeds_agree`` False). Raises
         ``RegistrationInputError`` for unusable input, ValueError when this registrar has no refinement (nothing to
         measure the pose with)."""
+        # from the last gate only: the pose comes from a global registration with its own fine ICP, and the wide
+        # first gates that pull the network's coarse pose in would let a low-overlap pair slide off
+        return self._polish_given(src_xyz, tgt_xyz, [pose], (), like, pose_source, sensor_frames, last_gate_only=True)
+
+    def search_pose(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], offsets: Sequence[float],
+                    like: RegistrationResult, pose_source: str, sensor_frames: bool = True) -> RegistrationResult:
+        """A search around given poses: the full polish from each (4, 4) source -> target pose of ``poses`` and
+        from each moved by every ``offsets`` level-0 voxels (the model's ``first_subsampling_dl``) along the
+        target frame's x and y axes; the best-scoring pose wins, as in the network's own polish.
+
+        For a pair the network orients but cannot place (far-apart LiDAR sweeps along a street: the network's
+        translation falls short by metres, a fraction of its coarsest voxel). Returns ``like`` (see
+        :meth:`polish_pose`) with the winner and its evidence, ``seeds_agree`` False, and ``rival_margin``: how much
+        better it scores than the best pose the search ended at elsewhere (a repeating street gives two poses that
+        fit nearly as well). The winner is finished by ICP on the full clouds (``FINISH_GATE_RATIO``); its evidence
+        is the level-0 polish's. Raises as :meth:`polish_pose`."""
+        return self._polish_given(src_xyz, tgt_xyz, poses, offsets, like, pose_source, sensor_frames,
+                                  last_gate_only=False)
+
+    def _polish_given(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], offsets: Sequence[float],
+                      like: RegistrationResult, pose_source: str, sensor_frames: bool,
+                      last_gate_only: bool) -> RegistrationResult:
+        """:meth:`polish_pose` / :meth:`search_pose`: the polish from ``poses`` and their ``offsets`` seeds."""
         icp = self.refinement(None)
         if icp is None:
             raise ValueError("this model has no ICP refinement, so a pose from elsewhere cannot be checked")
-        seed = validate_pose(pose, "pose")
+        given = [validate_pose(pose, "pose") for pose in poses]
         scale = like.scale
         t_start = time.perf_counter()
         src_net, tgt_net = (self.network_input(validate_cloud(cloud, name), scale)
                             for cloud, name in ((src_xyz, "src_xyz"), (tgt_xyz, "tgt_xyz")))
-        # from the last gate only: the pose comes from a global registration with its own fine ICP, and the wide
-        # first gates that pull the network's coarse pose in would let a low-overlap pair slide off
-        _, fit, free_space = self._polish(src_net, tgt_net, [self._to_network_units(seed, scale)],
-                                          {**icp, "max_distance": icp["min_distance"]}, sensor_frames, [])
+        step = float(self.config.first_subsampling_dl)
+        seeds = []
+        for pose in given:
+            seed = self._to_network_units(pose, scale)
+            seeds.append(seed)
+            for axis in (0, 1):
+                for offset in offsets:
+                    for sign in (-1.0, 1.0):
+                        moved = seed.copy()
+                        moved[axis, 3] += sign * float(offset) * step
+                        seeds.append(moved)
+        gates = {**icp, "max_distance": icp["min_distance"]} if last_gate_only else icp
+        best, fit, free_space = self._polish(src_net, tgt_net, seeds, gates, sensor_frames, [])
+        pose = fit.pose
+        if not last_gate_only:  # the evidence stays the level-0 polish's, which the rule's thresholds were set on
+            src_full, tgt_full = (np.asarray(cloud, dtype=np.float64) * scale for cloud in (src_xyz, tgt_xyz))
+            pose = point_to_plane_icp(src_full, tgt_full, pose, icp["min_distance"],
+                                      FINISH_GATE_RATIO * icp["min_distance"], int(icp["iterations"])).pose
         timings = {**like.timings_ms, "refine": (time.perf_counter() - t_start) * 1e3}
-        return replace(like, pose=self._to_input_units(fit.pose, scale), coarse_pose=seed, refined=True,
-                       pose_source=pose_source, fitness=fit.fitness, inlier_rms_ratio=fit.inlier_rms_ratio,
-                       free_space_violation=free_space, translation_conditioning=fit.translation_conditioning,
-                       seeds_agree=False, polish_gate=float(icp["min_distance"]) / scale, timings_ms=timings)
+        return replace(like, pose=self._to_input_units(pose, scale), coarse_pose=given[best // (1 + 4 * len(offsets))],
+                       refined=True, pose_source=pose_source, fitness=fit.fitness,
+                       inlier_rms_ratio=fit.inlier_rms_ratio, free_space_violation=free_space,
+                       translation_conditioning=fit.translation_conditioning, seeds_agree=False,
+                       polish_gate=float(icp["min_distance"]) / scale,
+                       rival_margin=fit.rival_margin if offsets or len(given) > 1 else float("inf"),
+                       timings_ms=timings)
 
     @staticmethod
     def _polish(src_net: np.ndarray, tgt_net: np.ndarray, seeds: list[np.ndarray], icp: Mapping[str, Any],
@@ -485,3 +531,9 @@ class ProfileRegistrar:
                     pose_source: str, sensor_frames: bool = True) -> RegistrationResult:
         """:meth:`Registrar.polish_pose` with the model that produced ``like`` (its ``profile``)."""
         return self.registrar(like.profile).polish_pose(src_xyz, tgt_xyz, pose, like, pose_source, sensor_frames)
+
+    def search_pose(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], offsets: Sequence[float],
+                    like: RegistrationResult, pose_source: str, sensor_frames: bool = True) -> RegistrationResult:
+        """:meth:`Registrar.search_pose` with the model that produced ``like`` (its ``profile``)."""
+        return self.registrar(like.profile).search_pose(src_xyz, tgt_xyz, poses, offsets, like, pose_source,
+                                                        sensor_frames)

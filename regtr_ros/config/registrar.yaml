@@ -50,6 +50,8 @@ registrar:
       agreed_min_translation_conditioning: -1.0
       # pair mode: a result refused for its fitness or conditioning alone, whose ICP inliers' RMS is at most this fraction of the gate, is registered the other way round too and published when that registration confirms the pose; -1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md) [-1 .. 1]
       confirmed_max_inlier_rms: -1.0
+      # pair mode, searched poses (search.*): reject results whose polish score is less than this above that of the best pose the search ended at elsewhere (a repeating street); -1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md) [-1 .. 1]
+      min_rival_margin: -1.0
       # reject results with a lower network confidence (docs/COVARIANCE.md; 0 = off) [0 .. 1]
       min_confidence: 0.0
       # reject results with fewer confident keypoints (0 = off) [0 .. 2.14748e+09]
@@ -63,6 +65,11 @@ registrar:
       min_overlap: 0.3
       # pair mode: the fallback runs only for pairs whose target cloud is at most this wide (robust extent, m; 0 = any size); the default keeps it to indoor / RGB-D clouds, where it was validated (on LiDAR sweeps FPFH + RANSAC settles near identity); the odometry's global recovery ignores it, its local map checks the pose again [0 .. 1e+06]
       max_extent: 12.0
+    search:
+      # pair mode, outdoor-size pairs (target wider than search.min_extent): the network registers the source turned to this many headings about its z axis, and the polish searches around each pose along the target's x and y axes; the best-scoring pose wins (LiDAR sweeps far apart and at any yaw; ~1.5 s per pair on 2 cores; 1 = off; docs/ACCEPTANCE.md) [1 .. 36]
+      headings: 4
+      # pair mode: the search runs for pairs whose target cloud is wider than this (robust extent, m) [0 .. 1e+06]
+      min_extent: 12.0
     output:
       # draw correspondence lines of keypoints with a higher overlap [0 .. 1]
       marker_min_overlap: 0.5

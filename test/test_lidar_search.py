@@ -1,0 +1,68 @@
+"""Pair mode on real LiDAR sweeps far apart and at any yaw (docs/ACCEPTANCE.md, "Outdoor pairs: the search"): with
+the defaults, ``PairRegistration.register_pair`` turns the source to four headings, searches around each network
+pose along the target's axes and accepts the winner by the rule, including its margin over poses found elsewhere.
+Real Ouster keyframes of Riverside02 (lidar_keyframes, no model was trained on them), pairs 10-30 m apart with a
+uniform random yaw of the source, labels checked by ICP (regtr_core.evaluation.lidar_pairs)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from regtr_core.evaluation import metrics
+
+pytestmark = pytest.mark.timeout(600)  # ends by itself (~1 min); backstop
+RIVERSIDE = "new_Riverside02_bag_281"
+
+
+@pytest.fixture(scope="module")
+def riverside_pairs(shared_dir):
+    from regtr_core.evaluation.lidar_pairs import build_pairs
+    from regtr_core.evaluation.lidar_sequences import load_lidar_sequence
+
+    folder = shared_dir / "data" / "lidar_keyframes"
+    if not (folder / f"{RIVERSIDE}.npz").is_file():
+        pytest.skip("../shared/data/lidar_keyframes is not available")
+    sequence = load_lidar_sequence(folder, RIVERSIDE)
+    pairs = build_pairs(sequence, 10.0, 30.0, limit=8, random_yaw=True, show_progress=False).verified
+    assert len(pairs) >= 3 and max(abs(p.yaw_deg) for p in pairs) > 100.0  # far apart, turned far
+    return sequence, pairs
+
+
+def _register(registrar, config, src, tgt):
+    from regtr_core.inference.pair_registration import PairRegistration
+    from regtr_core.inference.records import Cloud
+
+    return PairRegistration(registrar, config).register_pair(Cloud(src, 0, "lidar"), Cloud(tgt, 0, "lidar"))
+
+
+def test_pair_mode_registers_far_apart_turned_sweeps(riverside_pairs):
+    from regtr_core import Registrar
+    from regtr_core.inference.pair_registration import SEARCH_SOURCE
+    from regtr_core.inference.pipeline_config import PipelineConfig
+
+    sequence, pairs = riverside_pairs
+    registrar = Registrar.default()  # profile auto: the lidar model for these sweeps
+    for pair in pairs:
+        src, tgt = pair.clouds(sequence)
+        record = _register(registrar, PipelineConfig(), src, tgt)
+        assert record.accepted and record.pose_source == SEARCH_SOURCE, (pair, record.reason)
+        assert metrics.relative_rotation_error(pair.pose_gt, record.pose) < 5.0, pair
+        assert metrics.relative_translation_error(pair.pose_gt, record.pose) < 2.0, pair
+        assert np.isfinite(record.result.rival_margin) and "search" in record.timings_ms
+        # without the search the network alone gets none of these right: it does not turn them
+        alone = _register(registrar, PipelineConfig(search_headings=1), src, tgt)
+        assert metrics.relative_rotation_error(pair.pose_gt, alone.pose) > 5.0 or (
+            metrics.relative_translation_error(pair.pose_gt, alone.pose) > 2.0), pair
+
+
+def test_the_search_refuses_a_sweep_of_another_place(shared_dir, riverside_pairs):
+    from msg_tools.real_sweeps import kitti360_sweeps
+    from regtr_core import Registrar
+    from regtr_core.inference.pipeline_config import PipelineConfig
+
+    if not (shared_dir / "data" / "kitti360_sweeps").is_dir():
+        pytest.skip("../shared/data/kitti360_sweeps is not available")
+    sequence, pairs = riverside_pairs
+    record = _register(Registrar.default(), PipelineConfig(), kitti360_sweeps(shared_dir, 1)[0],
+                       sequence.scans[pairs[0].tgt])
+    assert record.status == "rejected" and record.reason, record.pose_source
