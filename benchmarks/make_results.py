@@ -12,7 +12,10 @@ Runs, each as its own process (progress bars on stderr):
    mode, the network alone, FPFH + RANSAC at the literature's settings) on the two real test scenes of
    ``../shared/data/3dmatch_real`` (3DMatch and 3DLoMatch protocols; scenes no model was trained on), and from them
    the table of issue #24's targets (:func:`targets_table`: recall, latency ratio, acceptance precision / recall);
-3. ``regtr-compare`` on the shared ModelNet airplane shapes (partial 0.7 and 0.5, first
+3. ``regtr-benchmark lidar --method regtr,fpfh_ransac`` (interleaved) on the Ouster keyframes of
+   ``lidar_keyframes/new_Riverside02_bag_281`` (no model was trained on them): pairs 10-30 m apart, the source under a
+   uniform random yaw, and from it the table of issue #25's targets (:func:`lidar_targets_table`);
+4. ``regtr-compare`` on the shared ModelNet airplane shapes (partial 0.7 and 0.5, first
    ``--modelnet-limit`` test shapes; airplane is one of REGTR's *training* categories).
 Every number in the generated text comes from the tools' summary.json / comparison.json files: the section between
 the ``eval`` markers of docs/RESULTS.md and the README table between its results markers. Default weights: the
@@ -35,6 +38,7 @@ from typing import Any, Optional
 REPO = Path(__file__).resolve().parents[1]
 PAIR_METHODS = "regtr,fpfh_ransac,icp,gicp"
 REAL_METHODS = "regtr,regtr_network,fpfh_ransac"
+LIDAR_METHODS, LIDAR_SEQUENCE, LIDAR_LIMIT = "regtr,fpfh_ransac", "new_Riverside02_bag_281", 100
 ODOM_METHODS = "regtr,fpfh_ransac,icp,gicp,kiss_icp"
 
 
@@ -155,6 +159,29 @@ def main(argv: Optional[list[str]] = None) -> int:
         targets = targets_table(real_summaries)
         sections.insert(len(sections) - len(real_summaries), "## Pair mode against FPFH + RANSAC on the real test "
                         "scenes (issue #24's targets)\n\n" + targets)
+    lidar_summaries = {}
+    keyframes = args.shared / "data" / "lidar_keyframes"
+    if (keyframes / f"{LIDAR_SEQUENCE}.npz").is_file():
+        out = work / "lidar"
+        lidar_args = ["--sequence", LIDAR_SEQUENCE, "--min-distance", "10", "--max-distance", "30", "--random-yaw",
+                      "--limit", str(LIDAR_LIMIT), "--method", LIDAR_METHODS, "--threads", "2"]
+        run_tool("regtr_core.cli.benchmark", ["lidar", "--data", str(keyframes), *lidar_args, *bench_model,
+                                              "--out", str(out)], env)
+        table = []
+        for method in LIDAR_METHODS.split(","):
+            lidar_summaries[method] = load(out / method / "summary.json")
+            table.append({"method": method, "success_rate": lidar_summaries[method]["recall"],
+                          "time_ms_median": lidar_summaries[method]["time_ms_median"],
+                          "markdown": (out / method / "summary.md").read_text()})
+        lidar_targets = lidar_targets_table(lidar_summaries)
+        sections.append(f"## LiDAR pairs 10-30 m apart at any heading (`lidar_keyframes/{LIDAR_SEQUENCE}`, "
+                        "issue #25's targets)\n\n"
+                        f"Command: `regtr-benchmark lidar --data {keyframes} {' '.join(lidar_args)}` (the methods "
+                        "interleaved pair by pair). Real Ouster keyframes no model was trained on "
+                        "([BASELINES.md](BASELINES.md#lidar-registration-protocol-regtr-benchmark-lidar)).\n\n"
+                        + lidar_targets + "".join(f"\n#### {row['method']}\n\n" + strip_title(row["markdown"])
+                                                  for row in table))
+        readme_rows.append((f"LiDAR {LIDAR_SEQUENCE} 10-30 m, any yaw", table))
     modelnet = args.shared / "data" / "modelnet_airplane_2048.npz"
     for partial in (0.7, 0.5):
         if not modelnet.is_file():
@@ -182,6 +209,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     replace_between(REPO / "README.md", readme_snippet(readme_rows))
     if real_summaries:
         replace_between(REPO / "README.md", targets, TARGETS_BEGIN, TARGETS_END)
+    if lidar_summaries:
+        replace_between(REPO / "README.md", lidar_targets, LIDAR_TARGETS_BEGIN, LIDAR_TARGETS_END)
     print(f"wrote the evaluation section of {docs / 'RESULTS.md'}, the README table and {figures}/eval_*.png",
           file=sys.stderr)
     return 0
@@ -190,6 +219,7 @@ def main(argv: Optional[list[str]] = None) -> int:
 README_BEGIN, README_END = "<!-- results:begin -->", "<!-- results:end -->"
 EVAL_BEGIN, EVAL_END = "<!-- eval:begin -->", "<!-- eval:end -->"
 TARGETS_BEGIN, TARGETS_END = "<!-- targets:begin -->", "<!-- targets:end -->"
+LIDAR_TARGETS_BEGIN, LIDAR_TARGETS_END = "<!-- lidar-targets:begin -->", "<!-- lidar-targets:end -->"
 #: issue #24's musts on the two real test scenes: registration recall at least FPFH + RANSAC's and these
 TARGET_RECALL = {"3DMatch": 0.85, "3DLoMatch": 0.35}
 TARGET_LATENCY_RATIO, TARGET_PRECISION, TARGET_RECALL_AT = 1 / 3, 0.95, 0.85
@@ -225,6 +255,46 @@ def targets_table(summaries: dict[str, dict[str, dict[str, Any]]]) -> str:
              "classical fallback for refused pairs); RR = 3DMatch registration recall, mean of the two scenes; "
              "precision = accepted poses that are correct, recall = correct poses that are accepted (all pairs of "
              "both scenes); the three methods interleaved pair by pair in one run, 2 CPU threads.", "", "| must (issue #24) | holds |", "|---|---|",
+             *(f"| {text} | {'yes' if ok else '**no**'} |" for text, ok in checks)]
+    return "\n".join(lines) + "\n"
+
+
+#: issue #25's musts on LiDAR pairs 10-30 m apart at a random yaw: RR above FPFH + RANSAC's and at least this, the
+#: successes' median errors at most these, the median latency ratio at most this, the acceptance precision at least this
+LIDAR_TARGET_RECALL, LIDAR_TARGET_RTE_M, LIDAR_TARGET_RRE_DEG = 0.95, 0.10, 0.3
+LIDAR_TARGET_LATENCY_RATIO, LIDAR_TARGET_PRECISION = 1 / 5, 0.98
+
+
+def lidar_targets_table(summaries: dict[str, dict[str, Any]]) -> str:
+    """Markdown: pair mode's (``regtr``) registration recall, median RRE / RTE of its successes, median latency and
+    acceptance precision / recall against FPFH + RANSAC's, and whether each of issue #25's musts holds.
+    ``summaries``: method -> ``regtr-benchmark lidar`` summary.json."""
+    ours, fpfh = summaries["regtr"], summaries["fpfh_ransac"]
+    acc, ratio = ours["acceptance"], ours["time_ms_median"] / fpfh["time_ms_median"]
+
+    def errors(summary: dict[str, Any]) -> str:
+        return "–" if not summary["successes"] else (f"{summary['rre_deg_median']:.2f}° / "
+                                                     f"{100 * summary['rte_m_median']:.1f} cm")
+
+    checks = [(f"RR ≥ {100 * LIDAR_TARGET_RECALL:.0f} % and above FPFH + RANSAC's",
+               ours["recall"] >= LIDAR_TARGET_RECALL and ours["recall"] > fpfh["recall"]),
+              (f"median RTE ≤ {100 * LIDAR_TARGET_RTE_M:.0f} cm and RRE ≤ {LIDAR_TARGET_RRE_DEG}° of the successes",
+               bool(ours["successes"]) and ours["rte_m_median"] <= LIDAR_TARGET_RTE_M
+               and ours["rre_deg_median"] <= LIDAR_TARGET_RRE_DEG),
+              ("median latency ≤ 1/5 of FPFH + RANSAC's", ratio <= LIDAR_TARGET_LATENCY_RATIO),
+              (f"acceptance precision ≥ {100 * LIDAR_TARGET_PRECISION:.0f} %", acc["precision"] >= LIDAR_TARGET_PRECISION)]
+    lines = ["<!-- generated by benchmarks/make_results.py; do not edit -->",
+             "| method | pairs | RR | median RRE / RTE of the successes | median latency | acceptance precision / recall |",
+             "|---|---:|---:|---:|---:|---:|",
+             f"| pair mode | {ours['pairs_evaluated']} | **{100 * ours['recall']:.1f} %** | {errors(ours)} | "
+             f"{ours['time_ms_median']:.0f} ms | {100 * acc['precision']:.1f} % / {100 * acc['recall']:.1f} % |",
+             f"| FPFH + RANSAC | {fpfh['pairs_evaluated']} | {100 * fpfh['recall']:.1f} % | {errors(fpfh)} | "
+             f"{fpfh['time_ms_median']:.0f} ms ({ratio:.2f}) | – |", "",
+             f"Pairs of `{ours['sequence']}` {ours['min_distance_m']:g}-{ours['max_distance_m']:g} m apart whose "
+             f"label ICP verified ({ours['pairs_evaluated']} of {ours['pairs_drawn']} drawn), the source under a "
+             "uniform random yaw; success RRE < 5° and RTE < 2 m; pair mode = the node's defaults "
+             "(`Pipeline.register_pair`: the network at four headings and the search, the acceptance rule); both "
+             "interleaved pair by pair, 2 CPU threads.", "", "| must (issue #25) | holds |", "|---|---|",
              *(f"| {text} | {'yes' if ok else '**no**'} |" for text, ok in checks)]
     return "\n".join(lines) + "\n"
 

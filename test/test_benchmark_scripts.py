@@ -70,3 +70,22 @@ def test_targets_table_says_which_of_issue_24s_musts_hold():
     assert "| 3DMatch: RR ≥ FPFH + RANSAC's and ≥ 85 % | yes |" in table
     assert "| 3DLoMatch: RR ≥ FPFH + RANSAC's and ≥ 35 % | **no** |" in table
     assert "| 3DLoMatch: acceptance precision ≥ 95 % at recall ≥ 85 % | **no** |" in table
+
+
+def test_lidar_targets_table_says_which_of_issue_25s_musts_hold():
+    make_results = load_script("make_results")
+
+    def summary(recall: float, ms: float, successes: int, rre: float = 0.1, rte: float = 0.05,
+                precision: float = float("nan"), correct: float = float("nan")) -> dict:
+        return {"sequence": "seq", "min_distance_m": 10.0, "max_distance_m": 30.0, "pairs_drawn": 100,
+                "pairs_evaluated": 36, "recall": recall, "successes": successes, "rre_deg_median": rre,
+                "rte_m_median": rte, "time_ms_median": ms, "acceptance": {"precision": precision, "recall": correct}}
+
+    table = make_results.lidar_targets_table({"regtr": summary(0.9167, 1222, 33, 0.142, 0.036, 1.0, 0.909),
+                                              "fpfh_ransac": summary(0.0, 8126, 0)})
+    assert "| pair mode | 36 | **91.7 %** | 0.14° / 3.6 cm | 1222 ms | 100.0 % / 90.9 % |" in table
+    assert "| FPFH + RANSAC | 36 | 0.0 % | – | 8126 ms (0.15) | – |" in table
+    assert "| RR ≥ 95 % and above FPFH + RANSAC's | **no** |" in table
+    assert "| median RTE ≤ 10 cm and RRE ≤ 0.3° of the successes | yes |" in table
+    assert "| median latency ≤ 1/5 of FPFH + RANSAC's | yes |" in table
+    assert "| acceptance precision ≥ 98 % | yes |" in table
