@@ -331,7 +331,7 @@ def readme_snippet(rows: list[tuple[str, list[dict[str, Any]]]]) -> str:
     lines += [f"| {name} | " + " | ".join(cell(table, m) for m in methods) + " |" for name, table in rows]
     lines.append("\nCells: success rate / median time per pair or frame (CPU). Success: RRE < 15° and RTE < 0.3 m "
                  "(bags; odometry per frame step), the 3DMatch criterion (3DMatch / 3DLoMatch: registration recall, mean "
-                 "of the two scenes), RRE < 10° and "
+                 "of the two scenes), RRE < 5° and RTE < 2 m (LiDAR), RRE < 10° and "
                  "RTE < 0.1 (ModelNet). Details, figures and every other result: [docs/RESULTS.md](docs/RESULTS.md).")
     return "\n".join(lines) + "\n"
 
