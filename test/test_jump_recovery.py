@@ -6,8 +6,10 @@ and flagged, never a wrong relocalisation). The reference is the odometry of the
 import numpy as np
 import pytest
 
+from regtr_core.evaluation.metrics import yaw_pose
+
 from regtr_core.evaluation.jump_streams import (JumpCase, expected_pose, full_stream, jump_stream, resume_for_jump,
-                                                run_stream, score, yaw_transform)
+                                                run_stream, score)
 
 pytestmark = pytest.mark.timeout(600)  # ends by itself (~1 min); backstop
 LAST = 5  # the last sweep before the jump: the tracker has a few steps of history
@@ -23,7 +25,7 @@ def test_jump_stream_turns_the_later_sweeps_and_expects_the_turned_pose():
     case = JumpCase("", 1, 4, 2, yaw_deg=90.0)
     items = jump_stream(sweeps, case)
     assert [(i.index, i.after_jump) for i in items] == [(0, False), (1, False), (4, True), (5, True)]
-    np.testing.assert_allclose(items[2].xyz, sweeps[4] @ yaw_transform(90.0)[:3, :3].T, atol=1e-6)
+    np.testing.assert_allclose(items[2].xyz, sweeps[4] @ yaw_pose(90.0)[:3, :3].T, atol=1e-6)
     # the turned sweep's points seen from the expected pose land where the reference puts the original points
     pose = expected_pose(reference, 4, case)
     np.testing.assert_allclose(items[2].xyz @ pose[:3, :3].T + pose[:3, 3],

@@ -8,7 +8,7 @@ from scipy.spatial import cKDTree
 
 from regtr_core.evaluation import metrics as m
 from regtr_core.inference.refine import (NORMAL_NEIGHBOURS, inlier_fraction, pca_normals, point_to_plane_icp, polish_best,
-                               refine_flag, target_normals)
+                               refine_flag, shifted_poses, target_normals)
 from regtr_core.inference.registrar import Registrar
 
 from test_baselines import make_pose, room  # shared pose helper and synthetic room (same test folder)
@@ -88,6 +88,14 @@ def test_polish_best_measures_the_margin_over_poses_found_elsewhere():
     assert fit.rival_margin == pytest.approx(fit.fitness)  # its score less the far run's 0
     _, alone = polish_best(src, tgt, [np.eye(4), make_pose((0, 0, 0), (0.01, 0, 0))], 0.5, 0.05, 20)
     assert alone.rival_margin == float("inf")  # both runs end at one pose: no rival
+
+
+def test_shifted_poses_move_along_each_direction_both_ways():
+    pose = make_pose((0, 0, 30), (1.0, 2.0, 0.0))
+    moved = shifted_poses(pose, np.eye(3)[:2], [5.0, 10.0])
+    offsets = [tuple(np.round(m[:3, 3] - pose[:3, 3], 9)) for m in moved]
+    assert offsets == [(-5, 0, 0), (5, 0, 0), (-10, 0, 0), (10, 0, 0), (0, -5, 0), (0, 5, 0), (0, -10, 0), (0, 10, 0)]
+    assert all(np.array_equal(m[:3, :3], pose[:3, :3]) for m in moved)
 
 
 def test_refine_modes_map_to_register_flags():

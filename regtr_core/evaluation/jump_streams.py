@@ -5,7 +5,7 @@ place inserted (recovery must refuse it). Used by ``benchmarks/eval_jump_recover
 ``test/test_jump_recovery.py``; docs/ODOMETRY.md, "Jump recovery".
 
 Frames: sweeps (N, 3) are in their sensor frame; poses (4, 4) ``T_odom_sensor`` are those of the odometry of the
-full stream (the *reference*, there is no ground truth). A sweep turned by ``yaw_transform(deg)`` (points
+full stream (the *reference*, there is no ground truth). A sweep turned by ``yaw_pose(deg)`` (points
 ``p' = R p``) has the sensor pose ``T_odom_sensor @ R^-1`` in the reference's odom frame (:func:`expected_pose`).
 """
 from __future__ import annotations
@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from typing import Callable, Optional, Sequence
 
 import numpy as np
+
+from regtr_core.evaluation.metrics import yaw_pose
 
 #: an accepted pose after the jump farther than this from the reference (m) is a wrong relocalisation
 WRONG_RELOCALISATION_M = 0.5
@@ -70,14 +72,6 @@ class JumpScore:
     sources: tuple[str, ...]
 
 
-def yaw_transform(degrees: float) -> np.ndarray:
-    """(4, 4) rotation by ``degrees`` about z."""
-    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
-    out = np.eye(4)
-    out[:2, :2] = [[c, -s], [s, c]]
-    return out
-
-
 def resume_for_jump(positions: np.ndarray, last: int, metres: float) -> int:
     """The sweep to resume at for a jump of at most ``metres`` from sweep ``last``: the latest one whose
     reference position (``positions`` (F, 3)) is within ``metres`` of sweep ``last``'s (at least ``last + 1``)."""
@@ -89,7 +83,7 @@ def resume_for_jump(positions: np.ndarray, last: int, metres: float) -> int:
 def jump_stream(sweeps: Sequence[np.ndarray], case: JumpCase) -> list[StreamItem]:
     """The scans of ``case`` in stream order (the caller stamps them at a regular period, as if none were
     missing). :func:`full_stream` is the stream without a jump."""
-    turn = yaw_transform(case.yaw_deg)[:3, :3].astype(np.float32)
+    turn = yaw_pose(case.yaw_deg)[:3, :3].astype(np.float32)
     items = [StreamItem(k, sweeps[k], False) for k in range(case.last + 1)]
     if case.foreign is not None:
         items.append(StreamItem(None, np.asarray(case.foreign, dtype=np.float32), True))
@@ -108,7 +102,7 @@ def expected_pose(reference: Sequence[np.ndarray], index: int, case: JumpCase) -
     """(4, 4) where sweep ``index`` of ``case`` belongs in the reference's odom frame (turned sweeps: the
     reference pose composed with the inverse turn)."""
     if index >= case.resume and case.yaw_deg:
-        return reference[index] @ np.linalg.inv(yaw_transform(case.yaw_deg))
+        return reference[index] @ np.linalg.inv(yaw_pose(case.yaw_deg))
     return reference[index]
 
 

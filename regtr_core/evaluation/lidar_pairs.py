@@ -28,6 +28,7 @@ from typing import Optional
 import numpy as np
 
 from regtr_core.evaluation import metrics
+from regtr_core.evaluation.metrics import yaw_pose
 from regtr_core.evaluation.lidar_sequences import LidarSequence
 from regtr_core.evaluation.protocols import BenchmarkDataError, progress
 
@@ -118,14 +119,6 @@ def draw_pairs(candidates: np.ndarray, limit: Optional[int], seed: int = 0) -> n
     sorted by (tgt, src)."""
     order = np.random.default_rng(seed).permutation(len(candidates))[:limit]
     return candidates[np.sort(order)]
-
-
-def yaw_pose(yaw_deg: float) -> np.ndarray:
-    """(4, 4) float64 rotation by ``yaw_deg`` about the z axis (no translation)."""
-    c, s = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
-    pose = np.eye(4)
-    pose[:2, :2] = [[c, -s], [s, c]]
-    return pose
 
 
 def pair_yaw_deg(seed: int, tgt: int, src: int) -> float:

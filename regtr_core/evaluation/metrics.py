@@ -99,6 +99,14 @@ def dcp_errors(pose_gt: np.ndarray, pose_est: np.ndarray) -> dict[str, np.ndarra
     }
 
 
+def yaw_pose(yaw_deg: float) -> np.ndarray:
+    """(4, 4) float64 rotation by ``yaw_deg`` about the z axis (no translation)."""
+    c, s = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
+    pose = np.eye(4)
+    pose[:2, :2] = [[c, -s], [s, c]]
+    return pose
+
+
 def transform_points(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Apply a (4, 4) pose to (N, 3) points -> (N, 3) float64."""
     pose = as_poses(pose, "pose")

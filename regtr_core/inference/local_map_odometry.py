@@ -29,6 +29,7 @@ from regtr_core.inference.frame_odometry import FrameOdometry
 from regtr_core.inference.odometry import ScanOdometry, relative_motion
 from regtr_core.inference.pair_registration import PairRegistration
 from regtr_core.inference.records import ACCEPTED, INVALID, REJECTED, Cloud, RegistrationRecord, registrar_timings
+from regtr_core.inference.refine import shifted_poses
 from regtr_core.inference.tracking import FitnessGate, LocalMapTracker, ScanPoints, TrackResult
 
 #: the first motion (no velocity yet, tracked from identity) needs the network unless its fitness is at least this
@@ -225,14 +226,11 @@ class LocalMapOdometry(FrameOdometry):
         """"" when ``points`` fit the map at ``tracked.pose`` clearly better than at any other pose reached from
         seeds DISTINCT_OFFSETS_VOXELS along the sensor's x and y axes (module constants), else why not."""
         best, where = 0.0, 0.0
-        for axis in (0, 1):
-            for offset in DISTINCT_OFFSETS_VOXELS:
-                for sign in (-1.0, 1.0):
-                    seed = tracked.pose.copy()
-                    seed[:3, 3] += sign * offset * float(self.tracker.voxel) * tracked.pose[:3, axis]
-                    other = self.tracker.align(points, seed, wide=True)
-                    if other.fitness > best and self._departs(tracked.pose, other.pose):
-                        best, where = other.fitness, relative_motion(np.linalg.inv(tracked.pose) @ other.pose)[0]
+        distances = [offset * float(self.tracker.voxel) for offset in DISTINCT_OFFSETS_VOXELS]
+        for seed in shifted_poses(tracked.pose, tracked.pose[:3, :2].T, distances):  # along the sensor's x and y
+            other = self.tracker.align(points, seed, wide=True)
+            if other.fitness > best and self._departs(tracked.pose, other.pose):
+                best, where = other.fitness, relative_motion(np.linalg.inv(tracked.pose) @ other.pose)[0]
         if best < DISTINCT_RATIO * tracked.fitness:
             return ""
         return (f"; the global registration's pose ({source}) is ambiguous on the local map: a pose {where:.1f} away "

@@ -37,6 +37,7 @@ from typing import Any, Iterator, Optional
 
 import numpy as np
 
+from regtr_core.evaluation.metrics import yaw_pose
 from regtr_core.inference.acceptance import (RULE_KEYS, Evidence, Thresholds, needs_confirmation, rejection,
                                             reverse_agreement)
 from regtr_core.inference.classical_fallback import NONE, ClassicalFallback, keypoint_overlap
@@ -54,14 +55,6 @@ SEARCH_SOURCE = "network+search"
 #: ``first_subsampling_dl``: 1 m for a LiDAR sweep with the bundled model): the network's translation of sweeps 10-30 m
 #: apart falls short by up to their distance, and the polish's first gate (8 voxels) pulls in what lies between
 SEARCH_OFFSETS_VOXELS = (5.0, 10.0, 17.0, 25.0)
-
-
-def heading_turn(degrees: float) -> np.ndarray:
-    """(4, 4) rotation by ``degrees`` about the z axis."""
-    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
-    turn = np.eye(4)
-    turn[:2, :2] = [[c, -s], [s, c]]
-    return turn
 
 
 @contextmanager
@@ -270,7 +263,7 @@ class PairRegistration:
         try:
             with timed_stage(record, "search", source, target):
                 for k in range(1, cfg.search_headings):
-                    turn = heading_turn(360.0 * k / cfg.search_headings)
+                    turn = yaw_pose(360.0 * k / cfg.search_headings)
                     turned = (src @ turn[:3, :3].T).astype(np.float32)
                     poses.append(np.asarray(self._registrar_call(turned, tgt).pose, dtype=np.float64) @ turn)
                 result = self.registrar.search_pose(src, tgt, poses, SEARCH_OFFSETS_VOXELS, network, SEARCH_SOURCE,

@@ -212,6 +212,19 @@ def point_to_plane_icp(src: np.ndarray, tgt: np.ndarray, init: np.ndarray, max_d
     return polish_best(src, tgt, [init], max_distance, min_distance, iterations)[1]
 
 
+def shifted_poses(pose: np.ndarray, directions: np.ndarray, distances: Sequence[float]) -> list[np.ndarray]:
+    """(4, 4) ``pose`` moved by each of ``distances`` back and forth along each unit row of ``directions`` (K, 3)
+    (the frame of the pose's translation), in that order: direction, distance, then -/+; seeds of a search."""
+    moved = []
+    for direction in np.asarray(directions, dtype=np.float64):
+        for distance in distances:
+            for sign in (-1.0, 1.0):
+                seed = pose.copy()
+                seed[:3, 3] += sign * float(distance) * direction
+                moved.append(seed)
+    return moved
+
+
 def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], max_distance: float,
                 min_distance: float, iterations: int = 15,
                 penalty: Optional[Callable[[np.ndarray], float]] = None,

@@ -27,7 +27,7 @@ from regtr_core.inference.matching import mutual_nearest
 from regtr_core.inference.model import RegTR
 from regtr_core.inference.preprocess import build_pyramid, grid_subsample
 from regtr_core.inference.profiles import AUTO, CUSTOM, PROFILES, bundled_weights, check_profile, choose_profile
-from regtr_core.inference.refine import point_to_plane_icp, polish_best
+from regtr_core.inference.refine import point_to_plane_icp, polish_best, shifted_poses
 
 # Kabsch needs at least 3 correspondences; fewer coarsest-level points per cloud cannot give a pose.
 MIN_KEYPOINTS = 3
@@ -372,17 +372,13 @@ class Registrar:
         t_start = time.perf_counter()
         src_net, tgt_net = (self.network_input(validate_cloud(cloud, name), scale)
                             for cloud, name in ((src_xyz, "src_xyz"), (tgt_xyz, "tgt_xyz")))
-        step = float(self.config.first_subsampling_dl)
-        seeds = []
+        distances = [float(offset) * float(self.config.first_subsampling_dl) for offset in offsets]
+        seeds, origins = [], []  # every seed, and the given pose it came from
         for pose in given:
             seed = self._to_network_units(pose, scale)
-            seeds.append(seed)
-            for axis in (0, 1):
-                for offset in offsets:
-                    for sign in (-1.0, 1.0):
-                        moved = seed.copy()
-                        moved[axis, 3] += sign * float(offset) * step
-                        seeds.append(moved)
+            group = [seed, *shifted_poses(seed, np.eye(3)[:2], distances)]  # along the target's x and y axes
+            seeds += group
+            origins += [pose] * len(group)
         gates = {**icp, "max_distance": icp["min_distance"]} if last_gate_only else icp
         best, fit, free_space = self._polish(src_net, tgt_net, seeds, gates, sensor_frames, [])
         pose = fit.pose
@@ -391,12 +387,10 @@ class Registrar:
             pose = point_to_plane_icp(src_full, tgt_full, pose, icp["min_distance"],
                                       FINISH_GATE_RATIO * icp["min_distance"], int(icp["iterations"])).pose
         timings = {**like.timings_ms, "refine": (time.perf_counter() - t_start) * 1e3}
-        return replace(like, pose=self._to_input_units(pose, scale), coarse_pose=given[best // (1 + 4 * len(offsets))],
-                       refined=True, pose_source=pose_source, fitness=fit.fitness,
+        return replace(like, pose=self._to_input_units(pose, scale), coarse_pose=origins[best], refined=True, pose_source=pose_source, fitness=fit.fitness,
                        inlier_rms_ratio=fit.inlier_rms_ratio, free_space_violation=free_space,
                        translation_conditioning=fit.translation_conditioning, seeds_agree=False,
-                       polish_gate=float(icp["min_distance"]) / scale,
-                       rival_margin=fit.rival_margin if offsets or len(given) > 1 else float("inf"),
+                       polish_gate=float(icp["min_distance"]) / scale, rival_margin=fit.rival_margin,
                        timings_ms=timings)
 
     @staticmethod
