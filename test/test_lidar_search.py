@@ -66,3 +66,21 @@ def test_the_search_refuses_a_sweep_of_another_place(shared_dir, riverside_pairs
     record = _register(Registrar.default(), PipelineConfig(), kitti360_sweeps(shared_dir, 1)[0],
                        sequence.scans[pairs[0].tgt])
     assert record.status == "rejected" and record.reason, record.pose_source
+
+
+@pytest.mark.parametrize("holes", [False, True], ids=["flat", "flat_with_nan_rows"])
+def test_the_search_refuses_degenerate_outdoor_input_with_a_reason(holes):
+    """An 80 m flat ground patch against itself (no structure to fix the translation; half the source rows NaN in
+    one case) goes through the search and is refused with the rule's reason, never raised."""
+    from regtr_core import Registrar
+    from regtr_core.inference.pair_registration import SEARCH_SOURCE
+    from regtr_core.inference.pipeline_config import PipelineConfig
+
+    rng = np.random.default_rng(0)
+    ground = np.c_[rng.uniform(-40.0, 40.0, (3000, 2)), np.zeros(3000)].astype(np.float32)
+    source = ground.copy()
+    if holes:
+        source[::2] = np.nan
+    record = _register(Registrar.default(), PipelineConfig(), source, ground)
+    assert record.status == "rejected" and record.pose_source == SEARCH_SOURCE
+    assert "translation conditioning" in record.reason, record.reason
