@@ -2,12 +2,13 @@
 fixed rate, the way a driver does (no lock-step, no waiting for results).
 
     python test/cloud_stream_publisher.py --shared ../shared --reliability best_effort --layout xyz \
-        --count 100 --rate 10 [--topics /points] [--wait 30]
+        --count 100 --rate 10 [--topics /points] [--wait 30] [--indices 0 1 2 3 12 13]
 
 Layouts: ``xyz`` (float32 x y z, 12 bytes a point: 1.45 MB a sweep) and ``lidar32`` (x y z intensity
 time float32, ring uint16, padded to 32 bytes like a driver's point: 3.9 MB a sweep). With several
 ``--topics`` each gets the same sweep with the same stamp (pair mode: source and target). The sweeps run
-forwards then backwards (a continuous drive). The publisher waits up to ``--wait`` s for a subscriber on
+forwards then backwards (a continuous drive), or in the order ``--indices`` names (a block left out: a jump; the
+stamps go on at the rate as if no sweep were missing). The publisher waits up to ``--wait`` s for a subscriber on
 every topic and ``--settle`` s more (a writer sees a reader match before the reader has matched it, and a
 volatile reader skips what was written in between: DDS start-up, not loss in the stream), publishes, keeps
 its participant up 3 s so reliable retransmissions finish, and prints one JSON line
@@ -22,7 +23,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -33,10 +34,13 @@ LAYOUTS = ("xyz", "lidar32")
 
 
 def publisher_process(shared: Path, reliability: str, layout: str, topics: Sequence[str], count: int, rate: float,
-                      env: Mapping[str, str]) -> subprocess.Popen:
-    """This script as a process with environment ``env``; its stdout (the JSON line) is a text pipe."""
+                      env: Mapping[str, str], indices: Optional[Sequence[int]] = None) -> subprocess.Popen:
+    """This script as a process with environment ``env`` (sweeps in the order ``indices`` when given); its stdout
+    (the JSON line) is a text pipe."""
     cmd = [sys.executable, __file__, "--shared", str(shared), "--reliability", reliability, "--layout", layout,
            "--count", str(count), "--rate", str(rate), "--topics", *topics]
+    if indices is not None:
+        cmd += ["--indices", *map(str, indices)]
     return subprocess.Popen(cmd, env=dict(env), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
@@ -76,6 +80,7 @@ def main() -> int:
     parser.add_argument("--wait", type=float, default=30.0, help="seconds to wait for subscribers")
     parser.add_argument("--settle", type=float, default=1.0, help="seconds to wait once they matched")
     parser.add_argument("--first-stamp-s", type=int, default=1000)
+    parser.add_argument("--indices", type=int, nargs="+", help="sweeps to publish, in this order (then repeated)")
     args = parser.parse_args()
 
     import rclpy
@@ -87,7 +92,7 @@ def main() -> int:
     from regtr_ros.messages import header, ns_to_stamp
 
     sweeps = kitti360_sweeps(args.shared)
-    order = list(range(len(sweeps))) + list(range(len(sweeps) - 1, -1, -1))
+    order = args.indices or list(range(len(sweeps))) + list(range(len(sweeps) - 1, -1, -1))
     msgs = []
     for xyz in sweeps:
         fields, points, step = layout_points(xyz, args.layout)
