@@ -37,6 +37,7 @@ _BUILTIN_MODULES = {
     "3dmatch": "regtr_core.training.datasets.threedmatch",
     "3dmatch_real": "regtr_core.training.datasets.threedmatch_real",
     "cached_pairs": "regtr_core.training.datasets.cache",
+    "lidar_keyframes": "regtr_core.training.datasets.lidar_keyframes",
     "synthetic": "regtr_core.training.datasets.synthetic",
     "synthetic_mix": "regtr_core.training.synthetic_mix",
 }

@@ -65,9 +65,10 @@ def _init_worker(source: Mapping[str, Any], options: Mapping[str, Any]) -> None:
     _WORKER["options"] = dict(options)
 
 
-def _draw(index: int) -> Sample:
-    """Normalised item ``index`` of the worker's source dataset."""
-    return normalise_pair(_WORKER["dataset"][index], **_WORKER["options"])
+def _draw(index: int) -> Optional[Sample]:
+    """Normalised item ``index`` of the worker's source dataset; None where the source refused the item."""
+    sample = _WORKER["dataset"][index]
+    return None if sample is None else normalise_pair(sample, **_WORKER["options"])
 
 
 def build_cache(source: Mapping[str, Any], path: str | Path, n_pairs: int, *,
@@ -76,8 +77,9 @@ def build_cache(source: Mapping[str, Any], path: str | Path, n_pairs: int, *,
                 progress: bool = True) -> Path:
     """Draw ``n_pairs`` from dataset ``source`` (``{name: ..., **kwargs}``), normalise and save to ``path``.
 
-    Items are drawn in index order (``workers`` processes generate them in parallel); pairs whose src
-    or tgt has fewer than ``min_overlap_points`` overlapping points after normalisation are skipped.
+    Items are drawn in index order (``workers`` processes generate them in parallel); items the source
+    returns as None (a label that failed its check) and pairs whose src or tgt has fewer than
+    ``min_overlap_points`` overlapping points after normalisation are skipped.
     Raises ``ValueError`` if the source runs out first.
     """
     import multiprocessing as mp
@@ -95,7 +97,7 @@ def build_cache(source: Mapping[str, Any], path: str | Path, n_pairs: int, *,
     try:
         stream = pool.imap(_draw, range(n_source), chunksize=2) if pool is not None else map(_draw, range(n_source))
         for sample in stream:
-            if min(sample["src_overlap"].sum(), sample["tgt_overlap"].sum()) < min_overlap_points:
+            if sample is None or min(sample["src_overlap"].sum(), sample["tgt_overlap"].sum()) < min_overlap_points:
                 continue
             samples.append(sample)
             if bar is not None:
