@@ -148,7 +148,7 @@ def plot(rows: list[dict], out_dir: Path) -> list[Path]:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--checkpoint", help="checkpoint (default: bundled regtr_core/weights/default.pth)")
+    parser.add_argument("--checkpoint", help="checkpoint (default: the bundled lidar profile, regtr_core/weights/lidar.pth)")
     parser.add_argument("--pairs", type=int, default=40, help="number of held-out pairs (even: indoor/outdoor)")
     parser.add_argument("--no-baseline", action="store_true", help="skip FPFH + RANSAC")
     parser.add_argument("--threads", type=int, default=2)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 from pathlib import Path
 from typing import Optional, Sequence
@@ -22,7 +23,6 @@ sys.path.insert(0, str(REPO.parent))
 sys.path.insert(0, str(REPO))
 
 from calibrate_pair_acceptance import write_acceptance  # noqa: E402
-from regtr_core.cli import benchmark  # noqa: E402
 from regtr_core.training.datasets.lidar_keyframes import VAL_SEQUENCES, resolve_sequences  # noqa: E402
 
 
@@ -50,9 +50,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     for ckpt in map(Path, args.checkpoints):
         with_acceptance(ckpt, Path(args.acceptance_from))
         out = Path(args.out) / ckpt.stem
-        benchmark.main(["lidar", "--data", str(data), "--sequence", args.sequence, "--min-distance", "10",
-                        "--max-distance", "30", "--random-yaw", "--limit", str(args.limit), "--method", "regtr",
-                        "--checkpoint", str(ckpt), "--threads", str(args.threads), "--out", str(out), "--no-progress"])
+        subprocess.run([sys.executable, "-m", "regtr_core.cli.benchmark", "lidar", "--data", str(data), "--sequence",
+                        args.sequence, "--min-distance", "10", "--max-distance", "30", "--random-yaw", "--limit",
+                        str(args.limit), "--method", "regtr", "--checkpoint", str(ckpt), "--threads", str(args.threads),
+                        "--out", str(out), "--no-progress"], cwd=REPO.parent, check=True)
         s = json.loads((out / "summary.json").read_text())
         acc = s.get("acceptance", {})
         rows.append(f"| {ckpt} | {s['successes']} / {s['pairs_evaluated']} | {100 * s['recall']:.1f} | "

@@ -71,7 +71,7 @@ def _rule(key: str, description: str, off: Optional[float] = None) -> ParamSpec:
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("checkpoint", "", "checkpoint file (.pth, ours or official layout); empty = the bundled weights "
               "of 'profile'", static=True),
-    ParamSpec("profile", AUTO, "bundled model when 'checkpoint' is empty: lidar (regtr_core/weights/default.pth), "
+    ParamSpec("profile", AUTO, "bundled model when 'checkpoint' is empty: lidar (regtr_core/weights/lidar.pth), "
               "rgbd (regtr_core/weights/rgbd.pth) or auto (picked per pair from the clouds' extent and density, "
               "docs/DESIGN.md; lidar in odometry mode)", choices=PROFILE_CHOICES, static=True),
     ParamSpec("config", "", "model config: preset name ('3dmatch', 'modelnet') or an authors' yaml path; empty = "

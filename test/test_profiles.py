@@ -109,7 +109,7 @@ def test_both_bundled_weights_are_installed_as_package_data(repo_root):
 def test_explicit_profiles_load_their_bundled_model(rgbd_pairs):
     lidar, rgbd = Registrar.default(profile="lidar"), Registrar.default(profile="rgbd")
     assert (lidar.profile, rgbd.profile) == ("lidar", "rgbd")
-    assert rgbd.metadata["profile"] == "rgbd" and "profile" not in lidar.metadata
+    assert rgbd.metadata["profile"] == "rgbd" and lidar.metadata["profile"] == "lidar"
     src, tgt = rgbd_pairs[0]
     assert lidar.register(src, tgt).profile == "lidar"  # an override wins over the rule
 
@@ -191,4 +191,4 @@ def test_demo_names_the_profile_weights(shared_dir):
     from regtr_ros.cli.demo import choose_weights
 
     assert choose_weights("", "", shared_dir, "rgbd") == ("", "", f"weights: bundled, profile rgbd ({PROFILES['rgbd']})")
-    assert "default.pth" in choose_weights("", "", shared_dir)[2] and "rgbd.pth" in choose_weights("", "", shared_dir)[2]
+    assert "lidar.pth" in choose_weights("", "", shared_dir)[2] and "rgbd.pth" in choose_weights("", "", shared_dir)[2]

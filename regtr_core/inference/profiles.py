@@ -1,9 +1,9 @@
 """Model profiles: the two bundled checkpoints and the rule that picks one for a pair of clouds.
 
-``PROFILES`` names the bundled weights: ``"lidar"`` = ``weights/default.pth`` (trained on procedural
-depth fragments and LiDAR sweeps, the general model) and ``"rgbd"`` = ``weights/rgbd.pth`` (the same
-architecture fine-tuned on real RGB-D fragments of 3DMatch). ``"auto"`` (``PROFILE_CHOICES``) lets
-:func:`choose_profile` pick per pair (``regtr_core.inference.registrar.ProfileRegistrar``).
+``PROFILES`` names the bundled weights: ``"lidar"`` = ``weights/lidar.pth`` and ``"rgbd"`` = ``weights/rgbd.pth``,
+both the base model ``weights/default.pth`` (trained on procedural depth fragments and LiDAR sweeps) fine-tuned on
+real data: LiDAR keyframes (Livox sequences of ``lidar_keyframes``) and RGB-D fragments of 3DMatch
+(docs/TRAINING.md). ``"auto"`` (``PROFILE_CHOICES``) lets :func:`choose_profile` pick per pair (``regtr_core.inference.registrar.ProfileRegistrar``).
 
 The rule, from the clouds alone (metres, each in its sensor frame; non-finite rows ignored):
 
@@ -48,7 +48,7 @@ from regtr_core.errors import RegistrationInputError
 from regtr_core.inference.scale import occupied_voxels
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
-PROFILES: dict[str, Path] = {"lidar": WEIGHTS_DIR / "default.pth", "rgbd": WEIGHTS_DIR / "rgbd.pth"}
+PROFILES: dict[str, Path] = {"lidar": WEIGHTS_DIR / "lidar.pth", "rgbd": WEIGHTS_DIR / "rgbd.pth"}
 AUTO = "auto"
 PROFILE_CHOICES = (AUTO, *PROFILES)
 CUSTOM = "custom"  # the profile of a result from any other checkpoint
@@ -111,6 +111,6 @@ def choose_profile(src_xyz: Any, tgt_xyz: Any) -> str:
 def add_profile_argument(parser: argparse.ArgumentParser) -> None:
     """``--profile {auto,lidar,rgbd}`` (default auto) on a CLI that builds the bundled registrar."""
     parser.add_argument("--profile", choices=PROFILE_CHOICES, default=AUTO,
-                        help="bundled model: lidar (weights/default.pth), rgbd (weights/rgbd.pth) or auto (picked "
+                        help="bundled model: lidar (weights/lidar.pth), rgbd (weights/rgbd.pth) or auto (picked "
                              "per pair from the clouds' extent and density, docs/DESIGN.md; the node's odometry "
                              "mode: lidar); an explicit checkpoint overrides it (default: auto)")

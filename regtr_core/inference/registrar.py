@@ -208,7 +208,7 @@ class Registrar:
     def default(cls, profile: str = AUTO,
                 device: Union[str, torch.device] = "cpu") -> Union["Registrar", "ProfileRegistrar"]:
         """The bundled model of ``profile`` (:mod:`regtr_core.inference.profiles`): "lidar" loads
-        ``weights/default.pth``, "rgbd" ``weights/rgbd.pth``; "auto" gives a :class:`ProfileRegistrar`
+        ``weights/lidar.pth``, "rgbd" ``weights/rgbd.pth``; "auto" gives a :class:`ProfileRegistrar`
         that picks one per pair. ValueError for another name, FileNotFoundError when not installed."""
         if check_profile(profile) == AUTO:
             return ProfileRegistrar(device)

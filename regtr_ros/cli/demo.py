@@ -8,7 +8,7 @@ the node publishes and prints, per bag, one row per pair: accepted/rejected, the
 (``pose_source``: the network or the classical fallback), rotation error (deg) and translation error (m) against
 the bag's ``/ground_truth`` (for a refused pair: of the pose it refused, from the diagnostics' ``last/pose``),
 confidence and the node's latency (arrival of the pair -> result). When the bundled weights of the profile
-(regtr_core/weights/default.pth, rgbd.pth) are not installed yet it says so and uses the best weights
+(regtr_core/weights/lidar.pth, rgbd.pth) are not installed yet it says so and uses the best weights
 available, naming them: ``--checkpoint`` / ``$REGTR_DEMO_CHECKPOINT``, else the deterministic
 *untrained* conformance weights generated from ../shared (the pipeline runs end to end, the poses are
 meaningless).

@@ -4,7 +4,7 @@ registrar:
   ros__parameters:
     # checkpoint file (.pth, ours or official layout); empty = the bundled weights of 'profile' (static)
     checkpoint: ""
-    # bundled model when 'checkpoint' is empty: lidar (regtr_core/weights/default.pth), rgbd (regtr_core/weights/rgbd.pth) or auto (picked per pair from the clouds' extent and density, docs/DESIGN.md; lidar in odometry mode) [auto, lidar, rgbd] (static)
+    # bundled model when 'checkpoint' is empty: lidar (regtr_core/weights/lidar.pth), rgbd (regtr_core/weights/rgbd.pth) or auto (picked per pair from the clouds' extent and density, docs/DESIGN.md; lidar in odometry mode) [auto, lidar, rgbd] (static)
     profile: "auto"
     # model config: preset name ('3dmatch', 'modelnet') or an authors' yaml path; empty = the checkpoint's own (static)
     config: ""

@@ -69,10 +69,15 @@ class RegtrMethod:
         return np.asarray(self.last_record.pose, dtype=np.float64), timer.ms
 
     def outcome(self) -> dict[str, Any]:
-        """The last pair's verdict: ``status`` ("accepted" / "rejected") and ``pose_source`` (pair mode; empty
-        for the network alone)."""
+        """The last pair's verdict (pair mode; empty for the network alone): ``status`` ("accepted" / "rejected"),
+        ``pose_source``, ``rival_margin`` (the searched pose's score margin, inf when not searched, nan without a
+        result) and ``reason`` (why it was refused; empty when accepted)."""
         record = self.last_record if self.pair_mode else None
-        return {} if record is None else {"status": record.status, "pose_source": record.pose_source}
+        if record is None:
+            return {}
+        margin = record.result.rival_margin if record.result is not None else float("nan")
+        return {"status": record.status, "pose_source": record.pose_source, "rival_margin": float(margin),
+                "reason": record.reason or ""}
 
 
 def regtr_network(**params: Any) -> RegtrMethod:
