@@ -12,7 +12,8 @@ import pytest
 pytest.importorskip("rclpy")
 pytestmark = pytest.mark.timeout(900)  # ends by itself; backstop
 
-from regtr_core.evaluation.jump_streams import JumpCase, full_stream, jump_stream, resume_for_jump, run_stream  # noqa: E402,E501
+from regtr_core.evaluation.jump_streams import (JumpCase, full_stream, jump_stream, resume_for_jump,  # noqa: E402
+                                                run_stream)
 from regtr_ros.live import ClientSession, NodeProcess, Recorder, output_topics, profile_env  # noqa: E402
 from regtr_ros.messages import pose_from_msg, stamp_to_ns  # noqa: E402
 

@@ -156,6 +156,17 @@ def check_label(src_xyz: np.ndarray, tgt_xyz: np.ndarray, label: np.ndarray,
     return LabelVerdict(pose, moved_m, moved_deg, fitness, verified)
 
 
+def checked_pair(sequence: LidarSequence, tgt: int, src: int, random_yaw: bool, seed: int,
+                 check: LabelCheck = LabelCheck()) -> LidarPair:
+    """Pair (``tgt``, ``src``) of ``sequence``: its stated label ``inv(poses[tgt]) @ poses[src]`` checked by ICP
+    (:func:`check_label`), the source under the pair's yaw (:func:`pair_yaw_deg`) when ``random_yaw``."""
+    stated = metrics.invert_poses(sequence.poses[tgt]) @ sequence.poses[src]
+    verdict = check_label(sequence.scans[src], sequence.scans[tgt], stated, check)
+    yaw = pair_yaw_deg(seed, tgt, src) if random_yaw else 0.0
+    distance = float(np.linalg.norm(sequence.positions()[src] - sequence.positions()[tgt]))
+    return LidarPair(tgt, src, distance, yaw, verdict, yawed_label(verdict.pose, yaw))
+
+
 def build_pairs(sequence: LidarSequence, min_distance: float = MIN_DISTANCE_M, max_distance: Optional[float] = None,
                 limit: Optional[int] = DEFAULT_LIMIT, random_yaw: bool = False, seed: int = 0,
                 check: LabelCheck = LabelCheck(), show_progress: bool = True) -> PairSet:
@@ -172,12 +183,6 @@ def build_pairs(sequence: LidarSequence, min_distance: float = MIN_DISTANCE_M, m
         span = f"at least {min_distance:g}" if max_distance is None else f"{min_distance:g} to {max_distance:g}"
         raise BenchmarkDataError(f"no pair of the {len(sequence.scans)} scans of {sequence.name} is {span} m apart")
     drawn = draw_pairs(candidates, limit, seed)
-    positions = sequence.positions()
-    pairs = []
-    for tgt, src in progress(drawn.tolist(), len(drawn), f"{sequence.name} label check", show_progress):
-        stated = metrics.invert_poses(sequence.poses[tgt]) @ sequence.poses[src]
-        verdict = check_label(sequence.scans[src], sequence.scans[tgt], stated, check)
-        yaw = pair_yaw_deg(seed, tgt, src) if random_yaw else 0.0
-        pairs.append(LidarPair(tgt, src, float(np.linalg.norm(positions[src] - positions[tgt])), yaw, verdict,
-                               yawed_label(verdict.pose, yaw)))
+    pairs = [checked_pair(sequence, tgt, src, random_yaw, seed, check)
+             for tgt, src in progress(drawn.tolist(), len(drawn), f"{sequence.name} label check", show_progress)]
     return PairSet(sequence.name, pairs, len(candidates), min_distance, max_distance, random_yaw, seed, check)

@@ -3,7 +3,8 @@
 ``PROFILES`` names the bundled weights: ``"lidar"`` = ``weights/lidar.pth`` and ``"rgbd"`` = ``weights/rgbd.pth``,
 both the base model ``weights/default.pth`` (trained on procedural depth fragments and LiDAR sweeps) fine-tuned on
 real data: LiDAR keyframes (Livox sequences of ``lidar_keyframes``) and RGB-D fragments of 3DMatch
-(docs/TRAINING.md). ``"auto"`` (``PROFILE_CHOICES``) lets :func:`choose_profile` pick per pair (``regtr_core.inference.registrar.ProfileRegistrar``).
+(docs/TRAINING.md). ``"auto"`` (``PROFILE_CHOICES``) lets :func:`choose_profile` pick per pair
+(``regtr_core.inference.registrar.ProfileRegistrar``).
 
 The rule, from the clouds alone (metres, each in its sensor frame; non-finite rows ignored):
 

@@ -387,7 +387,8 @@ class Registrar:
             pose = point_to_plane_icp(src_full, tgt_full, pose, icp["min_distance"],
                                       FINISH_GATE_RATIO * icp["min_distance"], int(icp["iterations"])).pose
         timings = {**like.timings_ms, "refine": (time.perf_counter() - t_start) * 1e3}
-        return replace(like, pose=self._to_input_units(pose, scale), coarse_pose=origins[best], refined=True, pose_source=pose_source, fitness=fit.fitness,
+        return replace(like, pose=self._to_input_units(pose, scale), coarse_pose=origins[best], refined=True,
+                       pose_source=pose_source, fitness=fit.fitness,
                        inlier_rms_ratio=fit.inlier_rms_ratio, free_space_violation=free_space,
                        translation_conditioning=fit.translation_conditioning, seeds_agree=False,
                        polish_gate=float(icp["min_distance"]) / scale, rival_margin=fit.rival_margin,

@@ -4,10 +4,10 @@ Pairs are drawn as the KITTI-style protocol draws them (:mod:`regtr_core.evaluat
 of scans ``min_distance`` .. ``max_distance`` metres apart (0 .. 40 m by default) is a candidate, the first
 ``pairs_per_sequence`` of a seeded permutation are kept, and each label (the odometry's
 ``inv(poses[tgt]) @ poses[src]``) is checked by point-to-plane ICP from it
-(:func:`~regtr_core.evaluation.lidar_pairs.check_label`). An item whose label fails the check is ``None``:
+(:func:`~regtr_core.evaluation.lidar_pairs.checked_pair`). An item whose label fails the check is ``None``:
 :func:`regtr_core.training.datasets.cache.build_cache` skips it, so the check runs in the cache's worker
 processes. A verified item's ``pose`` is the ICP-refined label (source -> target), and with ``random_yaw`` the
-source is turned about its sensor's z axis by the protocol's per-pair yaw (:func:`pair_yaw_deg`).
+source is turned about its sensor's z axis by the protocol's per-pair yaw.
 
 **Split.** :data:`TEST_SEQUENCES` (the Ouster sequence, issue #25's held-out drive) never enter: naming one
 raises ``ValueError``. ``split="train"`` is every other sequence of ``root`` minus ``val_sequences``,
@@ -21,9 +21,7 @@ from typing import Optional, Sequence
 import numpy as np
 import torch
 
-from regtr_core.evaluation import metrics
-from regtr_core.evaluation.lidar_pairs import (LabelCheck, LidarPair, candidate_pairs, check_label, draw_pairs,
-                                              pair_yaw_deg, yawed_label)
+from regtr_core.evaluation.lidar_pairs import LabelCheck, candidate_pairs, checked_pair, draw_pairs
 from regtr_core.evaluation.lidar_sequences import LidarSequence, load_lidar_sequence
 from regtr_core.training.datasets import register_dataset
 from regtr_core.training.datasets.transforms import Sample
@@ -85,13 +83,9 @@ class LidarKeyframePairs(torch.utils.data.Dataset):
     def __getitem__(self, index: int) -> Optional[Sample]:
         k, tgt, src = (int(v) for v in self.pairs[index])
         seq = self.sequences[k]
-        stated = metrics.invert_poses(seq.poses[tgt]) @ seq.poses[src]
-        verdict = check_label(seq.scans[src], seq.scans[tgt], stated, self.check)
-        if not verdict.verified:
+        pair = checked_pair(seq, tgt, src, self.random_yaw, self.seed, self.check)
+        if not pair.verdict.verified:
             return None
-        yaw = pair_yaw_deg(self.seed, tgt, src) if self.random_yaw else 0.0
-        distance = float(np.linalg.norm(seq.positions()[src] - seq.positions()[tgt]))
-        pair = LidarPair(tgt, src, distance, yaw, verdict, yawed_label(verdict.pose, yaw))
         src_xyz, tgt_xyz = pair.clouds(seq)
         return {"src_xyz": src_xyz, "tgt_xyz": tgt_xyz.copy(), "pose": pair.pose_gt, "name": f"{seq.name}/{tgt}-{src}",
-                "distance_m": distance}
+                "distance_m": pair.distance_m}
