@@ -39,7 +39,7 @@ def kitti(shared_dir):
 
     if not (shared_dir / "data" / "kitti360_sweeps").is_dir():
         pytest.skip("../shared/data/kitti360_sweeps is not available")
-    return kitti360_sweeps(shared_dir, 20)
+    return kitti360_sweeps(shared_dir, 31)  # the 20 m case resumes at sweep 27
 
 
 @pytest.fixture(scope="module")
@@ -68,13 +68,14 @@ def _run(kitti, registrar, case):
     return items, run_stream(Pipeline(registrar, PipelineConfig()).odometry_step, items)
 
 
-@pytest.mark.parametrize("metres, yaw_deg", [(10.0, 0.0), (10.0, 90.0)], ids=["10m", "10m_yaw90"])
+@pytest.mark.parametrize("metres, yaw_deg", [(10.0, 0.0), (10.0, 90.0), (20.0, 0.0)], ids=["10m", "10m_yaw90", "20m"])
 def test_odometry_recovers_from_a_jump_without_an_offset(kitti, registrar, reference, metres, yaw_deg):
     positions = np.array([pose[:3, 3] for pose in reference])
     case = JumpCase("jump", LAST, resume_for_jump(positions, LAST, metres), 4, yaw_deg=yaw_deg)
     items, records = _run(kitti, registrar, case)
     result = score(items, records, reference, case)
-    assert result.jump_m > metres - 1.5 and abs(result.jump_deg - yaw_deg) < 5.0, result  # a real jump
+    # a real jump (its turn includes the road's: 5 deg over the 20 m)
+    assert result.jump_m > metres - 1.5 and abs(result.jump_deg - yaw_deg) < 8.0, result
     assert result.recovered_after is not None and result.recovered_after <= 2, result
     assert result.max_error_m < 0.2 and result.max_error_deg < 1.0, result
     assert result.wrong == 0 and result.restarted_after is None, result

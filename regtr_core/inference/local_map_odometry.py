@@ -52,6 +52,12 @@ RECOVERY_AGREEMENT_VOXELS, RECOVERY_AGREEMENT_DEGREES = 0.5, 2.0
 #: m along it reached a map fitness of 0.77-0.84, some above the gate, where the right ones had 0.84-0.96 (at
 #: most 0.90 x the right one's wherever the jump was recoverable; benchmarks/map_ambiguity.py, docs/ODOMETRY.md)
 DISTINCT_OFFSETS_VOXELS, DISTINCT_RATIO = (5.0, 10.0, 17.0, 25.0), 0.95
+#: a recovery pose below the gate but at least RECOVERY_GATE_RATIO x the gate may still pass, when every other pose
+#: scores below RECOVERY_DISTINCT_RATIO x its fitness: a scan far from the last mapped one sees less of the map
+#: (KITTI-360, 19.5 m on: 0.82 at the right pose where the gate wants 0.84, every other pose at most 0.85 x that),
+#: while a wrong pose along a repeating street that gets this far has the right one close to it in fitness
+#: (docs/ODOMETRY.md, "Jump recovery")
+RECOVERY_GATE_RATIO, RECOVERY_DISTINCT_RATIO = 0.9, 0.9
 
 
 class LocalMapOdometry(FrameOdometry):
@@ -201,7 +207,7 @@ class LocalMapOdometry(FrameOdometry):
             if not why:
                 timings["global"] = (time.perf_counter() - t0) * 1e3
                 return self._recovered(record, pair, recovered)
-            pair = self.pairs.fallback_pair(scan, ref.payload[0], pair)  # the network's pose refused by the map
+            pair = self.pairs.fallback_pair(scan, ref.payload[0], pair, why)  # the network's pose refused by the map
         timings["global"] = (time.perf_counter() - t0) * 1e3
         if not pair.accepted:
             return track, False, f"; global registration refused: {pair.reason}"
@@ -211,30 +217,35 @@ class LocalMapOdometry(FrameOdometry):
     def _map_check(self, points: ScanPoints, seed: np.ndarray, source: str) -> tuple[TrackResult, str]:
         """``points`` tracked on the map from ``seed`` (4, 4) ``T_odom_scan`` (the pair pose from ``source``) with
         wide correspondences, and "" when the map agrees (the gate accepts the fitness, tracking moved it less
-        than RECOVERY_AGREEMENT_VOXELS / _DEGREES, no other pose fits nearly as well: :meth:`_ambiguity`), else why
-        not ("; ..." for the reason)."""
+        than RECOVERY_AGREEMENT_VOXELS / _DEGREES, no other pose fits nearly as well: :meth:`_ambiguity` at
+        DISTINCT_RATIO; a fitness below the gate but within RECOVERY_GATE_RATIO of it passes at the stricter
+        RECOVERY_DISTINCT_RATIO), else why not ("; ..." for the reason)."""
         tracked = self.tracker.align(points, seed, wide=True)
         moved, degrees = relative_motion(np.linalg.inv(seed) @ tracked.pose)
-        if (self.gate.accepts(tracked.fitness) and moved <= RECOVERY_AGREEMENT_VOXELS * float(self.tracker.voxel)
+        above = self.gate.accepts(tracked.fitness)
+        if ((above or tracked.fitness >= RECOVERY_GATE_RATIO * self.gate.threshold)
+                and moved <= RECOVERY_AGREEMENT_VOXELS * float(self.tracker.voxel)
                 and degrees <= RECOVERY_AGREEMENT_DEGREES):
-            return tracked, self._ambiguity(points, tracked, source)
+            return tracked, self._ambiguity(points, tracked, source, DISTINCT_RATIO if above else
+                                            RECOVERY_DISTINCT_RATIO)
         return tracked, (f"; the global registration's pose ({source}) does not fit the local map: fitness "
                          f"{tracked.fitness:.3f} (needs {self.gate.threshold:.3f}), tracking moved it {moved:.2f} / "
                          f"{degrees:.1f} deg")
 
-    def _ambiguity(self, points: ScanPoints, tracked: TrackResult, source: str) -> str:
+    def _ambiguity(self, points: ScanPoints, tracked: TrackResult, source: str, ratio: float) -> str:
         """"" when ``points`` fit the map at ``tracked.pose`` clearly better than at any other pose reached from
-        seeds DISTINCT_OFFSETS_VOXELS along the sensor's x and y axes (module constants), else why not."""
+        seeds DISTINCT_OFFSETS_VOXELS along the sensor's x and y axes (every other one below ``ratio`` x its
+        fitness), else why not."""
         best, where = 0.0, 0.0
         distances = [offset * float(self.tracker.voxel) for offset in DISTINCT_OFFSETS_VOXELS]
         for seed in shifted_poses(tracked.pose, tracked.pose[:3, :2].T, distances):  # along the sensor's x and y
             other = self.tracker.align(points, seed, wide=True)
             if other.fitness > best and self._departs(tracked.pose, other.pose):
                 best, where = other.fitness, relative_motion(np.linalg.inv(tracked.pose) @ other.pose)[0]
-        if best < DISTINCT_RATIO * tracked.fitness:
+        if best < ratio * tracked.fitness:
             return ""
         return (f"; the global registration's pose ({source}) is ambiguous on the local map: a pose {where:.1f} away "
-                f"fits it nearly as well ({best:.3f} against {tracked.fitness:.3f}, needs < {DISTINCT_RATIO:.2f} x)")
+                f"fits it nearly as well ({best:.3f} against {tracked.fitness:.3f}, needs < {ratio:.2f} x)")
 
     @staticmethod
     def _recovered(record: RegistrationRecord, pair: RegistrationRecord,

@@ -121,12 +121,13 @@ class PairRegistration:
             self._classical_fallback(record, src, tgt, source, target, full_resolution_fallback)
         return record
 
-    def fallback_pair(self, source: Cloud, target: Cloud, record: RegistrationRecord) -> RegistrationRecord:
+    def fallback_pair(self, source: Cloud, target: Cloud, record: RegistrationRecord,
+                      why: str = "") -> RegistrationRecord:
         """A copy of ``record`` (of :meth:`register_pair` on ``source`` -> ``target``, with the network's result)
         with the network's pose set aside: the classical fallback's on the clouds' full finite points, accepted
         when the geometric rule accepts it, else rejected. For a caller whose own check refused the network's
-        pose (the odometry's global recovery)."""
-        redo = dataclasses.replace(record, status=REJECTED, reason="the network's pose set aside",
+        pose (the odometry's global recovery; ``why``: its reason, "; ..." appended to the record's)."""
+        redo = dataclasses.replace(record, status=REJECTED, reason=f"the network's pose set aside{why}",
                                    timings_ms=dict(record.timings_ms))
         try:
             src, tgt = self.prepare(source), self.prepare(target)
