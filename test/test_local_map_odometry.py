@@ -146,11 +146,12 @@ def test_fitness_gate_is_relative_to_recent_steps_with_a_floor():
     for value in (0.96, 0.94):
         gate.record(value)
     assert gate.threshold == pytest.approx(0.85 * 0.95) and not gate.accepts(0.75)  # an HDL-64 stream
+    assert gate.relaxed_threshold(0.9) == pytest.approx(0.9 * 0.85 * 0.95)  # the jump recovery's, below the gate
     for value in (0.6, 0.6, 0.6):  # a sparser sensor: the median follows, the floor stays
         gate.record(value)
     assert gate.threshold == pytest.approx(0.51) and gate.accepts(0.55)
     gate.reset()
-    assert gate.threshold == 0.5
+    assert gate.threshold == 0.5 and gate.relaxed_threshold(0.9) == 0.5  # the floor is never relaxed
     for bad in ({"floor": 1.5}, {"min_history": 0}, {"window": 3, "min_history": 4}):
         with pytest.raises(ValueError):
             FitnessGate(**bad)

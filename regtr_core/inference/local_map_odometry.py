@@ -52,8 +52,9 @@ RECOVERY_AGREEMENT_VOXELS, RECOVERY_AGREEMENT_DEGREES = 0.5, 2.0
 #: m along it reached a map fitness of 0.77-0.84, some above the gate, where the right ones had 0.84-0.96 (at
 #: most 0.90 x the right one's wherever the jump was recoverable; benchmarks/map_ambiguity.py, docs/ODOMETRY.md)
 DISTINCT_OFFSETS_VOXELS, DISTINCT_RATIO = (5.0, 10.0, 17.0, 25.0), 0.95
-#: a recovery pose below the gate but at least RECOVERY_GATE_RATIO x the gate may still pass, when every other pose
-#: scores below RECOVERY_DISTINCT_RATIO x its fitness: a scan far from the last mapped one sees less of the map
+#: a recovery pose below the gate but at least RECOVERY_GATE_RATIO x its relative part (never below the configured
+#: min_tracking_fitness) may still pass, when every other pose scores below RECOVERY_DISTINCT_RATIO x its fitness:
+#: a scan far from the last mapped one sees less of the map
 #: (KITTI-360, 19.5 m on: 0.82 at the right pose where the gate wants 0.84, every other pose at most 0.85 x that),
 #: while a wrong pose along a repeating street that gets this far has the right one close to it in fitness
 #: (docs/ODOMETRY.md, "Jump recovery")
@@ -218,12 +219,12 @@ class LocalMapOdometry(FrameOdometry):
         """``points`` tracked on the map from ``seed`` (4, 4) ``T_odom_scan`` (the pair pose from ``source``) with
         wide correspondences, and "" when the map agrees (the gate accepts the fitness, tracking moved it less
         than RECOVERY_AGREEMENT_VOXELS / _DEGREES, no other pose fits nearly as well: :meth:`_ambiguity` at
-        DISTINCT_RATIO; a fitness below the gate but within RECOVERY_GATE_RATIO of it passes at the stricter
-        RECOVERY_DISTINCT_RATIO), else why not ("; ..." for the reason)."""
+        DISTINCT_RATIO; a fitness below the gate but within RECOVERY_GATE_RATIO of it, and not below its floor,
+        passes at the stricter RECOVERY_DISTINCT_RATIO), else why not ("; ..." for the reason)."""
         tracked = self.tracker.align(points, seed, wide=True)
         moved, degrees = relative_motion(np.linalg.inv(seed) @ tracked.pose)
         above = self.gate.accepts(tracked.fitness)
-        if ((above or tracked.fitness >= RECOVERY_GATE_RATIO * self.gate.threshold)
+        if ((above or tracked.fitness >= self.gate.relaxed_threshold(RECOVERY_GATE_RATIO))
                 and moved <= RECOVERY_AGREEMENT_VOXELS * float(self.tracker.voxel)
                 and degrees <= RECOVERY_AGREEMENT_DEGREES):
             return tracked, self._ambiguity(points, tracked, source, DISTINCT_RATIO if above else

@@ -221,6 +221,11 @@ class FitnessGate:
         """Whether ``fitness`` passes :attr:`threshold` (does not record it)."""
         return bool(fitness >= self.threshold)
 
+    def relaxed_threshold(self, factor: float) -> float:
+        """:attr:`threshold` with its relative part scaled by ``factor``; the floor stays (a configured minimum is
+        never relaxed)."""
+        return max(self.floor, factor * self.threshold)
+
     def record(self, fitness: float) -> None:
         """Remember the fitness of an accepted step."""
         self._history = (self._history + [float(fitness)])[-self.window:]
