@@ -54,10 +54,9 @@ RECOVERY_AGREEMENT_VOXELS, RECOVERY_AGREEMENT_DEGREES = 0.5, 2.0
 DISTINCT_OFFSETS_VOXELS, DISTINCT_RATIO = (5.0, 10.0, 17.0, 25.0), 0.95
 #: a recovery pose below the gate but at least RECOVERY_GATE_RATIO x its relative part (never below the configured
 #: min_tracking_fitness) may still pass, when every other pose scores below RECOVERY_DISTINCT_RATIO x its fitness:
-#: a scan far from the last mapped one sees less of the map
-#: (KITTI-360, 19.5 m on: 0.82 at the right pose where the gate wants 0.84, every other pose at most 0.85 x that),
-#: while a wrong pose along a repeating street that gets this far has the right one close to it in fitness
-#: (docs/ODOMETRY.md, "Jump recovery")
+#: a scan far from the last mapped one sees less of the map (KITTI-360, 19.5 m on: 0.82 at the right pose where the
+#: gate wants 0.84, every other pose at most 0.85 x that), while a wrong pose along a repeating street that gets
+#: this far has the right one close to it in fitness (docs/ODOMETRY.md, "Jump recovery")
 RECOVERY_GATE_RATIO, RECOVERY_DISTINCT_RATIO = 0.9, 0.9
 
 
@@ -223,15 +222,14 @@ class LocalMapOdometry(FrameOdometry):
         passes at the stricter RECOVERY_DISTINCT_RATIO), else why not ("; ..." for the reason)."""
         tracked = self.tracker.align(points, seed, wide=True)
         moved, degrees = relative_motion(np.linalg.inv(seed) @ tracked.pose)
-        above = self.gate.accepts(tracked.fitness)
-        if ((above or tracked.fitness >= self.gate.relaxed_threshold(RECOVERY_GATE_RATIO))
-                and moved <= RECOVERY_AGREEMENT_VOXELS * float(self.tracker.voxel)
+        above, relaxed = self.gate.accepts(tracked.fitness), self.gate.relaxed_threshold(RECOVERY_GATE_RATIO)
+        if ((above or tracked.fitness >= relaxed) and moved <= RECOVERY_AGREEMENT_VOXELS * float(self.tracker.voxel)
                 and degrees <= RECOVERY_AGREEMENT_DEGREES):
             return tracked, self._ambiguity(points, tracked, source, DISTINCT_RATIO if above else
                                             RECOVERY_DISTINCT_RATIO)
         return tracked, (f"; the global registration's pose ({source}) does not fit the local map: fitness "
-                         f"{tracked.fitness:.3f} (needs {self.gate.threshold:.3f}), tracking moved it {moved:.2f} / "
-                         f"{degrees:.1f} deg")
+                         f"{tracked.fitness:.3f} (needs {self.gate.threshold:.3f}, or {relaxed:.3f} when unambiguous), "
+                         f"tracking moved it {moved:.2f} / {degrees:.1f} deg")
 
     def _ambiguity(self, points: ScanPoints, tracked: TrackResult, source: str, ratio: float) -> str:
         """"" when ``points`` fit the map at ``tracked.pose`` clearly better than at any other pose reached from
