@@ -90,6 +90,24 @@ def test_polish_best_measures_the_margin_over_poses_found_elsewhere():
     assert alone.rival_margin == float("inf")  # both runs end at one pose: no rival
 
 
+def test_polish_best_lists_the_near_ties_within_the_band():
+    """With a tie band, the runs that end at rival poses and score within the band of the winner are listed once
+    each, best first, with their score less the winner's; without a band, or when the winner leads by more, none."""
+    tgt = room().astype(np.float32)
+    gt = make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03))
+    src = moved_room(gt)
+    far = make_pose((0, 0, 0), (50.0, 0, 0))  # ends where it started, explaining nothing: score 0
+    seeds = [far, np.eye(4), far @ make_pose((0, 0, 0), (0.001, 0, 0))]  # the far pose twice (one polish)
+    best, fit = polish_best(src, tgt, seeds, 0.5, 0.05, iterations=20, tie_band=1.0)
+    assert best == 1 and fit.rival_margin == pytest.approx(fit.fitness)
+    assert [index for index, _ in fit.near_ties] == [0]  # the far pose once; the winner is not its own tie
+    tie = fit.near_ties[0][1]
+    assert np.array_equal(tie.pose, far) and tie.rival_margin == pytest.approx(-fit.fitness)
+    assert polish_best(src, tgt, seeds, 0.5, 0.05, iterations=20)[1].near_ties == ()  # no band
+    narrow = polish_best(src, tgt, seeds, 0.5, 0.05, iterations=20, tie_band=0.5 * fit.fitness)[1]
+    assert narrow.near_ties == () and narrow.rival_margin == pytest.approx(fit.fitness)
+
+
 def test_shifted_poses_move_along_each_direction_both_ways():
     pose = make_pose((0, 0, 30), (1.0, 2.0, 0.0))
     moved = shifted_poses(pose, np.eye(3)[:2], [5.0, 10.0])

@@ -8,7 +8,9 @@
    confidence and covariance (:mod:`regtr_core.inference.confidence`); for an outdoor-size pair (target wider than
    ``search_min_extent``: LiDAR sweeps) the network also registers the source turned to the other
    ``search_headings`` headings, and ``Registrar.search_pose`` searches around every heading's pose along the
-   target's axes; the best-scoring pose replaces the first (``pose_source`` "network+search");
+   target's axes; the best-scoring pose replaces the first (``pose_source`` "network+search"), and among poses
+   scoring within the rule's ``min_rival_margin`` of each other the finer free-space test picks
+   (:mod:`regtr_core.inference.near_ties`);
 3. the acceptance decision (:meth:`~PairRegistration.decide`): the geometric rule of
    :func:`regtr_core.inference.acceptance.accepts` on the polish's :class:`~regtr_core.inference.acceptance.Evidence` with the
    :class:`~regtr_core.inference.acceptance.Thresholds` in force, then, without a motion prior, the network's own confidence
@@ -268,7 +270,7 @@ class PairRegistration:
                     turned = (src @ turn[:3, :3].T).astype(np.float32)
                     poses.append(np.asarray(self._registrar_call(turned, tgt).pose, dtype=np.float64) @ turn)
                 result = self.registrar.search_pose(src, tgt, poses, SEARCH_OFFSETS_VOXELS, network, SEARCH_SOURCE,
-                                                    cfg.sensor_frames)
+                                                    cfg.sensor_frames, self.thresholds(network).min_rival_margin)
         except ValueError as exc:
             record.reason += f"; the search failed: {exc}"
             return

@@ -43,6 +43,8 @@ AGREE_DEG = 2.0
 #: polished poses farther apart than this many last gates or this rotation (degrees) are rivals: distinct fits of
 #: the clouds, whose score difference is the returned pose's ``rival_margin`` (polish_best)
 RIVAL_GATES, RIVAL_DEG = 2.0, 10.0
+#: at most this many near ties besides the returned pose (polish_best's ``tie_band``)
+MAX_NEAR_TIES = 3
 #: ICP gates up to this many last gates query the target by fixed-radius search (TargetIndex: faster there, measured
 #: on real fragments up to about 2.75; PERFORMANCE.md)
 BOUNDED_SEARCH_GATES = 2.75
@@ -73,7 +75,9 @@ class RefineResult:
     witness seeds' runs all ended within ``AGREE_DEG`` and the last gate of this pose (False for a single
     seed); rival_margin: :func:`polish_best`'s score of this pose less the best score of a run that ended at a
     rival pose (``RIVAL_GATES`` / ``RIVAL_DEG`` away; inf when no run did): how clearly the clouds fit here rather
-    than elsewhere."""
+    than elsewhere; near_ties: with :func:`polish_best`'s ``tie_band``, (seed index, result) of each run that ended at a
+    rival pose scoring within ``tie_band`` of this one, best first, each pose a rival of this one and of every
+    earlier tie, at most ``MAX_NEAR_TIES``; a tie's ``rival_margin`` is its score less this one's (at most 0)."""
 
     pose: np.ndarray
     accepted: bool
@@ -83,6 +87,7 @@ class RefineResult:
     translation_conditioning: float = 0.0
     seeds_agree: bool = False
     rival_margin: float = float("inf")
+    near_ties: tuple[tuple[int, "RefineResult"], ...] = ()
 
     @property
     def fitness(self) -> float:
@@ -228,7 +233,7 @@ def shifted_poses(pose: np.ndarray, directions: np.ndarray, distances: Sequence[
 def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], max_distance: float,
                 min_distance: float, iterations: int = 15,
                 penalty: Optional[Callable[[np.ndarray], float]] = None,
-                witnesses: Optional[Sequence[int]] = None) -> tuple[int, RefineResult]:
+                witnesses: Optional[Sequence[int]] = None, tie_band: float = 0.0) -> tuple[int, RefineResult]:
     """:func:`point_to_plane_icp` from every (4, 4) seed (source -> target) on one target index.
 
     Returns the index of the seed whose result scores best and that result. The score is the fraction of the
@@ -240,7 +245,8 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     put it. A seed within ``SAME_SEED_DEG`` and a tenth of ``min_distance`` of an earlier one, and a run that
     comes within ``AGREE_DEG`` and ``min_distance`` of an earlier one after any ICP step, share that run's
     result (and agree with it). ``rival_margin``: the returned score less the best score of the runs that ended
-    at a rival pose (farther than ``RIVAL_GATES`` last gates or ``RIVAL_DEG``; inf without one).
+    at a rival pose (farther than ``RIVAL_GATES`` last gates or ``RIVAL_DEG``; inf without one). ``tie_band`` > 0:
+    the result's ``near_ties`` lists the rival poses that score within it (``RefineResult``).
     """
     if not (max_distance > 0 and min_distance > 0):
         raise ValueError(f"ICP distances must be positive, got {max_distance}, {min_distance}")
@@ -264,7 +270,22 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     rivals = [score[i] for i in range(len(results)) if np.isfinite(score[i])
               and not _same_pose(results[i].pose, results[best].pose, RIVAL_GATES * min_distance, RIVAL_DEG)]
     margin = score[best] - max(rivals) if rivals else float("inf")
-    return best, replace(results[best], seeds_agree=agree, rival_margin=float(margin))
+    ties = _near_ties(results, score, best, tie_band, min_distance) if 0 < tie_band and margin <= tie_band else ()
+    return best, replace(results[best], seeds_agree=agree, rival_margin=float(margin), near_ties=ties)
+
+
+def _near_ties(results: list[RefineResult], score: list[float], best: int, band: float,
+               min_distance: float) -> tuple[tuple[int, RefineResult], ...]:
+    """:func:`polish_best`'s near ties of run ``best``: (index, result with ``rival_margin`` = its score less the best
+    score) of the runs scoring within ``band`` of it, best first, each at a rival pose of every pose taken before."""
+    taken, ties = [best], []
+    for i in sorted((i for i in range(len(results)) if np.isfinite(score[i])), key=lambda i: (-score[i], i)):
+        if len(ties) == MAX_NEAR_TIES or score[i] < score[best] - band:
+            break
+        if not any(_same_pose(results[i].pose, results[j].pose, RIVAL_GATES * min_distance, RIVAL_DEG) for j in taken):
+            taken.append(i)
+            ties.append((i, replace(results[i], rival_margin=float(score[i] - score[best]))))
+    return tuple(ties)
 
 
 def _same_pose(a: np.ndarray, b: np.ndarray, translation: float, degrees: float = SAME_SEED_DEG) -> bool:

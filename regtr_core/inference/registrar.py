@@ -25,6 +25,7 @@ from regtr_core.inference.free_space import FreeSpaceTest
 from regtr_core.inference.kabsch import consensus_weights, robust_kabsch, stack_directions
 from regtr_core.inference.matching import mutual_nearest
 from regtr_core.inference.model import RegTR
+from regtr_core.inference.near_ties import choose_near_tie
 from regtr_core.inference.preprocess import build_pyramid, grid_subsample
 from regtr_core.inference.profiles import AUTO, CUSTOM, PROFILES, bundled_weights, check_profile, choose_profile
 from regtr_core.inference.refine import point_to_plane_icp, polish_best, shifted_poses
@@ -306,8 +307,9 @@ class Registrar:
                     seeds = list(fits.values())
                     n_network = len(seeds)
                     seeds += [] if guess is None else [self._to_network_units(guess, scale)]
-                    best, fit, free_space = self._polish(src_net, tgt_net, seeds, icp, sensor_frames,
-                                                         [i for i, name in enumerate(fits) if name in DIRECTIONS])
+                    best, fit, free_space_test = self._polish(src_net, tgt_net, seeds, icp, sensor_frames,
+                                                              [i for i, name in enumerate(fits) if name in DIRECTIONS])
+                    free_space = free_space_test(fit.pose)
                 refined_pose, refined = fit.pose, not np.array_equal(fit.pose, net_pose)
                 source, fitness, rms = ("network" if best < n_network else "initial_guess"), fit.fitness, \
                     fit.inlier_rms_ratio
@@ -346,7 +348,8 @@ class Registrar:
         return self._polish_given(src_xyz, tgt_xyz, [pose], (), like, pose_source, sensor_frames, last_gate_only=True)
 
     def search_pose(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], offsets: Sequence[float],
-                    like: RegistrationResult, pose_source: str, sensor_frames: bool = True) -> RegistrationResult:
+                    like: RegistrationResult, pose_source: str, sensor_frames: bool = True,
+                    tie_band: float = 0.0) -> RegistrationResult:
         """A search around given poses: the full polish from each (4, 4) source -> target pose of ``poses`` and
         from each moved by every ``offsets`` level-0 voxels (the model's ``first_subsampling_dl``) along the
         target frame's x and y axes; the best-scoring pose wins, as in the network's own polish.
@@ -356,13 +359,17 @@ class Registrar:
         :meth:`polish_pose`) with the winner and its evidence, ``seeds_agree`` False, and ``rival_margin``: how much
         better it scores than the best pose the search ended at elsewhere (a repeating street gives two poses that
         fit nearly as well). The winner is finished by ICP on the full clouds (``FINISH_GATE_RATIO``); its evidence
-        is the level-0 polish's. Raises as :meth:`polish_pose`."""
+        is the level-0 polish's. ``tie_band`` > 0 (the rule's ``min_rival_margin``) with ``sensor_frames``: when poses
+        elsewhere score within it, the winner and each of them (``refine.MAX_NEAR_TIES``) are finished and the one
+        the free space at a finer scale contradicts least is returned (:mod:`regtr_core.inference.near_ties`), with its own
+        level-0 evidence and margin (at most 0 when it was not the level-0 winner). Raises as
+        :meth:`polish_pose`."""
         return self._polish_given(src_xyz, tgt_xyz, poses, offsets, like, pose_source, sensor_frames,
-                                  last_gate_only=False)
+                                  last_gate_only=False, tie_band=tie_band if sensor_frames else 0.0)
 
     def _polish_given(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], offsets: Sequence[float],
                       like: RegistrationResult, pose_source: str, sensor_frames: bool,
-                      last_gate_only: bool) -> RegistrationResult:
+                      last_gate_only: bool, tie_band: float = 0.0) -> RegistrationResult:
         """:meth:`polish_pose` / :meth:`search_pose`: the polish from ``poses`` and their ``offsets`` seeds."""
         icp = self.refinement(None)
         if icp is None:
@@ -380,12 +387,19 @@ class Registrar:
             seeds += group
             origins += [pose] * len(group)
         gates = {**icp, "max_distance": icp["min_distance"]} if last_gate_only else icp
-        best, fit, free_space = self._polish(src_net, tgt_net, seeds, gates, sensor_frames, [])
+        best, fit, free_space_test = self._polish(src_net, tgt_net, seeds, gates, sensor_frames, [], tie_band)
         pose = fit.pose
         if not last_gate_only:  # the evidence stays the level-0 polish's, which the rule's thresholds were set on
             src_full, tgt_full = (np.asarray(cloud, dtype=np.float64) * scale for cloud in (src_xyz, tgt_xyz))
-            pose = point_to_plane_icp(src_full, tgt_full, pose, icp["min_distance"],
-                                      FINISH_GATE_RATIO * icp["min_distance"], int(icp["iterations"])).pose
+            runs = [(best, fit), *fit.near_ties]
+            finished = [point_to_plane_icp(src_full, tgt_full, run.pose, icp["min_distance"],
+                                           FINISH_GATE_RATIO * icp["min_distance"], int(icp["iterations"])).pose
+                        for _, run in runs]
+            pick = 0 if len(runs) == 1 else choose_near_tie(  # level-0 scores relative to the winner's
+                src_full, tgt_full, finished, [0.0, *(tie.rival_margin for _, tie in fit.near_ties)],
+                float(self.config.first_subsampling_dl), FREE_SPACE_WEIGHT)
+            (best, fit), pose = runs[pick], finished[pick]
+        free_space = free_space_test(fit.pose)
         timings = {**like.timings_ms, "refine": (time.perf_counter() - t_start) * 1e3}
         return replace(like, pose=self._to_input_units(pose, scale), coarse_pose=origins[best], refined=True,
                        pose_source=pose_source, fitness=fit.fitness,
@@ -396,16 +410,18 @@ class Registrar:
 
     @staticmethod
     def _polish(src_net: np.ndarray, tgt_net: np.ndarray, seeds: list[np.ndarray], icp: Mapping[str, Any],
-                sensor_frames: bool, witnesses: list[int]) -> tuple[int, Any, float]:
+                sensor_frames: bool, witnesses: list[int],
+                tie_band: float = 0.0) -> tuple[int, Any, FreeSpaceTest]:
         """:func:`regtr_core.inference.refine.polish_best` of the (4, 4) network-unit ``seeds`` on the level-0 clouds
-        ``src_net`` / ``tgt_net`` with the ``icp`` gates, scored with the free-space penalty when ``sensor_frames``;
-        returns (index of the best seed, its RefineResult, its free-space violation)."""
+        ``src_net`` / ``tgt_net`` with the ``icp`` gates (and its ``tie_band``), scored with the free-space penalty when
+        ``sensor_frames``; returns (index of the best seed, its RefineResult, the free-space test of the pair, which
+        gives any pose's violation)."""
         free_space_test = FreeSpaceTest(src_net, tgt_net, FREE_SPACE_MARGIN * icp["min_distance"])
         best, fit = polish_best(src_net, tgt_net, seeds, icp["max_distance"], icp["min_distance"],
                                 int(icp["iterations"]),
                                 penalty=(lambda pose: FREE_SPACE_WEIGHT * free_space_test(pose))
-                                if sensor_frames else None, witnesses=witnesses)
-        return best, fit, free_space_test(fit.pose)
+                                if sensor_frames else None, witnesses=witnesses, tie_band=tie_band)
+        return best, fit, free_space_test
 
     @staticmethod
     def _seed_poses(state: Any, src_coor: torch.Tensor, src_logit: torch.Tensor, tgt_coor: torch.Tensor,
@@ -528,7 +544,8 @@ class ProfileRegistrar:
         return self.registrar(like.profile).polish_pose(src_xyz, tgt_xyz, pose, like, pose_source, sensor_frames)
 
     def search_pose(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], offsets: Sequence[float],
-                    like: RegistrationResult, pose_source: str, sensor_frames: bool = True) -> RegistrationResult:
+                    like: RegistrationResult, pose_source: str, sensor_frames: bool = True,
+                    tie_band: float = 0.0) -> RegistrationResult:
         """:meth:`Registrar.search_pose` with the model that produced ``like`` (its ``profile``)."""
         return self.registrar(like.profile).search_pose(src_xyz, tgt_xyz, poses, offsets, like, pose_source,
-                                                        sensor_frames)
+                                                        sensor_frames, tie_band)
