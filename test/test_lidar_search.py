@@ -68,6 +68,25 @@ def test_the_search_refuses_a_sweep_of_another_place(shared_dir, riverside_pairs
     assert record.status == "rejected" and record.reason, record.pose_source
 
 
+def test_a_near_tie_along_the_street_is_decided_by_the_finer_free_space(riverside_pairs):
+    """Riverside02 keyframes 8 -> 15 (24 m apart, turned by 96 deg): the search ends at the right pose and at one
+    22 m along the street whose level-0 scores differ by about 0.001, so which of them the level-0 score prefers
+    can depend on the CPU's float kernels. The near-tie choice (regtr_core.inference.near_ties) returns the right
+    one either way, and the rule still refuses it: its margin over the other is far below min_rival_margin."""
+    from regtr_core import Registrar
+    from regtr_core.evaluation.lidar_pairs import checked_pair
+    from regtr_core.inference.pipeline_config import PipelineConfig
+
+    sequence, _ = riverside_pairs
+    pair = checked_pair(sequence, 8, 15, random_yaw=True, seed=0)
+    assert pair.verdict.verified and abs(pair.yaw_deg) > 90.0
+    record = _register(Registrar.default(), PipelineConfig(), *pair.clouds(sequence))
+    assert metrics.relative_rotation_error(pair.pose_gt, record.pose) < 5.0
+    assert metrics.relative_translation_error(pair.pose_gt, record.pose) < 2.0
+    assert record.status == "rejected" and "rival margin" in record.reason, record.reason
+    assert abs(record.result.rival_margin) < 0.01
+
+
 @pytest.mark.parametrize("holes", [False, True], ids=["flat", "flat_with_nan_rows"])
 def test_the_search_refuses_degenerate_outdoor_input_with_a_reason(holes):
     """An 80 m flat ground patch against itself (no structure to fix the translation; half the source rows NaN in
