@@ -79,33 +79,56 @@ def test_polish_best_keeps_the_seed_that_fits_best():
         polish_best(src, tgt, [], 0.5, 0.05)
 
 
+def room_and_half_copy(shift: float = 50.0) -> np.ndarray:
+    """(M, 3) float32 target: :func:`room` and, ``shift`` along x, a copy of its half at x below the median: a
+    second, partial fit of the room's source elsewhere."""
+    pts = room()
+    half = pts[pts[:, 0] < np.median(pts[:, 0])] + np.array([shift, 0.0, 0.0])
+    return np.concatenate([pts, half]).astype(np.float32)
+
+
 def test_polish_best_measures_the_margin_over_poses_found_elsewhere():
+    tgt = room_and_half_copy()
+    gt = make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03))
+    src = moved_room(gt)
+    copy = make_pose((0, 0, 0), (50.0, 0, 0)) @ gt  # lays the source on the half copy
+    _, fit = polish_best(src, tgt, [np.eye(4), copy], max_distance=0.5, min_distance=0.05, iterations=20)
+    _, there = polish_best(src, tgt, [copy], 0.5, 0.05, 20)
+    assert 0.2 < there.fitness < 0.8 * fit.fitness
+    assert fit.rival_margin == pytest.approx(fit.fitness - there.fitness)  # its score less the copy's
+    _, alone = polish_best(src, tgt, [np.eye(4), make_pose((0, 0, 0), (0.01, 0, 0))], 0.5, 0.05, 20)
+    assert alone.rival_margin == float("inf")  # both runs end at one pose: no rival
+
+
+def test_a_run_that_explains_nothing_neither_wins_nor_rivals():
+    """A seed moved off the target matches nothing and stays put: fitness 0 and nothing to violate, so it scores
+    -inf, not 0 above a real fit that the penalty pushes below 0."""
     tgt = room().astype(np.float32)
     gt = make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03))
     src = moved_room(gt)
-    far = make_pose((0, 0, 0), (50.0, 0, 0))  # a run that ends elsewhere, explaining nothing
-    _, fit = polish_best(src, tgt, [np.eye(4), far], max_distance=0.5, min_distance=0.05, iterations=20)
-    assert fit.rival_margin == pytest.approx(fit.fitness)  # its score less the far run's 0
-    _, alone = polish_best(src, tgt, [np.eye(4), make_pose((0, 0, 0), (0.01, 0, 0))], 0.5, 0.05, 20)
-    assert alone.rival_margin == float("inf")  # both runs end at one pose: no rival
+    far = make_pose((0, 0, 0), (50.0, 0, 0))
+    best, fit = polish_best(src, tgt, [far, np.eye(4)], 0.5, 0.05, 20, penalty=lambda pose: 2.0)
+    assert best == 1 and np.allclose(fit.pose, gt, atol=1e-4) and fit.rival_margin == float("inf")
+    first, nothing = polish_best(src, tgt, [far, far @ make_pose((0, 0, 0), (5.0, 0, 0))], 0.5, 0.05, 20)
+    assert first == 0 and nothing.fitness == 0.0 and np.array_equal(nothing.pose, far)  # no fit at all: the first seed
 
 
 def test_polish_best_lists_the_near_ties_within_the_band():
     """With a tie band, the runs that end at rival poses and score within the band of the winner are listed once
     each, best first, with their score less the winner's; without a band, or when the winner leads by more, none."""
-    tgt = room().astype(np.float32)
+    tgt = room_and_half_copy()
     gt = make_pose((1.0, 1.5, 2.5), (0.05, -0.08, 0.03))
     src = moved_room(gt)
-    far = make_pose((0, 0, 0), (50.0, 0, 0))  # ends where it started, explaining nothing: score 0
-    seeds = [far, np.eye(4), far @ make_pose((0, 0, 0), (0.001, 0, 0))]  # the far pose twice (one polish)
+    copy = make_pose((0, 0, 0), (50.0, 0, 0)) @ gt
+    seeds = [copy, np.eye(4), copy @ make_pose((0, 0, 0), (0.001, 0, 0))]  # the copy's pose twice (one polish)
     best, fit = polish_best(src, tgt, seeds, 0.5, 0.05, iterations=20, tie_band=1.0)
-    assert best == 1 and fit.rival_margin == pytest.approx(fit.fitness)
-    assert [index for index, _ in fit.near_ties] == [0]  # the far pose once; the winner is not its own tie
+    assert best == 1 and 0 < fit.rival_margin < fit.fitness
+    assert [index for index, _ in fit.near_ties] == [0]  # the copy's pose once; the winner is not its own tie
     tie = fit.near_ties[0][1]
-    assert np.array_equal(tie.pose, far) and tie.rival_margin == pytest.approx(-fit.fitness)
+    assert np.allclose(tie.pose, copy, atol=1e-3) and tie.rival_margin == pytest.approx(-fit.rival_margin)
     assert polish_best(src, tgt, seeds, 0.5, 0.05, iterations=20)[1].near_ties == ()  # no band
-    narrow = polish_best(src, tgt, seeds, 0.5, 0.05, iterations=20, tie_band=0.5 * fit.fitness)[1]
-    assert narrow.near_ties == () and narrow.rival_margin == pytest.approx(fit.fitness)
+    narrow = polish_best(src, tgt, seeds, 0.5, 0.05, iterations=20, tie_band=0.5 * fit.rival_margin)[1]
+    assert narrow.near_ties == () and narrow.rival_margin == pytest.approx(fit.rival_margin)
 
 
 def test_shifted_poses_move_along_each_direction_both_ways():

@@ -56,7 +56,8 @@ SEARCH_SOURCE = "network+search"
 #: the search's moves of every heading's pose along the target's x and y axes, in level-0 voxels (the model's
 #: ``first_subsampling_dl``: 1 m for a LiDAR sweep with the bundled model): the network's translation of sweeps 10-30 m
 #: apart falls short by up to their distance, and the polish's first gate (8 voxels) pulls in what lies between
-SEARCH_OFFSETS_VOXELS = (5.0, 10.0, 17.0, 25.0)
+#: (35: chosen on the development sets, docs/ACCEPTANCE.md "Outdoor pairs: the search")
+SEARCH_OFFSETS_VOXELS = (5.0, 10.0, 17.0, 25.0, 35.0)
 
 
 @contextmanager
