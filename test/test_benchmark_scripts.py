@@ -91,20 +91,22 @@ def test_lidar_targets_table_says_which_of_issue_25s_musts_hold():
     assert "| acceptance precision ≥ 98 % | yes |" in table
 
 
-def test_eval_near_ties_prints_both_modes_per_set_and_a_figure(shared_dir, tmp_path, capsys, monkeypatch):
-    """One synthetic street pair and the first Livox pairs, each registered with and without the near-tie choice;
-    the shipped MAX_NEAR_TIES is restored afterwards."""
+def test_eval_search_dev_prints_each_variant_per_set_and_a_figure(shared_dir, tmp_path, capsys, monkeypatch):
+    """One synthetic street pair and the first Livox pairs, each registered by the shipped search and with two of
+    its choices undone; the shipped settings are restored afterwards."""
     import regtr_core.inference.refine as refine
 
     if not (shared_dir / "data" / "lidar_keyframes").is_dir():
         pytest.skip("../shared/data/lidar_keyframes is not available")
-    script = load_script("eval_near_ties")
-    figure = tmp_path / "near_ties.png"
-    monkeypatch.setattr("sys.argv", ["eval_near_ties", "--draw", "1600000:1", "--sequence", "HKU_2_bag",
-                                     "--limit", "3", "--figure", str(figure)])
-    shipped = refine.MAX_NEAR_TIES
+    script = load_script("eval_search_dev")
+    figure = tmp_path / "search.png"
+    monkeypatch.setattr("sys.argv", ["eval_search_dev", "--draw", "1600000:1", "--sequence", "HKU_2_bag",
+                                     "--limit", "3", "--variant", "empty runs scored", "--variant",
+                                     "no near-tie choice", "--figure", str(figure)])
+    shipped = refine.MAX_NEAR_TIES, refine.run_score
     assert script.main() == 0
-    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| synthetic")
-            or line.startswith("| HKU_2")]
+    out = capsys.readouterr().out
+    assert "| set | pairs | shipped | empty runs scored | no near-tie choice |" in out
+    rows = [line for line in out.splitlines() if line.startswith("| synthetic") or line.startswith("| HKU_2")]
     assert len(rows) == 2 and rows[0].split("|")[2].strip() == "1", rows
-    assert figure.is_file() and refine.MAX_NEAR_TIES == shipped
+    assert figure.is_file() and (refine.MAX_NEAR_TIES, refine.run_score) == shipped

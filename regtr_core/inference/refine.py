@@ -230,6 +230,13 @@ def shifted_poses(pose: np.ndarray, directions: np.ndarray, distances: Sequence[
     return moved
 
 
+def run_score(fit: RefineResult, penalty: float) -> float:
+    """:func:`polish_best`'s score of one run: the fraction of the source it explains less ``penalty``; -inf when it
+    explains none (a seed moved off the target that matched nothing and stayed put: with nothing matched it has
+    nothing to violate either, and its 0 would beat real fits that the penalty puts just below 0)."""
+    return fit.fitness - penalty if fit.fitness > 0 else -np.inf
+
+
 def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], max_distance: float,
                 min_distance: float, iterations: int = 15,
                 penalty: Optional[Callable[[np.ndarray], float]] = None,
@@ -238,8 +245,9 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
 
     Returns the index of the seed whose result scores best and that result. The score is the fraction of the
     source it explains (``RefineResult.fitness``) minus ``penalty(pose)`` when given (the registrar's: its
-    free-space violation, weighted); the earlier seed wins ties. A run that explains none of the source scores
-    -inf: it neither wins (unless every run does so: then the first seed's result is returned) nor rivals. The result comes with ``seeds_agree`` set when
+    free-space violation, weighted; :func:`run_score`); the earlier seed wins ties. A run that explains none of the
+    source scores -inf: it neither wins (unless no run explains anything: then the first seed's result is returned)
+    nor rivals. The result comes with ``seeds_agree`` set when
     the runs of the ``witnesses`` (seed indices; default: all seeds) other than the returned one, at least one,
     all end within ``AGREE_DEG`` and ``min_distance`` of it: independent starts that converge to one pose are
     evidence that the pose is pinned down, where a pose free to slide along a corridor stays wherever each start
@@ -263,9 +271,7 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     results = _icp_runs(src64, tgt64, tree, normals, inits, max_distance, min_distance, iterations)
     runs = {id(r): r for r in results}  # a shared run is scored once
     penalties = {key: 0.0 if penalty is None else penalty(r.pose) for key, r in runs.items()}
-    # a run that explains none of the source (a seed moved off the target that found no match) is no fit of the
-    # clouds: with nothing matched it has nothing to violate either, so its score would beat real fits
-    score = [r.fitness - penalties[id(r)] if r.fitness > 0 else -np.inf for r in results]
+    score = [run_score(r, penalties[id(r)]) for r in results]
     best = max(range(len(results)), key=lambda i: (score[i], -i))
     others = [i for i in (range(len(results)) if witnesses is None else witnesses) if i != best]
     agree = bool(others) and all(_same_pose(results[i].pose, results[best].pose, min_distance, AGREE_DEG)
