@@ -44,7 +44,8 @@ VARIANTS: dict[str, tuple[tuple[Any, str, Any], ...]] = {
     "shipped": (),
     "offsets to 25 voxels": ((pair_registration, "SEARCH_OFFSETS_VOXELS",
                               pair_registration.SEARCH_OFFSETS_VOXELS[:-1]),),
-    "empty runs scored": ((refine, "run_score", lambda fit, penalty: fit.fitness - penalty),),
+    "empty runs scored": ((refine, "run_score",
+                           lambda fit, penalty: fit.fitness - (0.0 if penalty is None else penalty(fit.pose))),),
     "no near-tie choice": ((refine, "MAX_NEAR_TIES", 0),),
 }
 

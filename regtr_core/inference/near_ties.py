@@ -6,7 +6,7 @@ of two 1.4 m gates) can rate the right pose and one a street length off almost a
 anywhere along the street, and at that margin only whole buildings out of place count. Poles, trees, parked cars
 and corners laid into the space the other sensor saw empty are what tell the poses apart, and they show at a finer
 scale. So each nearly tied pose, finished on the full clouds, has its free-space violation measured again on the
-clouds cut to ``VOXEL`` level-0 voxels with a depth margin of ``FREE_SPACE_MARGIN`` voxels
+clouds cut to ``GRID_VOXELS`` level-0 voxels with a depth margin of ``MARGIN_VOXELS`` voxels
 (:mod:`regtr_core.inference.free_space`), and the pose with the highest level-0 score less ``FREE_SPACE_WEIGHT`` times
 that violation wins.
 
@@ -25,11 +25,11 @@ import numpy as np
 from regtr_core.inference.free_space import FreeSpaceTest
 from regtr_core.inference.preprocess import grid_subsample
 
-__all__ = ["VOXEL", "FREE_SPACE_MARGIN", "choose_near_tie"]
+__all__ = ["GRID_VOXELS", "MARGIN_VOXELS", "choose_near_tie"]
 
 #: grid of the clouds the ties' free space is measured on, and its depth tolerance, in level-0 voxels (1 m for a
 #: LiDAR sweep with the bundled models)
-VOXEL, FREE_SPACE_MARGIN = 0.3, 1.0
+GRID_VOXELS, MARGIN_VOXELS = 0.3, 1.0
 
 
 def choose_near_tie(src: np.ndarray, tgt: np.ndarray, poses: Sequence[np.ndarray], scores: Sequence[float],
@@ -39,7 +39,7 @@ def choose_near_tie(src: np.ndarray, tgt: np.ndarray, poses: Sequence[np.ndarray
 
     src (N, 3) source sensor frame, tgt (M, 3) target sensor frame, in the units of ``voxel`` (the model's level-0
     voxel); ``free_space_weight``: the level-0 score's weight of the violation."""
-    src_grid, tgt_grid = (grid_subsample(np.asarray(cloud, dtype=np.float32), VOXEL * voxel).numpy()
+    src_grid, tgt_grid = (grid_subsample(np.asarray(cloud, dtype=np.float32), GRID_VOXELS * voxel).numpy()
                           for cloud in (src, tgt))
-    free_space = FreeSpaceTest(src_grid, tgt_grid, FREE_SPACE_MARGIN * voxel)
+    free_space = FreeSpaceTest(src_grid, tgt_grid, MARGIN_VOXELS * voxel)
     return int(np.argmax([score - free_space_weight * free_space(pose) for pose, score in zip(poses, scores)]))

@@ -230,11 +230,14 @@ def shifted_poses(pose: np.ndarray, directions: np.ndarray, distances: Sequence[
     return moved
 
 
-def run_score(fit: RefineResult, penalty: float) -> float:
-    """:func:`polish_best`'s score of one run: the fraction of the source it explains less ``penalty``; -inf when it
-    explains none (a seed moved off the target that matched nothing and stayed put: with nothing matched it has
-    nothing to violate either, and its 0 would beat real fits that the penalty puts just below 0)."""
-    return fit.fitness - penalty if fit.fitness > 0 else -np.inf
+def run_score(fit: RefineResult, penalty: Optional[Callable[[np.ndarray], float]]) -> float:
+    """:func:`polish_best`'s score of one run: the fraction of the source it explains less ``penalty(fit.pose)`` when
+    given; -inf when it explains none (a seed moved off the target that matched nothing and stayed put: with nothing
+    matched it has nothing to violate either, and its 0 would beat real fits that the penalty puts just below 0), and
+    then the penalty is not evaluated."""
+    if not fit.fitness > 0:
+        return -np.inf
+    return fit.fitness - (0.0 if penalty is None else penalty(fit.pose))
 
 
 def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], max_distance: float,
@@ -270,8 +273,8 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     normals = target_normals(tgt64)
     results = _icp_runs(src64, tgt64, tree, normals, inits, max_distance, min_distance, iterations)
     runs = {id(r): r for r in results}  # a shared run is scored once
-    penalties = {key: 0.0 if penalty is None else penalty(r.pose) for key, r in runs.items()}
-    score = [run_score(r, penalties[id(r)]) for r in results]
+    run_scores = {key: run_score(r, penalty) for key, r in runs.items()}
+    score = [run_scores[id(r)] for r in results]
     best = max(range(len(results)), key=lambda i: (score[i], -i))
     others = [i for i in (range(len(results)) if witnesses is None else witnesses) if i != best]
     agree = bool(others) and all(_same_pose(results[i].pose, results[best].pose, min_distance, AGREE_DEG)
