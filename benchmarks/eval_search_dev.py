@@ -42,6 +42,7 @@ Pair = tuple[np.ndarray, np.ndarray, np.ndarray]  # source, target, label (sourc
 #: name -> the (module, attribute, value) settings that undo one choice of the search
 VARIANTS: dict[str, tuple[tuple[Any, str, Any], ...]] = {
     "shipped": (),
+    "no diagonal moves": ((pair_registration, "SEARCH_DIAGONAL_OFFSETS_VOXELS", ()),),
     "offsets to 25 voxels": ((pair_registration, "SEARCH_OFFSETS_VOXELS",
                               pair_registration.SEARCH_OFFSETS_VOXELS[:-1]),),
     "empty runs scored": ((refine, "run_score",

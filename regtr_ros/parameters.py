@@ -137,8 +137,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "ignores it, its local map checks the pose again", field="fallback_max_extent", flat_name=False),
     _pipeline("search.headings", "pair mode, outdoor-size pairs (target wider than search.min_extent): the network "
               "registers the source turned to this many headings about its z axis, and the polish searches around "
-              "each pose along the target's x and y axes; the best-scoring pose wins (LiDAR sweeps far apart and at "
-              "any yaw; ~1.5 s per pair on 2 cores; 1 = off; docs/ACCEPTANCE.md)", field="search_headings",
+              "each pose along the target's x and y axes and diagonals; the best-scoring pose wins (LiDAR sweeps far "
+              "apart and at any yaw; ~1.5 s per pair on 2 cores; 1 = off; docs/ACCEPTANCE.md)", field="search_headings",
               flat_name=False),
     _pipeline("search.min_extent", "pair mode: the search runs for pairs whose target cloud is wider than this "
               "(robust extent, m)", field="search_min_extent", flat_name=False),

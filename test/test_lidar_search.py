@@ -1,8 +1,10 @@
 """Pair mode on real LiDAR sweeps far apart and at any yaw (docs/ACCEPTANCE.md, "Outdoor pairs: the search"): with
 the defaults, ``PairRegistration.register_pair`` turns the source to four headings, searches around each network
-pose along the target's axes and accepts the winner by the rule, including its margin over poses found elsewhere.
-Real Ouster keyframes of Riverside02 (lidar_keyframes, no model was trained on them), pairs 10-30 m apart with a
-uniform random yaw of the source, labels checked by ICP (regtr_core.evaluation.lidar_pairs)."""
+pose along the target's axes and diagonals and accepts the winner by the rule, including its margin over poses found
+elsewhere.
+Real Ouster keyframes of Riverside02 (lidar_keyframes, no model was trained on them; one test takes a Livox HKU_MB
+pair), pairs 10-30 m apart with a uniform random yaw of the source, labels checked by ICP
+(regtr_core.evaluation.lidar_pairs)."""
 from __future__ import annotations
 
 import numpy as np
@@ -85,6 +87,36 @@ def test_a_near_tie_along_the_street_is_decided_by_the_finer_free_space(riversid
     assert metrics.relative_translation_error(pair.pose_gt, record.pose) < 2.0
     assert record.status == "rejected" and "rival margin" in record.reason, record.reason
     assert abs(record.result.rival_margin) < 0.01
+
+
+def test_the_diagonal_moves_reach_a_sweep_placed_off_both_axes(shared_dir, monkeypatch):
+    """HKU_MB keyframes 159 -> 19 (Livox, 20 m apart at about 25 deg to the sensor's x axis, source turned by 103
+    deg): every heading's network pose is 16 level-0 voxels short along x and y at once. The axis moves alone end
+    13 m off; the diagonal moves (SEARCH_DIAGONAL_OFFSETS_VOXELS) reach the right pose, which the rule accepts."""
+    from regtr_core import Registrar
+    from regtr_core.evaluation.lidar_pairs import checked_pair
+    from regtr_core.evaluation.lidar_sequences import load_lidar_sequence
+    from regtr_core.inference import pair_registration
+    from regtr_core.inference.pipeline_config import PipelineConfig
+
+    path = shared_dir / "data" / "lidar_keyframes" / "HKU_MB_2020-09-20-13-34-51_bag.npz"
+    if not path.is_file():
+        pytest.skip("../shared/data/lidar_keyframes is not available")
+    sequence = load_lidar_sequence(path.parent, path.stem)
+    pair = checked_pair(sequence, 19, 159, random_yaw=True, seed=0)
+    assert pair.verdict.verified and abs(pair.yaw_deg) > 90.0
+    registrar = Registrar.default()
+
+    def errors() -> tuple[float, float, str]:
+        record = _register(registrar, PipelineConfig(), *pair.clouds(sequence))
+        return (metrics.relative_rotation_error(pair.pose_gt, record.pose),
+                metrics.relative_translation_error(pair.pose_gt, record.pose), record.status)
+
+    rre, rte, status = errors()
+    assert rre < 5.0 and rte < 2.0 and status == "accepted", (rre, rte, status)
+    monkeypatch.setattr(pair_registration, "SEARCH_DIAGONAL_OFFSETS_VOXELS", ())
+    rre, rte, _ = errors()
+    assert rre > 5.0 or rte > 2.0, (rre, rte)
 
 
 @pytest.mark.parametrize("holes", [False, True], ids=["flat", "flat_with_nan_rows"])

@@ -58,6 +58,10 @@ SEARCH_SOURCE = "network+search"
 #: apart falls short by up to their distance, and the polish's first gate (8 voxels) pulls in what lies between
 #: (35: chosen on the development sets, docs/ACCEPTANCE.md "Outdoor pairs: the search")
 SEARCH_OFFSETS_VOXELS = (5.0, 10.0, 17.0, 25.0, 35.0)
+#: the search's moves of every heading's pose along the target's two xy diagonals, in level-0 voxels: a sensor that
+#: moves at an angle to its x axis needs both axes' offsets at once, which the axis moves reach only when one of them
+#: is small (one offset: each costs as much as two on the axes; chosen on the development sets, as above)
+SEARCH_DIAGONAL_OFFSETS_VOXELS = (25.0,)
 
 
 @contextmanager
@@ -256,8 +260,8 @@ class PairRegistration:
                 target: Cloud) -> None:
         """Step 2 (module docstring): register the prepared ``src`` (N, 3), turned to each further heading about its
         z axis, onto ``tgt`` (M, 3) with the network; search around every heading's pose
-        (``Registrar.search_pose``, SEARCH_OFFSETS_VOXELS) and decide ``record`` anew with the winner (``pose_source``
-        SEARCH_SOURCE; its ``rival_margin`` is tested too). The network orients sweeps within about 45 deg of their
+        (``Registrar.search_pose``, SEARCH_OFFSETS_VOXELS, SEARCH_DIAGONAL_OFFSETS_VOXELS) and decide ``record`` anew
+        with the winner (``pose_source`` SEARCH_SOURCE; its ``rival_margin`` is tested too). The network orients sweeps within about 45 deg of their
         relative yaw and places them metres short; the search covers the rest. Nothing happens without a
         polished network pose; a failure is added to the reason."""
         cfg, network = self.config, record.result
@@ -271,7 +275,8 @@ class PairRegistration:
                     turned = (src @ turn[:3, :3].T).astype(np.float32)
                     poses.append(np.asarray(self._registrar_call(turned, tgt).pose, dtype=np.float64) @ turn)
                 result = self.registrar.search_pose(src, tgt, poses, SEARCH_OFFSETS_VOXELS, network, SEARCH_SOURCE,
-                                                    cfg.sensor_frames, self.thresholds(network).min_rival_margin)
+                                                    cfg.sensor_frames, self.thresholds(network).min_rival_margin,
+                                                    SEARCH_DIAGONAL_OFFSETS_VOXELS)
         except ValueError as exc:
             record.reason += f"; the search failed: {exc}"
             return

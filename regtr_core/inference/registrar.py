@@ -41,6 +41,8 @@ FREE_SPACE_WEIGHT = 4.0
 #: the search's winner is finished by ICP on the full input clouds, from the polish's last gate down to this fraction
 #: of it (the polish runs on the network's level-0 grid: 1.4 m cells for a LiDAR sweep with the bundled model)
 FINISH_GATE_RATIO = 0.1
+#: (2, 3) unit directions of the search's diagonal moves, target frame (:meth:`Registrar.search_pose`)
+XY_DIAGONALS = np.array([[1.0, 1.0, 0.0], [1.0, -1.0, 0.0]]) / np.sqrt(2.0)
 #: names of the polish's seeds fitted to one correspondence direction each (Registrar._seed_poses)
 DIRECTIONS = ("source", "target")
 #: inlier distance of the consensus seed of the polish, in first polish gates (regtr_core.inference.kabsch.consensus_weights)
@@ -349,10 +351,11 @@ class Registrar:
 
     def search_pose(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], offsets: Sequence[float],
                     like: RegistrationResult, pose_source: str, sensor_frames: bool = True,
-                    tie_band: float = 0.0) -> RegistrationResult:
+                    tie_band: float = 0.0, diagonal_offsets: Sequence[float] = ()) -> RegistrationResult:
         """A search around given poses: the full polish from each (4, 4) source -> target pose of ``poses`` and
         from each moved by every ``offsets`` level-0 voxels (the model's ``first_subsampling_dl``) along the
-        target frame's x and y axes; the best-scoring pose wins, as in the network's own polish.
+        target frame's x and y axes, and by every ``diagonal_offsets`` level-0 voxels along its two xy diagonals;
+        the best-scoring pose wins, as in the network's own polish.
 
         For a pair the network orients but cannot place (far-apart LiDAR sweeps along a street: the network's
         translation falls short by metres, a fraction of its coarsest voxel). Returns ``like`` (see
@@ -365,12 +368,15 @@ class Registrar:
         level-0 evidence and margin (at most 0 when it was not the level-0 winner). Raises as
         :meth:`polish_pose`."""
         return self._polish_given(src_xyz, tgt_xyz, poses, offsets, like, pose_source, sensor_frames,
-                                  last_gate_only=False, tie_band=tie_band if sensor_frames else 0.0)
+                                  last_gate_only=False, tie_band=tie_band if sensor_frames else 0.0,
+                                  diagonal_offsets=diagonal_offsets)
 
     def _polish_given(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], offsets: Sequence[float],
                       like: RegistrationResult, pose_source: str, sensor_frames: bool,
-                      last_gate_only: bool, tie_band: float = 0.0) -> RegistrationResult:
-        """:meth:`polish_pose` / :meth:`search_pose`: the polish from ``poses`` and their ``offsets`` seeds."""
+                      last_gate_only: bool, tie_band: float = 0.0,
+                      diagonal_offsets: Sequence[float] = ()) -> RegistrationResult:
+        """:meth:`polish_pose` / :meth:`search_pose`: the polish from ``poses`` and their ``offsets`` and
+        ``diagonal_offsets`` seeds."""
         icp = self.refinement(None)
         if icp is None:
             raise ValueError("this model has no ICP refinement, so a pose from elsewhere cannot be checked")
@@ -379,11 +385,14 @@ class Registrar:
         t_start = time.perf_counter()
         src_net, tgt_net = (self.network_input(validate_cloud(cloud, name), scale)
                             for cloud, name in ((src_xyz, "src_xyz"), (tgt_xyz, "tgt_xyz")))
-        distances = [float(offset) * float(self.config.first_subsampling_dl) for offset in offsets]
+        voxel = float(self.config.first_subsampling_dl)
+        distances = [float(offset) * voxel for offset in offsets]
+        diagonal_distances = [float(offset) * voxel for offset in diagonal_offsets]
         seeds, origins = [], []  # every seed, and the given pose it came from
         for pose in given:
             seed = self._to_network_units(pose, scale)
-            group = [seed, *shifted_poses(seed, np.eye(3)[:2], distances)]  # along the target's x and y axes
+            group = [seed, *shifted_poses(seed, np.eye(3)[:2], distances),  # along the target's x and y axes
+                     *shifted_poses(seed, XY_DIAGONALS, diagonal_distances)]
             seeds += group
             origins += [pose] * len(group)
         gates = {**icp, "max_distance": icp["min_distance"]} if last_gate_only else icp
@@ -545,7 +554,7 @@ class ProfileRegistrar:
 
     def search_pose(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], offsets: Sequence[float],
                     like: RegistrationResult, pose_source: str, sensor_frames: bool = True,
-                    tie_band: float = 0.0) -> RegistrationResult:
+                    tie_band: float = 0.0, diagonal_offsets: Sequence[float] = ()) -> RegistrationResult:
         """:meth:`Registrar.search_pose` with the model that produced ``like`` (its ``profile``)."""
         return self.registrar(like.profile).search_pose(src_xyz, tgt_xyz, poses, offsets, like, pose_source,
-                                                        sensor_frames, tie_band)
+                                                        sensor_frames, tie_band, diagonal_offsets)
