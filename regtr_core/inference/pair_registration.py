@@ -8,8 +8,8 @@
    confidence and covariance (:mod:`regtr_core.inference.confidence`); for an outdoor-size pair (target wider than
    ``search_min_extent``: LiDAR sweeps) the network also registers the source turned to the other
    ``search_headings`` headings, and ``Registrar.search_pose`` searches around every heading's pose along the
-   target's axes; the best-scoring pose replaces the first (``pose_source`` "network+search"), and among poses
-   scoring within the rule's ``min_rival_margin`` of each other the finer free-space test picks
+   target's axes and diagonals; the best-scoring pose replaces the first (``pose_source`` "network+search"), and
+   among poses scoring within the rule's ``min_rival_margin`` of each other the finer free-space test picks
    (:mod:`regtr_core.inference.near_ties`);
 3. the acceptance decision (:meth:`~PairRegistration.decide`): the geometric rule of
    :func:`regtr_core.inference.acceptance.accepts` on the polish's :class:`~regtr_core.inference.acceptance.Evidence` with the
@@ -53,15 +53,19 @@ from regtr_core.inference.subsample import finite_points, subsample
 
 #: pose_source of pair mode's searched poses (PairRegistration._search)
 SEARCH_SOURCE = "network+search"
-#: the search's moves of every heading's pose along the target's x and y axes, in level-0 voxels (the model's
+#: the search's moves of every heading's pose along the target's x and y axes (XY_AXES), in level-0 voxels (the model's
 #: ``first_subsampling_dl``: 1 m for a LiDAR sweep with the bundled model): the network's translation of sweeps 10-30 m
 #: apart falls short by up to their distance, and the polish's first gate (8 voxels) pulls in what lies between
 #: (35: chosen on the development sets, docs/ACCEPTANCE.md "Outdoor pairs: the search")
 SEARCH_OFFSETS_VOXELS = (5.0, 10.0, 17.0, 25.0, 35.0)
-#: the search's moves of every heading's pose along the target's two xy diagonals, in level-0 voxels: a sensor that
-#: moves at an angle to its x axis needs both axes' offsets at once, which the axis moves reach only when one of them
-#: is small (one offset: each costs as much as two on the axes; chosen on the development sets, as above)
+#: the search's moves of every heading's pose along the target's two xy diagonals (XY_DIAGONALS), in level-0 voxels: a
+#: sensor that moves at an angle to its x axis needs both axes' offsets at once, which the axis moves reach only when
+#: one of them is small (one offset: each costs as many seeds as one on the axes; chosen on the development sets, as
+#: above)
 SEARCH_DIAGONAL_OFFSETS_VOXELS = (25.0,)
+#: (2, 3) unit directions of the search's moves, target frame
+XY_AXES = np.eye(3)[:2]
+XY_DIAGONALS = np.array([[1.0, 1.0, 0.0], [1.0, -1.0, 0.0]]) / np.sqrt(2.0)
 
 
 @contextmanager
@@ -261,9 +265,9 @@ class PairRegistration:
         """Step 2 (module docstring): register the prepared ``src`` (N, 3), turned to each further heading about its
         z axis, onto ``tgt`` (M, 3) with the network; search around every heading's pose
         (``Registrar.search_pose``, SEARCH_OFFSETS_VOXELS, SEARCH_DIAGONAL_OFFSETS_VOXELS) and decide ``record`` anew
-        with the winner (``pose_source`` SEARCH_SOURCE; its ``rival_margin`` is tested too). The network orients sweeps within about 45 deg of their
-        relative yaw and places them metres short; the search covers the rest. Nothing happens without a
-        polished network pose; a failure is added to the reason."""
+        with the winner (``pose_source`` SEARCH_SOURCE; its ``rival_margin`` is tested too). The network orients
+        sweeps within about 45 deg of their relative yaw and places them metres short; the search covers the rest.
+        Nothing happens without a polished network pose; a failure is added to the reason."""
         cfg, network = self.config, record.result
         if Evidence.of(network) is None:
             return
@@ -274,9 +278,9 @@ class PairRegistration:
                     turn = yaw_pose(360.0 * k / cfg.search_headings)
                     turned = (src @ turn[:3, :3].T).astype(np.float32)
                     poses.append(np.asarray(self._registrar_call(turned, tgt).pose, dtype=np.float64) @ turn)
-                result = self.registrar.search_pose(src, tgt, poses, SEARCH_OFFSETS_VOXELS, network, SEARCH_SOURCE,
-                                                    cfg.sensor_frames, self.thresholds(network).min_rival_margin,
-                                                    SEARCH_DIAGONAL_OFFSETS_VOXELS)
+                moves = ((XY_AXES, SEARCH_OFFSETS_VOXELS), (XY_DIAGONALS, SEARCH_DIAGONAL_OFFSETS_VOXELS))
+                result = self.registrar.search_pose(src, tgt, poses, moves, network, SEARCH_SOURCE,
+                                                    cfg.sensor_frames, self.thresholds(network).min_rival_margin)
         except ValueError as exc:
             record.reason += f"; the search failed: {exc}"
             return

@@ -41,8 +41,8 @@ FREE_SPACE_WEIGHT = 4.0
 #: the search's winner is finished by ICP on the full input clouds, from the polish's last gate down to this fraction
 #: of it (the polish runs on the network's level-0 grid: 1.4 m cells for a LiDAR sweep with the bundled model)
 FINISH_GATE_RATIO = 0.1
-#: (2, 3) unit directions of the search's diagonal moves, target frame (:meth:`Registrar.search_pose`)
-XY_DIAGONALS = np.array([[1.0, 1.0, 0.0], [1.0, -1.0, 0.0]]) / np.sqrt(2.0)
+#: one kind of move of :meth:`Registrar.search_pose`: (K, 3) unit directions (target frame) and offsets (level-0 voxels)
+SearchMoves = tuple[np.ndarray, Sequence[float]]
 #: names of the polish's seeds fitted to one correspondence direction each (Registrar._seed_poses)
 DIRECTIONS = ("source", "target")
 #: inlier distance of the consensus seed of the polish, in first polish gates (regtr_core.inference.kabsch.consensus_weights)
@@ -349,13 +349,13 @@ class Registrar:
         # first gates that pull the network's coarse pose in would let a low-overlap pair slide off
         return self._polish_given(src_xyz, tgt_xyz, [pose], (), like, pose_source, sensor_frames, last_gate_only=True)
 
-    def search_pose(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], offsets: Sequence[float],
+    def search_pose(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], moves: Sequence[SearchMoves],
                     like: RegistrationResult, pose_source: str, sensor_frames: bool = True,
-                    tie_band: float = 0.0, diagonal_offsets: Sequence[float] = ()) -> RegistrationResult:
+                    tie_band: float = 0.0) -> RegistrationResult:
         """A search around given poses: the full polish from each (4, 4) source -> target pose of ``poses`` and
-        from each moved by every ``offsets`` level-0 voxels (the model's ``first_subsampling_dl``) along the
-        target frame's x and y axes, and by every ``diagonal_offsets`` level-0 voxels along its two xy diagonals;
-        the best-scoring pose wins, as in the network's own polish.
+        from each moved, for every (directions, offsets) of ``moves``, both ways along each direction (unit rows
+        (K, 3), target frame) by each offset (level-0 voxels: the model's ``first_subsampling_dl``); the
+        best-scoring pose wins, as in the network's own polish.
 
         For a pair the network orients but cannot place (far-apart LiDAR sweeps along a street: the network's
         translation falls short by metres, a fraction of its coarsest voxel). Returns ``like`` (see
@@ -367,16 +367,13 @@ class Registrar:
         the free space at a finer scale contradicts least is returned (:mod:`regtr_core.inference.near_ties`), with its own
         level-0 evidence and margin (at most 0 when it was not the level-0 winner). Raises as
         :meth:`polish_pose`."""
-        return self._polish_given(src_xyz, tgt_xyz, poses, offsets, like, pose_source, sensor_frames,
-                                  last_gate_only=False, tie_band=tie_band if sensor_frames else 0.0,
-                                  diagonal_offsets=diagonal_offsets)
+        return self._polish_given(src_xyz, tgt_xyz, poses, moves, like, pose_source, sensor_frames,
+                                  last_gate_only=False, tie_band=tie_band if sensor_frames else 0.0)
 
-    def _polish_given(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], offsets: Sequence[float],
+    def _polish_given(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], moves: Sequence[SearchMoves],
                       like: RegistrationResult, pose_source: str, sensor_frames: bool,
-                      last_gate_only: bool, tie_band: float = 0.0,
-                      diagonal_offsets: Sequence[float] = ()) -> RegistrationResult:
-        """:meth:`polish_pose` / :meth:`search_pose`: the polish from ``poses`` and their ``offsets`` and
-        ``diagonal_offsets`` seeds."""
+                      last_gate_only: bool, tie_band: float = 0.0) -> RegistrationResult:
+        """:meth:`polish_pose` / :meth:`search_pose`: the polish from ``poses`` and the seeds of their ``moves``."""
         icp = self.refinement(None)
         if icp is None:
             raise ValueError("this model has no ICP refinement, so a pose from elsewhere cannot be checked")
@@ -386,13 +383,12 @@ class Registrar:
         src_net, tgt_net = (self.network_input(validate_cloud(cloud, name), scale)
                             for cloud, name in ((src_xyz, "src_xyz"), (tgt_xyz, "tgt_xyz")))
         voxel = float(self.config.first_subsampling_dl)
-        distances = [float(offset) * voxel for offset in offsets]
-        diagonal_distances = [float(offset) * voxel for offset in diagonal_offsets]
+        moves_net = [(directions, [float(offset) * voxel for offset in offsets]) for directions, offsets in moves]
         seeds, origins = [], []  # every seed, and the given pose it came from
         for pose in given:
             seed = self._to_network_units(pose, scale)
-            group = [seed, *shifted_poses(seed, np.eye(3)[:2], distances),  # along the target's x and y axes
-                     *shifted_poses(seed, XY_DIAGONALS, diagonal_distances)]
+            group = [seed, *(moved for directions, distances in moves_net
+                             for moved in shifted_poses(seed, directions, distances))]
             seeds += group
             origins += [pose] * len(group)
         gates = {**icp, "max_distance": icp["min_distance"]} if last_gate_only else icp
@@ -552,9 +548,9 @@ class ProfileRegistrar:
         """:meth:`Registrar.polish_pose` with the model that produced ``like`` (its ``profile``)."""
         return self.registrar(like.profile).polish_pose(src_xyz, tgt_xyz, pose, like, pose_source, sensor_frames)
 
-    def search_pose(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], offsets: Sequence[float],
+    def search_pose(self, src_xyz: Any, tgt_xyz: Any, poses: Sequence[Any], moves: Sequence[SearchMoves],
                     like: RegistrationResult, pose_source: str, sensor_frames: bool = True,
-                    tie_band: float = 0.0, diagonal_offsets: Sequence[float] = ()) -> RegistrationResult:
+                    tie_band: float = 0.0) -> RegistrationResult:
         """:meth:`Registrar.search_pose` with the model that produced ``like`` (its ``profile``)."""
-        return self.registrar(like.profile).search_pose(src_xyz, tgt_xyz, poses, offsets, like, pose_source,
-                                                        sensor_frames, tie_band, diagonal_offsets)
+        return self.registrar(like.profile).search_pose(src_xyz, tgt_xyz, poses, moves, like, pose_source,
+                                                        sensor_frames, tie_band)
