@@ -6,7 +6,11 @@ Each sequence's first ``--scans`` keyframes go through ``Pipeline.odometry_step`
 bundled weights, default parameters) at 10 Hz stamps. A step k -> k+1 whose pair is ``pair_verified`` counts
 as correct when the odometry's relative pose is within 0.3 m / 2 deg of the stored ``pair_icp_pose``. The
 scans are keyframes of a SLAM front end (irregular, partly large steps: Riverside02's median step is 6 m),
-harder than a sensor-rate stream. Prints one row per sequence.
+harder than a sensor-rate stream. The trajectory error is the ATE (RMSE after Umeyama alignment,
+``absolute_trajectory_error``) of the odometry's keyframe positions against the sequence's own odometry ``poses``
+(FAST-LIO2, locally accurate, not survey ground truth), and the largest position error of a keyframe with both
+trajectories anchored at keyframe 0 (what a user of the odometry gets; the alignment of the ATE hides a heading error
+taken early): the drift the per-step score does not show. Prints one row per sequence.
 """
 from __future__ import annotations
 
@@ -22,6 +26,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from msg_tools.real_sweeps import keyframe_sequences, lidar_keyframes  # noqa: E402
+from regtr_core.evaluation.lidar_sequences import load_lidar_sequence  # noqa: E402
+from regtr_core.evaluation.metrics import absolute_trajectory_error  # noqa: E402
 from regtr_core.inference.odometry import relative_motion  # noqa: E402
 from regtr_ros.shared_data import SHARED  # noqa: E402
 from regtr_core.inference.pipeline import Pipeline  # noqa: E402
@@ -44,7 +50,7 @@ def main() -> int:
     registrar = Registrar.default(profile="lidar")  # odometry: the node's profile
     names = args.sequences or keyframe_sequences(SHARED)
     print("| sequence | scans | accepted | network used | verified steps correct | median step error m | "
-          "median ms / scan |\n|---|---:|---:|---:|---:|---:|---:|")
+          "ATE m | max error from keyframe 0 m | median ms / scan |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name in names:
         scans, verified, reference = lidar_keyframes(SHARED, name)
         count = min(len(scans), args.scans)
@@ -61,8 +67,14 @@ def main() -> int:
         errors = [relative_motion(np.linalg.inv(reference[k]) @ np.linalg.inv(poses[k]) @ poses[k + 1])
                   for k in range(count - 1) if verified[k] and poses[k] is not None and poses[k + 1] is not None]
         good = sum(t < 0.3 and r < 2.0 for t, r in errors)
+        placed = [k for k in range(count) if poses[k] is not None]
+        truth, ours = load_lidar_sequence(SHARED / "data" / "lidar_keyframes", name).poses[placed], np.stack(
+            [poses[k] for k in placed])
+        ate, _, _ = absolute_trajectory_error(truth, ours)
+        anchored = [np.linalg.inv(trajectory[0]) @ trajectory for trajectory in (truth, ours)]
+        from_start = np.linalg.norm(anchored[0][:, :3, 3] - anchored[1][:, :3, 3], axis=1).max()
         print(f"| {name} | {count} | {accepted} | {network} | {good} / {len(errors)} | "
-              f"{np.median([t for t, _ in errors]):.3f} | {np.median(times):.0f} |")
+              f"{np.median([t for t, _ in errors]):.3f} | {ate:.2f} | {from_start:.2f} | {np.median(times):.0f} |")
         print(f"{name}: {recovered} scans placed by the global recovery (docs/ODOMETRY.md, Jump recovery)",
               file=sys.stderr)
     return 0

@@ -110,3 +110,18 @@ def test_eval_search_dev_prints_each_variant_per_set_and_a_figure(shared_dir, tm
     rows = [line for line in out.splitlines() if line.startswith("| synthetic") or line.startswith("| HKU_2")]
     assert len(rows) == 2 and rows[0].split("|")[2].strip() == "1", rows
     assert figure.is_file() and (refine.MAX_NEAR_TIES, refine.run_score) == shipped
+
+
+def test_eval_lidar_keyframes_prints_the_step_score_and_the_trajectory_errors(shared_dir, capsys, monkeypatch):
+    """The first keyframes of one Livox sequence through the default odometry: one row with the verified steps, the
+    ATE and the error from keyframe 0 against the sequence's poses (a few centimetres here, well under 0.5 m)."""
+    if not (shared_dir / "data" / "lidar_keyframes").is_dir():
+        pytest.skip("../shared/data/lidar_keyframes is not available")
+    script = load_script("eval_lidar_keyframes")
+    monkeypatch.setattr("sys.argv", ["eval_lidar_keyframes", "--scans", "8", "HKU_MB_2020-09-20-13-34-51_bag"])
+    assert script.main() == 0
+    out = capsys.readouterr().out
+    assert "| ATE m | max error from keyframe 0 m |" in out
+    cells = [line for line in out.splitlines() if line.startswith("| HKU_MB")][0].strip("|").split("|")
+    assert len(cells) == 9 and cells[1].strip() == "8", cells
+    assert 0.0 <= float(cells[6]) < 0.5 and 0.0 <= float(cells[7]) < 0.5, cells
