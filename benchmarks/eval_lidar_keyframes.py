@@ -25,7 +25,7 @@ from tqdm import tqdm
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from msg_tools.real_sweeps import keyframe_sequences, lidar_keyframes  # noqa: E402
+from msg_tools.real_sweeps import KEYFRAMES, keyframe_sequences, lidar_keyframes  # noqa: E402
 from regtr_core.evaluation.lidar_sequences import load_lidar_sequence  # noqa: E402
 from regtr_core.evaluation.metrics import absolute_trajectory_error  # noqa: E402
 from regtr_core.inference.odometry import relative_motion  # noqa: E402
@@ -68,8 +68,8 @@ def main() -> int:
                   for k in range(count - 1) if verified[k] and poses[k] is not None and poses[k + 1] is not None]
         good = sum(t < 0.3 and r < 2.0 for t, r in errors)
         placed = [k for k in range(count) if poses[k] is not None]
-        truth, ours = load_lidar_sequence(SHARED / "data" / "lidar_keyframes", name).poses[placed], np.stack(
-            [poses[k] for k in placed])
+        truth = load_lidar_sequence(SHARED / KEYFRAMES, name).poses[placed]
+        ours = np.stack([poses[k] for k in placed])
         ate, _, _ = absolute_trajectory_error(truth, ours)
         anchored = [np.linalg.inv(trajectory[0]) @ trajectory for trajectory in (truth, ours)]
         from_start = np.linalg.norm(anchored[0][:, :3, 3] - anchored[1][:, :3, 3], axis=1).max()
