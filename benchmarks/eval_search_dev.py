@@ -31,6 +31,7 @@ from tqdm import tqdm
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+import regtr_core.inference.off_ground as off_ground  # noqa: E402
 import regtr_core.inference.pair_registration as pair_registration  # noqa: E402
 import regtr_core.inference.refine as refine  # noqa: E402
 from regtr_core.evaluation.metrics import (relative_rotation_error, relative_translation_error,  # noqa: E402
@@ -46,7 +47,9 @@ VARIANTS: dict[str, tuple[tuple[Any, str, Any], ...]] = {
     "offsets to 25 voxels": ((pair_registration, "SEARCH_OFFSETS_VOXELS",
                               pair_registration.SEARCH_OFFSETS_VOXELS[:-1]),),
     "empty runs scored": ((refine, "run_score",
-                           lambda fit, penalty: fit.fitness - (0.0 if penalty is None else penalty(fit.pose))),),
+                           lambda fit, penalty, fit_of=None: (fit.fitness if fit_of is None else fit_of(fit.pose))
+                           - (0.0 if penalty is None else penalty(fit.pose))),),
+    "all points scored": ((off_ground, "MIN_POINTS", np.inf),),
     "no near-tie choice": ((refine, "MAX_NEAR_TIES", 0),),
 }
 

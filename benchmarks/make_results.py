@@ -14,7 +14,8 @@ Runs, each as its own process (progress bars on stderr):
    the table of issue #24's targets (:func:`targets_table`: recall, latency ratio, acceptance precision / recall);
 3. ``regtr-benchmark lidar --method regtr,fpfh_ransac`` (interleaved) on the Ouster keyframes of
    ``lidar_keyframes/new_Riverside02_bag_281`` (no model was trained on them): pairs 10-30 m apart, the source under a
-   uniform random yaw, and from it the table of issue #25's targets (:func:`lidar_targets_table`);
+   uniform random yaw, two draws (``LIDAR_DRAWS``), and from them the table of issue #25's targets
+   (:func:`lidar_targets_table`);
 4. ``regtr-compare`` on the shared ModelNet airplane shapes (partial 0.7 and 0.5, first
    ``--modelnet-limit`` test shapes; airplane is one of REGTR's *training* categories).
 Every number in the generated text comes from the tools' summary.json / comparison.json files: the section between
@@ -38,7 +39,9 @@ from typing import Any, Optional
 REPO = Path(__file__).resolve().parents[1]
 PAIR_METHODS = "regtr,fpfh_ransac,icp,gicp"
 REAL_METHODS = "regtr,regtr_network,fpfh_ransac"
-LIDAR_METHODS, LIDAR_SEQUENCE, LIDAR_LIMIT = "regtr,fpfh_ransac", "new_Riverside02_bag_281", 100
+LIDAR_METHODS, LIDAR_SEQUENCE = "regtr,fpfh_ransac", "new_Riverside02_bag_281"
+#: (seed, pairs drawn) of each LiDAR pair draw: the first one reported, then a larger one
+LIDAR_DRAWS = ((0, 100), (1, 200))
 ODOM_METHODS = "regtr,fpfh_ransac,icp,gicp,kiss_icp"
 
 
@@ -159,29 +162,33 @@ def main(argv: Optional[list[str]] = None) -> int:
         targets = targets_table(real_summaries)
         sections.insert(len(sections) - len(real_summaries), "## Pair mode against FPFH + RANSAC on the real test "
                         "scenes (issue #24's targets)\n\n" + targets)
-    lidar_summaries = {}
+    lidar_draws: dict[int, dict[str, dict[str, Any]]] = {}
     keyframes = args.shared / "data" / "lidar_keyframes"
     if (keyframes / f"{LIDAR_SEQUENCE}.npz").is_file():
-        out = work / "lidar"
-        lidar_args = ["--sequence", LIDAR_SEQUENCE, "--min-distance", "10", "--max-distance", "30", "--random-yaw",
-                      "--limit", str(LIDAR_LIMIT), "--method", LIDAR_METHODS, "--threads", "2"]
-        run_tool("regtr_core.cli.benchmark", ["lidar", "--data", str(keyframes), *lidar_args, *bench_model,
-                                              "--out", str(out)], env)
-        table = []
-        for method in LIDAR_METHODS.split(","):
-            lidar_summaries[method] = load(out / method / "summary.json")
-            table.append({"method": method, "success_rate": lidar_summaries[method]["recall"],
-                          "time_ms_median": lidar_summaries[method]["time_ms_median"],
-                          "markdown": (out / method / "summary.md").read_text()})
-        lidar_targets = lidar_targets_table(lidar_summaries)
+        commands, per_method = [], ""
+        for seed, limit in LIDAR_DRAWS:
+            out = work / "lidar" / f"seed{seed}"
+            lidar_args = ["--sequence", LIDAR_SEQUENCE, "--min-distance", "10", "--max-distance", "30", "--random-yaw",
+                          "--seed", str(seed), "--limit", str(limit), "--method", LIDAR_METHODS, "--threads", "2"]
+            run_tool("regtr_core.cli.benchmark", ["lidar", "--data", str(keyframes), *lidar_args, *bench_model,
+                                                  "--out", str(out)], env)
+            commands.append(f"`regtr-benchmark lidar --data {keyframes} {' '.join(lidar_args)}`")
+            table = []
+            for method in LIDAR_METHODS.split(","):
+                lidar_draws.setdefault(seed, {})[method] = load(out / method / "summary.json")
+                table.append({"method": method, "success_rate": lidar_draws[seed][method]["recall"],
+                              "time_ms_median": lidar_draws[seed][method]["time_ms_median"],
+                              "markdown": (out / method / "summary.md").read_text()})
+            per_method += "".join(f"\n#### {row['method']}, seed {seed}\n\n" + strip_title(row["markdown"])
+                                  for row in table)
+            readme_rows.append((f"LiDAR {LIDAR_SEQUENCE} 10-30 m, any yaw (seed {seed})", table))
+        lidar_targets = lidar_targets_table(lidar_draws)
         sections.append(f"## LiDAR pairs 10-30 m apart at any heading (`lidar_keyframes/{LIDAR_SEQUENCE}`, "
                         "issue #25's targets)\n\n"
-                        f"Command: `regtr-benchmark lidar --data {keyframes} {' '.join(lidar_args)}` (the methods "
-                        "interleaved pair by pair). Real Ouster keyframes no model was trained on "
+                        f"Commands: {' and '.join(commands)} (the methods interleaved pair by pair). Real Ouster "
+                        "keyframes no model was trained on "
                         "([BASELINES.md](BASELINES.md#lidar-registration-protocol-regtr-benchmark-lidar)).\n\n"
-                        + lidar_targets + "".join(f"\n#### {row['method']}\n\n" + strip_title(row["markdown"])
-                                                  for row in table))
-        readme_rows.append((f"LiDAR {LIDAR_SEQUENCE} 10-30 m, any yaw", table))
+                        + lidar_targets + per_method)
     modelnet = args.shared / "data" / "modelnet_airplane_2048.npz"
     for partial in (0.7, 0.5):
         if not modelnet.is_file():
@@ -209,7 +216,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     replace_between(REPO / "README.md", readme_snippet(readme_rows))
     if real_summaries:
         replace_between(REPO / "README.md", targets, TARGETS_BEGIN, TARGETS_END)
-    if lidar_summaries:
+    if lidar_draws:
         replace_between(REPO / "README.md", lidar_targets, LIDAR_TARGETS_BEGIN, LIDAR_TARGETS_END)
     print(f"wrote the evaluation section of {docs / 'RESULTS.md'}, the README table and {figures}/eval_*.png",
           file=sys.stderr)
@@ -265,36 +272,56 @@ LIDAR_TARGET_RECALL, LIDAR_TARGET_RTE_M, LIDAR_TARGET_RRE_DEG = 0.95, 0.10, 0.3
 LIDAR_TARGET_LATENCY_RATIO, LIDAR_TARGET_PRECISION = 1 / 5, 0.98
 
 
-def lidar_targets_table(summaries: dict[str, dict[str, Any]]) -> str:
-    """Markdown: pair mode's (``regtr``) registration recall, median RRE / RTE of its successes, median latency and
-    acceptance precision / recall against FPFH + RANSAC's, and whether each of issue #25's musts holds.
-    ``summaries``: method -> ``regtr-benchmark lidar`` summary.json."""
-    ours, fpfh = summaries["regtr"], summaries["fpfh_ransac"]
-    acc, ratio = ours["acceptance"], ours["time_ms_median"] / fpfh["time_ms_median"]
+def lidar_targets_table(draws: dict[int, dict[str, dict[str, Any]]]) -> str:
+    """Markdown: per pair draw and for all of them together, pair mode's (``regtr``) registration recall, the median
+    RRE / RTE of its successes, its median latency and acceptance precision / recall against FPFH + RANSAC's recall and
+    latency, and whether each of issue #25's musts holds: recall and precision over all draws' pairs together, errors
+    and latency ratio in every draw. ``draws``: seed of the draw -> method -> ``regtr-benchmark lidar`` summary.json."""
 
     def errors(summary: dict[str, Any]) -> str:
         return "–" if not summary["successes"] else (f"{summary['rre_deg_median']:.2f}° / "
                                                      f"{100 * summary['rte_m_median']:.1f} cm")
 
-    checks = [(f"RR ≥ {100 * LIDAR_TARGET_RECALL:.0f} % and above FPFH + RANSAC's",
-               ours["recall"] >= LIDAR_TARGET_RECALL and ours["recall"] > fpfh["recall"]),
-              (f"median RTE ≤ {100 * LIDAR_TARGET_RTE_M:.0f} cm and RRE ≤ {LIDAR_TARGET_RRE_DEG}° of the successes",
-               bool(ours["successes"]) and ours["rte_m_median"] <= LIDAR_TARGET_RTE_M
-               and ours["rre_deg_median"] <= LIDAR_TARGET_RRE_DEG),
-              ("median latency ≤ 1/5 of FPFH + RANSAC's", ratio <= LIDAR_TARGET_LATENCY_RATIO),
-              (f"acceptance precision ≥ {100 * LIDAR_TARGET_PRECISION:.0f} %", acc["precision"] >= LIDAR_TARGET_PRECISION)]
+    rows, pooled = [], {"pairs": 0, "ours": 0, "fpfh": 0, "accepted": 0, "accepted_right": 0}
+    errors_hold = latency_holds = True
+    for seed, by_method in draws.items():
+        ours, fpfh = by_method["regtr"], by_method["fpfh_ransac"]
+        acc, ratio = ours["acceptance"], ours["time_ms_median"] / fpfh["time_ms_median"]
+        rows.append(f"| seed {seed} ({ours['pairs_evaluated']} of {ours['pairs_drawn']} drawn) | "
+                    f"{ours['pairs_evaluated']} | **{100 * ours['recall']:.1f} %** | {errors(ours)} | "
+                    f"{ours['time_ms_median']:.0f} ms | {100 * fpfh['recall']:.1f} % | "
+                    f"{fpfh['time_ms_median']:.0f} ms ({ratio:.2f}) | "
+                    f"{100 * acc['precision']:.1f} % / {100 * acc['recall']:.1f} % |")
+        errors_hold &= bool(ours["successes"]) and ours["rte_m_median"] <= LIDAR_TARGET_RTE_M \
+            and ours["rre_deg_median"] <= LIDAR_TARGET_RRE_DEG
+        latency_holds &= ratio <= LIDAR_TARGET_LATENCY_RATIO
+        pooled["pairs"] += ours["pairs_evaluated"]
+        pooled["ours"] += ours["successes"]
+        pooled["fpfh"] += fpfh["successes"]
+        pooled["accepted"] += acc["accepted"]
+        pooled["accepted_right"] += round(acc["precision"] * acc["accepted"]) if acc["accepted"] else 0
+    recall, fpfh_recall = pooled["ours"] / pooled["pairs"], pooled["fpfh"] / pooled["pairs"]
+    precision = pooled["accepted_right"] / pooled["accepted"] if pooled["accepted"] else float("nan")
+    accepted_recall = pooled["accepted_right"] / pooled["ours"] if pooled["ours"] else float("nan")
+    rows.append(f"| all draws | {pooled['pairs']} | **{100 * recall:.1f} %** | | | {100 * fpfh_recall:.1f} % | | "
+                f"{100 * precision:.1f} % / {100 * accepted_recall:.1f} % |")
+    checks = [(f"RR ≥ {100 * LIDAR_TARGET_RECALL:.0f} % and above FPFH + RANSAC's (all draws)",
+               recall >= LIDAR_TARGET_RECALL and recall > fpfh_recall),
+              (f"median RTE ≤ {100 * LIDAR_TARGET_RTE_M:.0f} cm and RRE ≤ {LIDAR_TARGET_RRE_DEG}° of the successes "
+               "(each draw)", errors_hold),
+              ("median latency ≤ 1/5 of FPFH + RANSAC's (each draw)", latency_holds),
+              (f"acceptance precision ≥ {100 * LIDAR_TARGET_PRECISION:.0f} % (all draws)",
+               precision >= LIDAR_TARGET_PRECISION)]
+    first = next(iter(draws.values()))["regtr"]
     lines = ["<!-- generated by benchmarks/make_results.py; do not edit -->",
-             "| method | pairs | RR | median RRE / RTE of the successes | median latency | acceptance precision / recall |",
-             "|---|---:|---:|---:|---:|---:|",
-             f"| pair mode | {ours['pairs_evaluated']} | **{100 * ours['recall']:.1f} %** | {errors(ours)} | "
-             f"{ours['time_ms_median']:.0f} ms | {100 * acc['precision']:.1f} % / {100 * acc['recall']:.1f} % |",
-             f"| FPFH + RANSAC | {fpfh['pairs_evaluated']} | {100 * fpfh['recall']:.1f} % | {errors(fpfh)} | "
-             f"{fpfh['time_ms_median']:.0f} ms ({ratio:.2f}) | – |", "",
-             f"Pairs of `{ours['sequence']}` {ours['min_distance_m']:g}-{ours['max_distance_m']:g} m apart whose "
-             f"label ICP verified ({ours['pairs_evaluated']} of {ours['pairs_drawn']} drawn), the source under a "
-             "uniform random yaw; success RRE < 5° and RTE < 2 m; pair mode = the node's defaults "
-             "(`Pipeline.register_pair`: the network at four headings and the search, the acceptance rule); both "
-             "interleaved pair by pair, 2 CPU threads.", "", "| must (issue #25) | holds |", "|---|---|",
+             "| pair draw | pairs | pair mode RR | median RRE / RTE of its successes | its median latency | "
+             "FPFH + RANSAC RR | its median latency (ratio) | acceptance precision / recall |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|", *rows, "",
+             f"Pairs of `{first['sequence']}` {first['min_distance_m']:g}-{first['max_distance_m']:g} m apart whose "
+             "label ICP verified, the source under a uniform random yaw; success RRE < 5° and RTE < 2 m; pair mode = "
+             "the node's defaults (`Pipeline.register_pair`: the network at four headings and the search, the "
+             "acceptance rule); both methods interleaved pair by pair, 2 CPU threads.", "",
+             "| must (issue #25) | holds |", "|---|---|",
              *(f"| {text} | {'yes' if ok else '**no**'} |" for text, ok in checks)]
     return "\n".join(lines) + "\n"
 

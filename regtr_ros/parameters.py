@@ -116,9 +116,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _rule("confirmed_max_inlier_rms", "pair mode: a result refused for its fitness or conditioning alone, whose ICP "
           "inliers' RMS is at most this fraction of the gate, is registered the other way round too and published "
           "when that registration confirms the pose"),
-    _pipeline("acceptance.min_rival_margin", "pair mode, searched poses (search.*): reject results whose polish "
-              "score is less than this above that of the best pose the search ended at elsewhere (a repeating "
-              "street); -1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md)", flat_name=False),
+    _pipeline("acceptance.min_rival_margin", "pair mode, searched poses (search.*): reject results whose search "
+              "score (the fit of the source's points off the ground less the free-space term) is less than this "
+              "above that of the best pose the search ended at elsewhere (a repeating street); -1 = the model's "
+              "calibrated value, 0 = off (docs/ACCEPTANCE.md)", flat_name=False),
     _pipeline("acceptance.min_confidence", "reject results with a lower network confidence (docs/COVARIANCE.md; "
               "0 = off)"),
     _pipeline("acceptance.min_inlier_keypoints", "reject results with fewer confident keypoints (0 = off)"),

@@ -73,22 +73,30 @@ def test_targets_table_says_which_of_issue_24s_musts_hold():
 
 
 def test_lidar_targets_table_says_which_of_issue_25s_musts_hold():
+    """One row per draw and one for all draws, whose pairs together decide the recall and precision musts."""
     make_results = load_script("make_results")
 
-    def summary(recall: float, ms: float, successes: int, rre: float = 0.1, rte: float = 0.05,
+    def summary(pairs: int, successes: int, ms: float, rre: float = 0.1, rte: float = 0.05, accepted: int = 0,
                 precision: float = float("nan"), correct: float = float("nan")) -> dict:
         return {"sequence": "seq", "min_distance_m": 10.0, "max_distance_m": 30.0, "pairs_drawn": 100,
-                "pairs_evaluated": 36, "recall": recall, "successes": successes, "rre_deg_median": rre,
-                "rte_m_median": rte, "time_ms_median": ms, "acceptance": {"precision": precision, "recall": correct}}
+                "pairs_evaluated": pairs, "recall": successes / pairs, "successes": successes, "rre_deg_median": rre,
+                "rte_m_median": rte, "time_ms_median": ms,
+                "acceptance": {"accepted": accepted, "precision": precision, "recall": correct}}
 
-    table = make_results.lidar_targets_table({"regtr": summary(0.9167, 1222, 33, 0.142, 0.036, 1.0, 0.909),
-                                              "fpfh_ransac": summary(0.0, 8126, 0)})
-    assert "| pair mode | 36 | **91.7 %** | 0.14° / 3.6 cm | 1222 ms | 100.0 % / 90.9 % |" in table
-    assert "| FPFH + RANSAC | 36 | 0.0 % | – | 8126 ms (0.15) | – |" in table
-    assert "| RR ≥ 95 % and above FPFH + RANSAC's | **no** |" in table
-    assert "| median RTE ≤ 10 cm and RRE ≤ 0.3° of the successes | yes |" in table
-    assert "| median latency ≤ 1/5 of FPFH + RANSAC's | yes |" in table
-    assert "| acceptance precision ≥ 98 % | yes |" in table
+    table = make_results.lidar_targets_table({
+        0: {"regtr": summary(36, 33, 1222, 0.142, 0.036, 30, 1.0, 30 / 33), "fpfh_ransac": summary(36, 0, 8126)},
+        1: {"regtr": summary(64, 62, 1500, 0.15, 0.04, 50, 0.98, 49 / 62), "fpfh_ransac": summary(64, 2, 9000)}})
+    assert ("| seed 0 (36 of 100 drawn) | 36 | **91.7 %** | 0.14° / 3.6 cm | 1222 ms | 0.0 % | 8126 ms (0.15) | "
+            "100.0 % / 90.9 % |") in table
+    assert "| all draws | 100 | **95.0 %** | | | 2.0 % | | 98.8 % / 83.2 % |" in table
+    assert "| RR ≥ 95 % and above FPFH + RANSAC's (all draws) | yes |" in table
+    assert "| median RTE ≤ 10 cm and RRE ≤ 0.3° of the successes (each draw) | yes |" in table
+    assert "| median latency ≤ 1/5 of FPFH + RANSAC's (each draw) | yes |" in table
+    assert "| acceptance precision ≥ 98 % (all draws) | yes |" in table
+    slow = make_results.lidar_targets_table({0: {"regtr": summary(36, 35, 2000, accepted=30, precision=0.9),
+                                                 "fpfh_ransac": summary(36, 0, 8000)}})
+    assert "| median latency ≤ 1/5 of FPFH + RANSAC's (each draw) | **no** |" in slow
+    assert "| acceptance precision ≥ 98 % (all draws) | **no** |" in slow
 
 
 def test_eval_search_dev_prints_each_variant_per_set_and_a_figure(shared_dir, tmp_path, capsys, monkeypatch):

@@ -72,11 +72,13 @@ def test_the_search_refuses_a_sweep_of_another_place(shared_dir, riverside_pairs
 
 def test_a_near_tie_along_the_street_is_decided_by_the_finer_free_space(riverside_pairs):
     """Riverside02 keyframes 8 -> 15 (24 m apart, turned by 96 deg): the search ends at the right pose and at one
-    22 m along the street whose level-0 scores differ by about 0.001, so which of them the level-0 score prefers
-    can depend on the CPU's float kernels. The near-tie choice (regtr_core.inference.near_ties) returns the right
-    one either way, and the rule still refuses it: its margin over the other is far below min_rival_margin."""
+    22 m along the street that nearly ties with it (their fits of all points differ by about 0.001, their fits off the
+    ground by about 0.04), within the near-tie band. The near-tie choice (regtr_core.inference.near_ties) returns
+    the right one, and the rule still refuses it: its margin over the other is below the band, and the band is
+    below min_rival_margin."""
     from regtr_core import Registrar
     from regtr_core.evaluation.lidar_pairs import checked_pair
+    from regtr_core.inference.pair_registration import NEAR_TIE_BAND
     from regtr_core.inference.pipeline_config import PipelineConfig
 
     sequence, _ = riverside_pairs
@@ -86,7 +88,7 @@ def test_a_near_tie_along_the_street_is_decided_by_the_finer_free_space(riversid
     assert metrics.relative_rotation_error(pair.pose_gt, record.pose) < 5.0
     assert metrics.relative_translation_error(pair.pose_gt, record.pose) < 2.0
     assert record.status == "rejected" and "rival margin" in record.reason, record.reason
-    assert abs(record.result.rival_margin) < 0.01
+    assert abs(record.result.rival_margin) < NEAR_TIE_BAND < record.result.acceptance["min_rival_margin"]
 
 
 def test_the_diagonal_moves_reach_a_sweep_placed_off_both_axes(shared_dir, monkeypatch):
@@ -117,6 +119,31 @@ def test_the_diagonal_moves_reach_a_sweep_placed_off_both_axes(shared_dir, monke
     monkeypatch.setattr(pair_registration, "SEARCH_DIAGONAL_OFFSETS_VOXELS", ())
     rre, rte, _ = errors()
     assert rre > 5.0 or rte > 2.0, (rre, rte)
+
+
+def test_the_search_scores_what_stands_off_the_ground(riverside_pairs, monkeypatch):
+    """Riverside02 keyframes 14 -> 4 (30 m apart on a straight road, source turned by 115 deg; the second held-out
+    draw, seed 1): scored by the fit of all points, the search lays the source onto the target's own sensor position,
+    where the two ground discs and road sides coincide (29 m off); scored by the fit of the points off the ground
+    (regtr_core.inference.off_ground), it ends at the right pose."""
+    from regtr_core import Registrar
+    from regtr_core.evaluation.lidar_pairs import checked_pair
+    from regtr_core.inference import off_ground
+    from regtr_core.inference.pipeline_config import PipelineConfig
+
+    sequence, _ = riverside_pairs
+    pair = checked_pair(sequence, 4, 14, random_yaw=True, seed=1)
+    assert pair.verdict.verified and pair.distance_m > 25.0 and abs(pair.yaw_deg) > 90.0
+    registrar = Registrar.default()
+
+    def translation_error() -> float:
+        record = _register(registrar, PipelineConfig(), *pair.clouds(sequence))
+        assert metrics.relative_rotation_error(pair.pose_gt, record.pose) < 5.0
+        return metrics.relative_translation_error(pair.pose_gt, record.pose)
+
+    assert translation_error() < 2.0
+    monkeypatch.setattr(off_ground, "MIN_POINTS", np.inf)  # no sweep has enough: every point scores
+    assert translation_error() > 20.0
 
 
 @pytest.mark.parametrize("holes", [False, True], ids=["flat", "flat_with_nan_rows"])

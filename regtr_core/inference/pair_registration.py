@@ -8,9 +8,10 @@
    confidence and covariance (:mod:`regtr_core.inference.confidence`); for an outdoor-size pair (target wider than
    ``search_min_extent``: LiDAR sweeps) the network also registers the source turned to the other
    ``search_headings`` headings, and ``Registrar.search_pose`` searches around every heading's pose along the
-   target's axes and diagonals; the best-scoring pose replaces the first (``pose_source`` "network+search"), and
-   among poses scoring within the rule's ``min_rival_margin`` of each other the finer free-space test picks
-   (:mod:`regtr_core.inference.near_ties`);
+   target's axes and diagonals, scoring each run by the fit of the source's points off the ground
+   (:mod:`regtr_core.inference.off_ground`); the best-scoring pose replaces the first (``pose_source``
+   "network+search"), and among poses scoring within ``NEAR_TIE_BAND`` (at most the rule's ``min_rival_margin``) of
+   each other the finer free-space test picks (:mod:`regtr_core.inference.near_ties`);
 3. the acceptance decision (:meth:`~PairRegistration.decide`): the geometric rule of
    :func:`regtr_core.inference.acceptance.accepts` on the polish's :class:`~regtr_core.inference.acceptance.Evidence` with the
    :class:`~regtr_core.inference.acceptance.Thresholds` in force, then, without a motion prior, the network's own confidence
@@ -63,6 +64,10 @@ SEARCH_OFFSETS_VOXELS = (5.0, 10.0, 17.0, 25.0, 35.0)
 #: one of them is small (one offset: each costs as many seeds as one on the axes; chosen on the development sets, as
 #: above)
 SEARCH_DIAGONAL_OFFSETS_VOXELS = (25.0,)
+#: searched poses that score within this of the winner are near ties, which the finer free-space test decides (or
+#: within the rule's ``min_rival_margin`` when that is smaller: a tie decides only which refused pose is reported,
+#: never a published one; docs/ACCEPTANCE.md "Outdoor pairs: the search")
+NEAR_TIE_BAND = 0.08
 #: (2, 3) unit directions of the search's moves, target frame
 XY_AXES = np.eye(3)[:2]
 XY_DIAGONALS = np.array([[1.0, 1.0, 0.0], [1.0, -1.0, 0.0]]) / np.sqrt(2.0)
@@ -279,8 +284,9 @@ class PairRegistration:
                     turned = (src @ turn[:3, :3].T).astype(np.float32)
                     poses.append(np.asarray(self._registrar_call(turned, tgt).pose, dtype=np.float64) @ turn)
                 moves = ((XY_AXES, SEARCH_OFFSETS_VOXELS), (XY_DIAGONALS, SEARCH_DIAGONAL_OFFSETS_VOXELS))
+                band = min(NEAR_TIE_BAND, self.thresholds(network).min_rival_margin)
                 result = self.registrar.search_pose(src, tgt, poses, moves, network, SEARCH_SOURCE,
-                                                    cfg.sensor_frames, self.thresholds(network).min_rival_margin)
+                                                    cfg.sensor_frames, band)
         except ValueError as exc:
             record.reason += f"; the search failed: {exc}"
             return

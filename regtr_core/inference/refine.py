@@ -21,7 +21,8 @@ Algorithm (all lengths in the network's units, so one setting serves every input
 
 :func:`polish_best` runs this from several seeds (robust fits of the network's correspondences and, in
 odometry, a motion prediction) on one target index and keeps the result that explains most of the source,
-less an optional penalty (the registrar's: the free-space violation of the pose, :mod:`regtr_core.inference.free_space`).
+less an optional penalty (the registrar's: the free-space violation of the pose, :mod:`regtr_core.inference.free_space`);
+the registrar's search counts the fit of the source's points off the ground only (:mod:`regtr_core.inference.off_ground`).
 """
 from __future__ import annotations
 
@@ -230,25 +231,31 @@ def shifted_poses(pose: np.ndarray, directions: np.ndarray, distances: Sequence[
     return moved
 
 
-def run_score(fit: RefineResult, penalty: Optional[Callable[[np.ndarray], float]]) -> float:
-    """:func:`polish_best`'s score of one run: the fraction of the source it explains less ``penalty(fit.pose)`` when
-    given; -inf when it explains none (a seed moved off the target that matched nothing and stayed put: with nothing
+def run_score(fit: RefineResult, penalty: Optional[Callable[[np.ndarray], float]],
+              fit_of: Optional[Callable[[np.ndarray], float]] = None) -> float:
+    """:func:`polish_best`'s score of one run: the fraction of the source it explains (``fit_of(fit.pose)`` when
+    given: the fraction of the scored points, else ``fit.fitness``) less ``penalty(fit.pose)`` when given; -inf when
+    it explains none of the source (a seed moved off the target that matched nothing and stayed put: with nothing
     matched it has nothing to violate either, and its 0 would beat real fits that the penalty puts just below 0), and
-    then the penalty is not evaluated."""
+    then neither ``fit_of`` nor the penalty is evaluated."""
     if not fit.fitness > 0:
         return -np.inf
-    return fit.fitness - (0.0 if penalty is None else penalty(fit.pose))
+    explained = fit.fitness if fit_of is None else fit_of(fit.pose)
+    return explained - (0.0 if penalty is None else penalty(fit.pose))
 
 
 def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], max_distance: float,
                 min_distance: float, iterations: int = 15,
                 penalty: Optional[Callable[[np.ndarray], float]] = None,
-                witnesses: Optional[Sequence[int]] = None, tie_band: float = 0.0) -> tuple[int, RefineResult]:
+                witnesses: Optional[Sequence[int]] = None, tie_band: float = 0.0,
+                scored: Optional[np.ndarray] = None) -> tuple[int, RefineResult]:
     """:func:`point_to_plane_icp` from every (4, 4) seed (source -> target) on one target index.
 
     Returns the index of the seed whose result scores best and that result. The score is the fraction of the
     source it explains (``RefineResult.fitness``) minus ``penalty(pose)`` when given (the registrar's: its
-    free-space violation, weighted; :func:`run_score`); the earlier seed wins ties. A run that explains none of the
+    free-space violation, weighted; :func:`run_score`); ``scored``: (K,) indices of the source points whose fraction
+    explained counts instead (the registrar's search: the points off the ground, :mod:`regtr_core.inference.off_ground`;
+    the result's evidence stays that of all points); the earlier seed wins ties. A run that explains none of the
     source scores -inf: it neither wins (unless no run explains anything: then the first seed's result is returned)
     nor rivals. The result comes with ``seeds_agree`` set when
     the runs of the ``witnesses`` (seed indices; default: all seeds) other than the returned one, at least one,
@@ -273,7 +280,9 @@ def polish_best(src: np.ndarray, tgt: np.ndarray, seeds: Sequence[np.ndarray], m
     normals = target_normals(tgt64)
     results = _icp_runs(src64, tgt64, tree, normals, inits, max_distance, min_distance, iterations)
     runs = {id(r): r for r in results}  # a shared run is scored once
-    run_scores = {key: run_score(r, penalty) for key, r in runs.items()}
+    scored_src = None if scored is None else np.ascontiguousarray(src64[np.asarray(scored, dtype=np.int64)])
+    fit_of = None if scored_src is None else (lambda pose: inlier_fraction(tree, scored_src, pose, min_distance))
+    run_scores = {key: run_score(r, penalty, fit_of) for key, r in runs.items()}
     score = [run_scores[id(r)] for r in results]
     best = max(range(len(results)), key=lambda i: (score[i], -i))
     others = [i for i in (range(len(results)) if witnesses is None else witnesses) if i != best]

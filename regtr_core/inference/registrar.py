@@ -26,6 +26,7 @@ from regtr_core.inference.kabsch import consensus_weights, robust_kabsch, stack_
 from regtr_core.inference.matching import mutual_nearest
 from regtr_core.inference.model import RegTR
 from regtr_core.inference.near_ties import choose_near_tie
+from regtr_core.inference.off_ground import off_ground_points
 from regtr_core.inference.preprocess import build_pyramid, grid_subsample
 from regtr_core.inference.profiles import AUTO, CUSTOM, PROFILES, bundled_weights, check_profile, choose_profile
 from regtr_core.inference.refine import point_to_plane_icp, polish_best, shifted_poses
@@ -355,14 +356,16 @@ class Registrar:
         """A search around given poses: the full polish from each (4, 4) source -> target pose of ``poses`` and
         from each moved, for every (directions, offsets) of ``moves``, both ways along each direction (unit rows
         (K, 3), target frame) by each offset (level-0 voxels: the model's ``first_subsampling_dl``); the
-        best-scoring pose wins, as in the network's own polish.
+        best-scoring pose wins, scored as in the network's own polish except that, with ``sensor_frames``, the fit
+        counted is that of the source's points off the ground (:mod:`regtr_core.inference.off_ground`; of all its
+        points when too few stand off it).
 
         For a pair the network orients but cannot place (far-apart LiDAR sweeps along a street: the network's
         translation falls short by metres, a fraction of its coarsest voxel). Returns ``like`` (see
         :meth:`polish_pose`) with the winner and its evidence, ``seeds_agree`` False, and ``rival_margin``: how much
         better it scores than the best pose the search ended at elsewhere (a repeating street gives two poses that
         fit nearly as well). The winner is finished by ICP on the full clouds (``FINISH_GATE_RATIO``); its evidence
-        is the level-0 polish's. ``tie_band`` > 0 (the rule's ``min_rival_margin``) with ``sensor_frames``: when poses
+        is the level-0 polish's. ``tie_band`` > 0 (pair mode's ``NEAR_TIE_BAND``) with ``sensor_frames``: when poses
         elsewhere score within it, the winner and each of them (``refine.MAX_NEAR_TIES``) are finished and the one
         the free space at a finer scale contradicts least is returned (:mod:`regtr_core.inference.near_ties`), with its own
         level-0 evidence and margin (at most 0 when it was not the level-0 winner). Raises as
@@ -392,7 +395,10 @@ class Registrar:
             seeds += group
             origins += [pose] * len(group)
         gates = {**icp, "max_distance": icp["min_distance"]} if last_gate_only else icp
-        best, fit, free_space_test = self._polish(src_net, tgt_net, seeds, gates, sensor_frames, [], tie_band)
+        # a search scores its runs by the fit of the source's structure off the ground, which the coincident ground
+        # discs of two sweeps of one sensor cannot dominate (regtr_core.inference.off_ground)
+        scored = off_ground_points(src_net, voxel) if sensor_frames and not last_gate_only else None
+        best, fit, free_space_test = self._polish(src_net, tgt_net, seeds, gates, sensor_frames, [], tie_band, scored)
         pose = fit.pose
         if not last_gate_only:  # the evidence stays the level-0 polish's, which the rule's thresholds were set on
             src_full, tgt_full = (np.asarray(cloud, dtype=np.float64) * scale for cloud in (src_xyz, tgt_xyz))
@@ -415,17 +421,17 @@ class Registrar:
 
     @staticmethod
     def _polish(src_net: np.ndarray, tgt_net: np.ndarray, seeds: list[np.ndarray], icp: Mapping[str, Any],
-                sensor_frames: bool, witnesses: list[int],
-                tie_band: float = 0.0) -> tuple[int, Any, FreeSpaceTest]:
+                sensor_frames: bool, witnesses: list[int], tie_band: float = 0.0,
+                scored: Optional[np.ndarray] = None) -> tuple[int, Any, FreeSpaceTest]:
         """:func:`regtr_core.inference.refine.polish_best` of the (4, 4) network-unit ``seeds`` on the level-0 clouds
-        ``src_net`` / ``tgt_net`` with the ``icp`` gates (and its ``tie_band``), scored with the free-space penalty when
-        ``sensor_frames``; returns (index of the best seed, its RefineResult, the free-space test of the pair, which
-        gives any pose's violation)."""
+        ``src_net`` / ``tgt_net`` with the ``icp`` gates (and its ``tie_band`` and ``scored`` source points), scored
+        with the free-space penalty when ``sensor_frames``; returns (index of the best seed, its RefineResult, the
+        free-space test of the pair, which gives any pose's violation)."""
         free_space_test = FreeSpaceTest(src_net, tgt_net, FREE_SPACE_MARGIN * icp["min_distance"])
         best, fit = polish_best(src_net, tgt_net, seeds, icp["max_distance"], icp["min_distance"],
                                 int(icp["iterations"]),
                                 penalty=(lambda pose: FREE_SPACE_WEIGHT * free_space_test(pose))
-                                if sensor_frames else None, witnesses=witnesses, tie_band=tie_band)
+                                if sensor_frames else None, witnesses=witnesses, tie_band=tie_band, scored=scored)
         return best, fit, free_space_test
 
     @staticmethod

@@ -50,7 +50,7 @@ registrar:
       agreed_min_translation_conditioning: -1.0
       # pair mode: a result refused for its fitness or conditioning alone, whose ICP inliers' RMS is at most this fraction of the gate, is registered the other way round too and published when that registration confirms the pose; -1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md) [-1 .. 1]
       confirmed_max_inlier_rms: -1.0
-      # pair mode, searched poses (search.*): reject results whose polish score is less than this above that of the best pose the search ended at elsewhere (a repeating street); -1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md) [-1 .. 1]
+      # pair mode, searched poses (search.*): reject results whose search score (the fit of the source's points off the ground less the free-space term) is less than this above that of the best pose the search ended at elsewhere (a repeating street); -1 = the model's calibrated value, 0 = off (docs/ACCEPTANCE.md) [-1 .. 1]
       min_rival_margin: -1.0
       # reject results with a lower network confidence (docs/COVARIANCE.md; 0 = off) [0 .. 1]
       min_confidence: 0.0
