@@ -81,7 +81,8 @@ def test_lidar_targets_table_says_which_of_issue_25s_musts_hold():
         return {"sequence": "seq", "min_distance_m": 10.0, "max_distance_m": 30.0, "pairs_drawn": 100,
                 "pairs_evaluated": pairs, "recall": successes / pairs, "successes": successes, "rre_deg_median": rre,
                 "rte_m_median": rte, "time_ms_median": ms,
-                "acceptance": {"accepted": accepted, "precision": precision, "recall": correct}}
+                "acceptance": {"accepted": accepted, "precision": precision, "recall": correct,
+                               "correct_by_source": {"network+search": round(accepted * precision) if accepted else 0}}}
 
     table = make_results.lidar_targets_table({
         0: {"regtr": summary(36, 33, 1222, 0.142, 0.036, 30, 1.0, 30 / 33), "fpfh_ransac": summary(36, 0, 8126)},
