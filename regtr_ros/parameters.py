@@ -124,11 +124,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "0 = off)"),
     _pipeline("acceptance.min_inlier_keypoints", "reject results with fewer confident keypoints (0 = off)"),
     _pipeline("fallback.method", "pair mode and the odometry's global recovery: a pose the acceptance rule refuses "
-              "is replaced by this classical registration's when the rule accepts that one: fpfh_ransac (FPFH + "
-              "RANSAC, guided by the network's overlap; ~1 s per refused pair) or none (docs/ACCEPTANCE.md)",
+              "is replaced by this classical registration's when the rule accepts that one, from FPFH matches guided by "
+              "the network's overlap: fpfh_sc2 (second-order spatial compatibility), fpfh_ransac (RANSAC; ~1 s per "
+              "refused pair either way) or none (docs/ACCEPTANCE.md)",
               field="pair_fallback", flat_name=False),
     _pipeline("fallback.max_iterations", "pair mode and the odometry's global recovery: RANSAC hypotheses of the "
-              "fallback at most", field="fallback_max_iterations", flat_name=False),
+              "fpfh_ransac fallback at most", field="fallback_max_iterations", flat_name=False),
     _pipeline("fallback.min_overlap", "pair mode and the odometry's global recovery: the fallback matches only "
               "points whose nearest network keypoint has at least this predicted overlap (0 = off: every point)",
               field="fallback_min_overlap", flat_name=False),

@@ -1,6 +1,7 @@
 """Pair mode's classical fallback (regtr_core.inference.classical_fallback) on real 3DMatch pairs of a train scene:
-a pair whose network pose the rule refuses is registered by FPFH + RANSAC, polished and judged by the same rule,
-and the record and the diagnostics say which method produced the pose."""
+a pair whose network pose the rule refuses is registered from FPFH matches (by second-order spatial compatibility,
+the default, or RANSAC), polished and judged by the same rule, and the record and the diagnostics say which method
+produced the pose."""
 from __future__ import annotations
 
 
@@ -14,12 +15,13 @@ from regtr_core.inference.records import ACCEPTED, REJECTED, Cloud
 
 #: the held-back train scene (no bundled model trained on it; never a reporting scene)
 SCENE = "sun3d-hotel_umd-maryland_hotel1"
-#: 3DLoMatch pairs (source, target) of SCENE: the network's pose is wrong and refused, FPFH + RANSAC's is right ...
+#: 3DLoMatch pairs (source, target) of SCENE: the network's pose is wrong and refused, the fallback's is right (both
+#: methods) ...
 RESCUED = (9, 0)
-#: ... one where FPFH + RANSAC's pose is refused for its conditioning alone and confirmed the other way round ...
+#: ... one where the fallback's pose is refused for its conditioning alone and confirmed the other way round ...
 CONFIRMED = (33, 5)
 #: ... and one where both poses are refused
-BOTH_REFUSED = (29, 14)
+BOTH_REFUSED = (29, 0)
 
 
 @pytest.fixture(scope="module")
@@ -54,11 +56,11 @@ def test_the_fallback_registers_a_pair_whose_network_pose_is_refused(registrar, 
     rre, rte = errors(scene, RESCUED, without.pose)
     assert rre > 10 or rte > 0.5  # the network's pose is wrong, and refused
 
-    record = register(registrar, scene, RESCUED)  # the defaults: fallback fpfh_ransac
-    assert record.status == ACCEPTED and record.reason == "" and record.pose_source == "fpfh_ransac"
+    record = register(registrar, scene, RESCUED)  # the defaults: fallback fpfh_sc2
+    assert record.status == ACCEPTED and record.reason == "" and record.pose_source == "fpfh_sc2"
     rre, rte = errors(scene, RESCUED, record.pose)
     assert rre < 5.0 and rte < 0.2  # a 3DLoMatch pair: within the benchmark's 0.2 m RMSE
-    assert record.result.pose_source == "fpfh_ransac" and not record.result.seeds_agree
+    assert record.result.pose_source == "fpfh_sc2" and not record.result.seeds_agree
     assert record.confidence == pytest.approx(record.result.fitness)  # geometric evidence only
     assert record.covariance.shape == (6, 6) and record.timings_ms["fallback"] > 0
     assert record.timings_ms["total"] >= record.timings_ms["fallback"] + record.timings_ms["register"] - 1e-6
@@ -66,7 +68,7 @@ def test_the_fallback_registers_a_pair_whose_network_pose_is_refused(registrar, 
 
 def test_a_fallback_pose_refused_for_its_conditioning_is_confirmed_the_other_way_round(registrar, scene):
     record = register(registrar, scene, CONFIRMED)
-    assert record.status == ACCEPTED and record.pose_source == "fpfh_ransac" and record.reverse_confirmed
+    assert record.status == ACCEPTED and record.pose_source == "fpfh_sc2" and record.reverse_confirmed
     rre, rte = errors(scene, CONFIRMED, record.pose)
     assert rre < 5.0 and rte < 0.2
     assert record.result.translation_conditioning < 0.15  # below the model's threshold: waived by the confirmation
@@ -75,8 +77,15 @@ def test_a_fallback_pose_refused_for_its_conditioning_is_confirmed_the_other_way
 def test_a_fallback_pose_the_rule_refuses_too_keeps_the_network_pose_and_says_why(registrar, scene):
     record = register(registrar, scene, BOTH_REFUSED)
     assert record.status == REJECTED and record.pose_source == "network"
-    assert "; the fpfh_ransac fallback's pose is refused too: " in record.reason
+    assert "; the fpfh_sc2 fallback's pose is refused too: " in record.reason
     assert record.timings_ms["fallback"] > 0
+
+
+def test_the_ransac_fallback_is_still_there_by_name(registrar, scene):
+    record = register(registrar, scene, RESCUED, pair_fallback="fpfh_ransac")
+    assert record.status == ACCEPTED and record.pose_source == "fpfh_ransac"
+    rre, rte = errors(scene, RESCUED, record.pose)
+    assert rre < 5.0 and rte < 0.2
 
 
 def test_the_fallback_does_not_run_for_accepted_pairs_or_without_a_polish(registrar, scene, conformance_weights):
@@ -126,9 +135,9 @@ def test_overlap_filter_keeps_the_points_near_confident_keypoints():
 
 def test_fallback_settings_come_from_the_pipeline_config():
     assert (PipelineConfig().pair_fallback, PipelineConfig().fallback_max_iterations,
-            PipelineConfig().fallback_min_overlap) == ("fpfh_ransac", 200_000, 0.3)
-    assert (ClassicalFallback().max_iteration, ClassicalFallback().min_overlap) == (
-        PipelineConfig().fallback_max_iterations, PipelineConfig().fallback_min_overlap)
+            PipelineConfig().fallback_min_overlap) == ("fpfh_sc2", 200_000, 0.3)
+    assert (ClassicalFallback().max_iteration, ClassicalFallback().min_overlap, ClassicalFallback().name) == (
+        PipelineConfig().fallback_max_iterations, PipelineConfig().fallback_min_overlap, PipelineConfig().pair_fallback)
     with pytest.raises(ValueError, match="pair_fallback"):
         PipelineConfig(pair_fallback="icp")
 
@@ -143,12 +152,12 @@ def test_diagnostics_count_accepted_poses_by_source_and_carry_the_refused_pose()
     pose = np.eye(4)
     pose[:3, :3] = Rotation.from_euler("zyx", [30, -10, 5], degrees=True).as_matrix()
     pose[:3, 3] = [1.0, -2.0, 0.5]
-    for source, status in (("network", ACCEPTED), ("fpfh_ransac", ACCEPTED), ("fpfh_ransac", ACCEPTED),
+    for source, status in (("network", ACCEPTED), ("fpfh_sc2", ACCEPTED), ("fpfh_sc2", ACCEPTED),
                            ("network", REJECTED)):
         stats.record(RegistrationRecord(status, "", 0, "src", pose=pose, pose_source=source))
     _, _, values = stats.values([], 0)
     values = dict(values)
-    assert values["count/pose_source/network"] == 1 and values["count/pose_source/fpfh_ransac"] == 2
+    assert values["count/pose_source/network"] == 1 and values["count/pose_source/fpfh_sc2"] == 2
     assert values["last/status"] == REJECTED and values["last/pose_source"] == "network"
     np.testing.assert_allclose(pose_from_text(values["last/pose"]), pose, atol=1e-5)  # the refused pose
     assert pose_from_text("") is None

@@ -1,10 +1,11 @@
-"""The pair pipeline's classical fallback: a global FPFH + RANSAC registration for pairs whose network pose the
-acceptance rule refuses (:meth:`regtr_core.inference.pair_registration.PairRegistration.register_pair`).
+"""The pair pipeline's classical fallback: a global registration from FPFH matches for pairs whose network pose
+the acceptance rule refuses (:meth:`regtr_core.inference.pair_registration.PairRegistration.register_pair`).
 
 It uses the literature's feature settings (:mod:`regtr_core.inference.feature_ransac`: 5 cm voxel indoors, 0.3 m
-outdoors) with a smaller RANSAC budget than the ``fpfh_ransac`` baseline's 4 000 000 hypotheses, and matches only
-the points the network predicts to lie in the overlap (``min_overlap``), which is where low-overlap pairs keep
-their few correct matches. Its pose is polished and judged by the same rule as the network's
+outdoors) and matches only the points the network predicts to lie in the overlap (``min_overlap``), which is where
+low-overlap pairs keep their few correct matches. The pose comes from the matches by second-order spatial
+compatibility (``fpfh_sc2``, the default; :mod:`regtr_core.inference.compatibility`) or by RANSAC with a smaller
+budget than the ``fpfh_ransac`` baseline's 4 000 000 hypotheses (``fpfh_ransac``). Its pose is polished and judged by the same rule as the network's
 (``Registrar.polish_pose``); the choice of budget and overlap threshold is in docs/ACCEPTANCE.md.
 """
 from __future__ import annotations
@@ -15,11 +16,14 @@ from typing import Any, Optional
 import numpy as np
 from scipy.spatial import cKDTree
 
-from regtr_core.inference.feature_ransac import (FeatureCloud, PointFilter, RansacSettings, fpfh_features, ransac_pose,
+from regtr_core.inference.feature_ransac import (FeatureCloud, PointFilter, RansacSettings,
+                                                 compatibility_feature_pose, fpfh_features, ransac_pose,
                                                  standard_voxel_size)
 
-FPFH_RANSAC, NONE = "fpfh_ransac", "none"
-PAIR_FALLBACKS = (FPFH_RANSAC, NONE)
+FPFH_SC2, FPFH_RANSAC, NONE = "fpfh_sc2", "fpfh_ransac", "none"
+#: the classical fallbacks (also the ``pose_source`` of the poses they produce)
+CLASSICAL_FALLBACKS = (FPFH_SC2, FPFH_RANSAC)
+PAIR_FALLBACKS = (*CLASSICAL_FALLBACKS, NONE)
 
 
 def overlap_filter(keypoints: np.ndarray, overlap: np.ndarray, min_overlap: float) -> PointFilter:
@@ -46,12 +50,14 @@ def keypoint_overlap(result: Any, side: str) -> KeypointOverlap:
 
 @dataclass(frozen=True)
 class ClassicalFallback:
-    """FPFH + RANSAC + ICP with at most ``max_iteration`` RANSAC hypotheses, matching only the points of each cloud
-    whose nearest network keypoint has a predicted overlap of at least ``min_overlap`` (0 = every point)."""
+    """FPFH matching + a global estimator + ICP, matching only the points of each cloud whose nearest network
+    keypoint has a predicted overlap of at least ``min_overlap`` (0 = every point). ``name``: the estimator,
+    :data:`FPFH_SC2` (second-order spatial compatibility) or :data:`FPFH_RANSAC` (RANSAC with at most
+    ``max_iteration`` hypotheses)."""
 
     max_iteration: int = 200_000
     min_overlap: float = 0.3
-    name: str = FPFH_RANSAC
+    name: str = FPFH_SC2
 
     def features(self, src_xyz: np.ndarray, tgt_xyz: np.ndarray) -> tuple[FeatureCloud, FeatureCloud]:
         """Both clouds' FPFH features at the target's standard voxel (5 cm indoors, 0.3 m outdoors); src_xyz (N, 3) /
@@ -66,4 +72,6 @@ class ClassicalFallback:
         matching (None = that cloud unguided)."""
         keep = [None if guide is None or self.min_overlap <= 0 else overlap_filter(*guide, self.min_overlap)
                 for guide in (src_guide, tgt_guide)]
-        return ransac_pose(src, tgt, RansacSettings(self.max_iteration), *keep)
+        if self.name == FPFH_RANSAC:
+            return ransac_pose(src, tgt, RansacSettings(self.max_iteration), *keep)
+        return compatibility_feature_pose(src, tgt, *keep)

@@ -1,4 +1,5 @@
-"""Classical global registration: FPFH features, RANSAC over their nearest-neighbour matches, point-to-plane ICP.
+"""Classical global registration: FPFH features, RANSAC (or second-order spatial compatibility) over their
+nearest-neighbour matches, point-to-plane ICP.
 
 One implementation behind both the ``fpfh_ransac`` baseline (:mod:`regtr_core.evaluation.baselines.fpfh_ransac`, the
 literature's settings) and the pair pipeline's classical fallback (:mod:`regtr_core.inference.classical_fallback`).
@@ -20,6 +21,10 @@ NORMAL_RADIUS_VOXELS, NORMAL_NEIGHBOURS = 2.0, 30
 FEATURE_RADIUS_VOXELS, FEATURE_NEIGHBOURS = 5.0, 100
 INLIER_DISTANCE_VOXELS = 1.5
 EDGE_LENGTH_SIMILARITY = 0.9
+#: the compatibility estimator: correspondences at most (drawn at random beyond; its cost grows with their cube) and
+#: the length difference up to which two of them are compatible, in voxels (chosen on the validation scene,
+#: docs/ACCEPTANCE.md "When the rule refuses")
+MAX_COMPATIBILITY_MATCHES, COMPATIBILITY_VOXELS = 2000, 2.0
 #: fewer kept points than this on either side: the correspondence filter is not applied (RANSAC needs matches)
 MIN_FILTERED_POINTS = 100
 
@@ -111,11 +116,51 @@ def ransac_pose(src: FeatureCloud, tgt: FeatureCloud, settings: RansacSettings =
         [reg.CorrespondenceCheckerBasedOnEdgeLength(EDGE_LENGTH_SIMILARITY),
          reg.CorrespondenceCheckerBasedOnDistance(inlier)],
         reg.RANSACConvergenceCriteria(settings.max_iteration, settings.confidence))
-    pose = result.transformation
-    if settings.icp:
-        pose = reg.registration_icp(src.points, tgt.points, inlier, pose,
-                                    reg.TransformationEstimationPointToPlane()).transformation
-    return np.array(pose, dtype=np.float64)
+    pose = np.array(result.transformation, dtype=np.float64)
+    return icp_polish(src, tgt, pose) if settings.icp else pose
+
+
+def icp_polish(src: FeatureCloud, tgt: FeatureCloud, pose: np.ndarray) -> np.ndarray:
+    """(4, 4) float64: ``pose`` (source -> target) polished by point-to-plane ICP of the downsampled clouds at the
+    inlier distance 1.5 v of the target's voxel (Open3D)."""
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    return np.array(reg.registration_icp(src.points, tgt.points, INLIER_DISTANCE_VOXELS * tgt.voxel, pose,
+                                         reg.TransformationEstimationPointToPlane()).transformation, dtype=np.float64)
+
+
+def feature_matches(src: FeatureCloud, tgt: FeatureCloud, src_keep: Optional[PointFilter] = None,
+                    tgt_keep: Optional[PointFilter] = None, max_matches: int = MAX_COMPATIBILITY_MATCHES,
+                    seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Putative correspondences: every matchable source point with its nearest target point in FPFH space and every
+    matchable target point with its nearest source point (``src_keep`` / ``tgt_keep`` as :func:`ransac_pose`),
+    without duplicates, at most ``max_matches`` of them drawn at random (``seed``). Returns a (K, 3) source frame,
+    b (K, 3) target frame, float64."""
+    from scipy.spatial import cKDTree
+
+    (src_match, src_features), (tgt_match, tgt_features) = _matchable(src, src_keep), _matchable(tgt, tgt_keep)
+    a_points, b_points = np.asarray(src_match.points), np.asarray(tgt_match.points)
+    a_features, b_features = np.asarray(src_features.data).T, np.asarray(tgt_features.data).T
+    forward = cKDTree(b_features).query(a_features)[1]
+    backward = cKDTree(a_features).query(b_features)[1]
+    pairs = np.unique(np.concatenate([np.stack([np.arange(len(a_points)), forward], 1),
+                                      np.stack([backward, np.arange(len(b_points))], 1)]), axis=0)
+    if len(pairs) > max_matches:
+        pairs = pairs[np.random.default_rng(seed).choice(len(pairs), max_matches, replace=False)]
+    return a_points[pairs[:, 0]], b_points[pairs[:, 1]]
+
+
+def compatibility_feature_pose(src: FeatureCloud, tgt: FeatureCloud, src_keep: Optional[PointFilter] = None,
+                               tgt_keep: Optional[PointFilter] = None) -> np.ndarray:
+    """(4, 4) float64 pose source -> target from the FPFH matches (:func:`feature_matches`) by second-order spatial
+    compatibility (:func:`regtr_core.inference.compatibility.compatibility_pose`, compatibility distance
+    ``COMPATIBILITY_VOXELS`` v), then ICP as :func:`ransac_pose`."""
+    from regtr_core.inference.compatibility import compatibility_pose
+
+    a, b = feature_matches(src, tgt, src_keep, tgt_keep)
+    pose, _ = compatibility_pose(a, b, COMPATIBILITY_VOXELS * tgt.voxel)
+    return icp_polish(src, tgt, pose)
 
 
 def fpfh_ransac_pose(src_xyz: np.ndarray, tgt_xyz: np.ndarray, voxel: float,

@@ -24,7 +24,7 @@ from typing import Optional
 import numpy as np
 
 from regtr_core.errors import RegistrationInputError
-from regtr_core.inference.classical_fallback import FPFH_RANSAC
+from regtr_core.inference.classical_fallback import CLASSICAL_FALLBACKS
 from regtr_core.inference.frame_odometry import FrameOdometry
 from regtr_core.inference.odometry import ScanOdometry, relative_motion
 from regtr_core.inference.pair_registration import PairRegistration
@@ -202,7 +202,7 @@ class LocalMapOdometry(FrameOdometry):
         ref = self.chain.reference
         t0 = time.perf_counter()
         pair = self.pairs.register_pair(scan, ref.payload[0], full_resolution_fallback=True)
-        if pair.accepted and pair.pose_source != FPFH_RANSAC:
+        if pair.accepted and pair.pose_source not in CLASSICAL_FALLBACKS:
             recovered, why = self._map_check(points, ref.pose @ pair.pose, pair.pose_source)
             if not why:
                 timings["global"] = (time.perf_counter() - t0) * 1e3

@@ -313,7 +313,7 @@ class PairRegistration:
             return
         if not full_resolution and cfg.fallback_max_extent > 0 and robust_extent(tgt) > cfg.fallback_max_extent:
             return
-        fallback = ClassicalFallback(cfg.fallback_max_iterations, cfg.fallback_min_overlap)
+        fallback = ClassicalFallback(cfg.fallback_max_iterations, cfg.fallback_min_overlap, cfg.pair_fallback)
         guides = keypoint_overlap(network, "src"), keypoint_overlap(network, "tgt")
         try:
             with timed_stage(record, "fallback", source, target):

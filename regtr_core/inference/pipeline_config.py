@@ -45,9 +45,10 @@ class PipelineConfig:
     (metres; LiDAR sweeps) are registered with the source turned to ``search_headings`` headings about its z axis and
     searched along the target's axes (:meth:`regtr_core.inference.pair_registration.PairRegistration.register_pair`;
     1 = off);
-    pair_fallback: pair mode, "fpfh_ransac" (a refused pose is replaced by the classical fallback's when the rule
-    accepts that one, :mod:`regtr_core.inference.classical_fallback`) or "none"; fallback_max_iterations,
-    fallback_min_overlap: its RANSAC budget and the network overlap a point needs to be matched (0 = every point);
+    pair_fallback: pair mode, "fpfh_sc2" or "fpfh_ransac" (a refused pose is replaced by the classical fallback's
+    when the rule accepts that one, :mod:`regtr_core.inference.classical_fallback`) or "none"; fallback_max_iterations:
+    the fpfh_ransac fallback's RANSAC budget; fallback_min_overlap: the network overlap a point needs to be matched
+    (0 = every point);
     fallback_max_extent: the fallback runs only for pairs whose target's robust extent is at most this (metres; 0 = any
     size): by default indoor / RGB-D-size clouds, where it was validated — on outdoor LiDAR sweeps FPFH + RANSAC
     settles on poses near identity, where the sensor's ring pattern matches itself, which the rule cannot tell apart;
@@ -86,7 +87,7 @@ class PipelineConfig:
     min_rival_margin: float = option(-1.0, -1.0, 1.0)
     search_headings: int = option(4, 1, 36)
     search_min_extent: float = option(MAX_RGBD_EXTENT_M, 0.0, MAX_LENGTH)
-    pair_fallback: str = option("fpfh_ransac", choices=PAIR_FALLBACKS)
+    pair_fallback: str = option("fpfh_sc2", choices=PAIR_FALLBACKS)
     fallback_max_iterations: int = option(200_000, 1, INT_MAX)
     fallback_min_overlap: float = option(0.3, 0.0, 1.0)
     fallback_max_extent: float = option(MAX_RGBD_EXTENT_M, 0.0, MAX_LENGTH)

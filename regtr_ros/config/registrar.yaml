@@ -57,9 +57,9 @@ registrar:
       # reject results with fewer confident keypoints (0 = off) [0 .. 2.14748e+09]
       min_inlier_keypoints: 0
     fallback:
-      # pair mode and the odometry's global recovery: a pose the acceptance rule refuses is replaced by this classical registration's when the rule accepts that one: fpfh_ransac (FPFH + RANSAC, guided by the network's overlap; ~1 s per refused pair) or none (docs/ACCEPTANCE.md) [fpfh_ransac, none]
-      method: "fpfh_ransac"
-      # pair mode and the odometry's global recovery: RANSAC hypotheses of the fallback at most [1 .. 2.14748e+09]
+      # pair mode and the odometry's global recovery: a pose the acceptance rule refuses is replaced by this classical registration's when the rule accepts that one, from FPFH matches guided by the network's overlap: fpfh_sc2 (second-order spatial compatibility), fpfh_ransac (RANSAC; ~1 s per refused pair either way) or none (docs/ACCEPTANCE.md) [fpfh_sc2, fpfh_ransac, none]
+      method: "fpfh_sc2"
+      # pair mode and the odometry's global recovery: RANSAC hypotheses of the fpfh_ransac fallback at most [1 .. 2.14748e+09]
       max_iterations: 200000
       # pair mode and the odometry's global recovery: the fallback matches only points whose nearest network keypoint has at least this predicted overlap (0 = off: every point) [0 .. 1]
       min_overlap: 0.3
