@@ -5,7 +5,7 @@ agree, ``| |a_i - a_j| - |b_i - b_j| | < distance``. Right correspondences are a
 ones only by chance, so the number of correspondences compatible with both i and j (the second-order compatibility,
 ``C * (C @ C)``) is large only within the right set, even when it is a few percent of the matches. The pose is the
 best of a few hundred small consensus fits, each grown from a seed correspondence with its most compatible
-partners and weighted by their local compatibility, scored by how many of all correspondences it explains.
+partners and weighted by their local compatibility, scored by how well it explains all correspondences.
 
 This is the idea of second-order spatial compatibility from the point-cloud registration literature (SC2-PCR, Chen
 et al., CVPR 2022), written here from its description; the numbers (seeds, consensus sizes) are this module's.
@@ -64,8 +64,9 @@ def _transform(pose: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
 
 
 def compatibility_pose(a: np.ndarray, b: np.ndarray, distance: float) -> tuple[np.ndarray, int]:
-    """The pose (4, 4) float64 mapping a (N, 3) onto b (N, 3) that explains the most correspondences (residual
-    below ``distance``, same units), and how many it explains. Identity and 0 with fewer than 3 correspondences."""
+    """The pose (4, 4) float64 mapping a (N, 3) onto b (N, 3) that best explains the correspondences (each with a
+    residual r below ``distance``, same units, counts ``1 - r / distance``), refitted on those it explains, and how
+    many it explains. Identity and 0 with fewer than 3 correspondences."""
     n = len(a)
     if n < 3:
         return np.eye(4), 0
