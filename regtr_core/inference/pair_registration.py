@@ -20,8 +20,8 @@
    ``confirmed_max_inlier_rms``, is registered the other way round and accepted when that registration confirms it
    (:func:`regtr_core.inference.acceptance.reverse_agreement`); only such refused pairs pay for the second registration;
 5. a pose still refused goes to the classical fallback (``pair_fallback``,
-   :class:`regtr_core.inference.classical_fallback.ClassicalFallback`: FPFH + RANSAC guided by the network's
-   overlap; on the clouds' full finite points and at any extent with ``full_resolution_fallback``, as the
+   :class:`regtr_core.inference.classical_fallback.ClassicalFallback`: a global registration from FPFH matches
+   guided by the network's overlap; on the clouds' full finite points and at any extent with ``full_resolution_fallback``, as the
    odometry's jump recovery asks), whose pose is polished on the same clouds (``Registrar.polish_pose``) and accepted
    when the geometric rule accepts it, or confirmed by the fallback the other way round as in step 4 (``pose_source``
    then names the fallback); only refused pairs pay for it.
