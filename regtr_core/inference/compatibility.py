@@ -84,12 +84,12 @@ def compatibility_pose(a: np.ndarray, b: np.ndarray, distance: float) -> tuple[n
     residual = (_transform(poses, ta[None]) - tb[None]).norm(dim=-1)       # (S, N)
     score = (1.0 - residual / distance).clamp(min=0.0).sum(-1)
     pose = poses[int(torch.argmax(score))]
+    inliers = residual[int(torch.argmax(score))] < distance
     for _ in range(REFITS):
-        inliers = (_transform(pose, ta) - tb).norm(dim=-1) < distance
         if int(inliers.sum()) < 3:
             break
         pose = weighted_kabsch(ta[inliers], tb[inliers])
-    explained = int(((_transform(pose, ta) - tb).norm(dim=-1) < distance).sum())
+        inliers = (_transform(pose, ta) - tb).norm(dim=-1) < distance
     out = np.eye(4)
     out[:3] = pose.double().numpy()
-    return out, explained
+    return out, int(inliers.sum())
