@@ -1,15 +1,18 @@
 """The classical fallback's settings on the validation scene: what it adds where the network's pose is refused.
 
     .venv/bin/python benchmarks/choose_pair_fallback.py [--method fpfh_sc2 fpfh_ransac] [--min-overlap 0.3 0.5]
-                                                        [--limit N] [--out results.json]
+                                                        [--rescale FACTOR] [--scenes S ...] [--limit N]
+                                                        [--out results.json]
 
 For every 3DMatch and 3DLoMatch pair of the held-back train scene (``threedmatch_real.VAL_SCENES``: no bundled
-model was trained on it; the test scenes are never read) the pair registration runs as the node runs it
-(``PairRegistration`` with ``pair_fallback: none``: network, rule, reverse confirmation); on the pairs it refuses, it
-runs again with the fallback, once per ``--method`` and ``--min-overlap`` value (same random subsample, so the same
-network pose). Prints, per list, the correct network poses, the accepted ones and, per variant, how many fallback
-poses the rule accepted and how many of those are correct (3DMatch criterion). docs/ACCEPTANCE.md,
-"When the rule refuses", holds the table.
+model was trained on it; the test scenes are never read; ``--scenes`` names train scenes instead) the pair registration runs as the node runs it
+(``PairRegistration`` with ``pair_fallback: none`` and no rescaled registrations: network, rule, reverse
+confirmation); on the pairs it refuses, it runs again with the fallback, once per ``--method`` and ``--min-overlap``
+value, with the network's registration at another input scale of ``--rescale`` (``rescale_factor``; default 0:
+off) (same random subsample, so the same network pose). Prints, per list, the
+correct network poses, the accepted ones and, per variant, how many replacement poses the rule accepted, how many of
+those are wrong (3DMatch criterion) and which step produced them. docs/ACCEPTANCE.md, "When the rule refuses", holds
+the tables.
 """
 from __future__ import annotations
 
@@ -27,11 +30,11 @@ sys.path.insert(0, str(REPO))
 from regtr_core import Registrar  # noqa: E402
 from regtr_core.evaluation import metrics  # noqa: E402
 from regtr_core.evaluation.protocols import RealLayout, markdown_table  # noqa: E402
-from regtr_core.inference.pair_registration import PairRegistration  # noqa: E402
+from regtr_core.inference.pair_registration import RESCALE_SOURCE, PairRegistration  # noqa: E402
 from regtr_core.inference.pipeline_config import PipelineConfig  # noqa: E402
 from regtr_core.inference.classical_fallback import CLASSICAL_FALLBACKS, FPFH_SC2  # noqa: E402
 from regtr_core.inference.records import ACCEPTED, REJECTED, Cloud  # noqa: E402
-from regtr_core.training.datasets.threedmatch_real import VAL_SCENES  # noqa: E402
+from regtr_core.training.datasets.threedmatch_real import TRAIN_SCENES, VAL_SCENES  # noqa: E402
 from regtr_ros.shared_data import SHARED  # noqa: E402
 
 
@@ -42,17 +45,19 @@ def correct(gt: metrics.LogFile, info: metrics.LogFile, pair, pose: np.ndarray) 
     return bool(error <= metrics.THREEDMATCH_RMSE_THRESHOLD_M ** 2)
 
 
-def evaluate(bench: str, variants_of: list[tuple[str, float]], limit: int | None, registrar) -> dict:
+def evaluate(bench: str, scenes: list[str], variants_of: list[tuple[str, float]], rescale: float,
+             limit: int | None, registrar) -> dict:
     """Counts for one benchmark list of the validation scene (module docstring)."""
     root = SHARED / "data" / "3dmatch_real"
     layout = RealLayout(root, root / "benchmarks" / bench)
-    pairs = layout.pairs(list(VAL_SCENES))[:limit]
-    network = PairRegistration(registrar, PipelineConfig(pair_fallback="none"))
-    variants = {variant_name(m, t): PairRegistration(registrar, PipelineConfig(pair_fallback=m, fallback_min_overlap=t))
-                for m, t in variants_of}
+    pairs = layout.pairs(scenes)[:limit]
+    network = PairRegistration(registrar, PipelineConfig(pair_fallback="none", rescale_factor=0.0))
+    variants = {variant_name(m, t): PairRegistration(registrar, PipelineConfig(
+        pair_fallback=m, fallback_min_overlap=t, rescale_factor=rescale))
+        for m, t in variants_of}
     counts = {"pairs": len(pairs), "network_correct": 0, "network_accepted": 0, "network_accepted_wrong": 0,
-              "fallback_ran": 0, **{v: {"accepted": 0, "wrong": 0, "confirmed": 0, "ms": []} for v in variants}}
-    for pair in tqdm(pairs, desc=f"{bench} {VAL_SCENES[0]}"):
+              "fallback_ran": 0, **{v: {"accepted": 0, "wrong": 0, "confirmed": 0, "rescaled": 0, "rescaled_wrong": 0, "ms": []} for v in variants}}
+    for pair in tqdm(pairs, desc=f"{bench} {', '.join(scenes)}"):
         gt, info = (metrics.read_gt_log(layout.gt_dir / pair.scene / "gt.log"),
                     metrics.read_gt_info(layout.gt_dir / pair.scene / "gt.info"))
         source, target = (Cloud(xyz, 0, name) for xyz, name in zip(layout.clouds(pair), ("source", "target")))
@@ -72,10 +77,13 @@ def evaluate(bench: str, variants_of: list[tuple[str, float]], limit: int | None
             trial = variant.register_pair(source, target)
             entry = counts[name]
             entry["ms"].append(trial.timings_ms.get("fallback", 0.0))
-            if trial.pose_source in CLASSICAL_FALLBACKS:
+            if trial.status == ACCEPTED:
                 entry["accepted"] += 1
-                entry["wrong"] += not correct(gt, info, pair, trial.pose)
+                wrong, rescaled = not correct(gt, info, pair, trial.pose), trial.pose_source == RESCALE_SOURCE
+                entry["wrong"] += wrong
                 entry["confirmed"] += trial.reverse_confirmed
+                entry["rescaled"] += rescaled
+                entry["rescaled_wrong"] += rescaled and wrong
     for name in variants:
         counts[name]["median_ms"] = float(np.median(counts[name].pop("ms"))) if counts["fallback_ran"] else 0.0
     return counts
@@ -89,6 +97,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--method", nargs="+", default=[FPFH_SC2], choices=CLASSICAL_FALLBACKS)
     parser.add_argument("--min-overlap", type=float, nargs="+", default=[0.3, 0.5])
+    parser.add_argument("--rescale", type=float, default=0.0, metavar="FACTOR",
+                        help="rescale_factor of every variant (0 = off)")
+    parser.add_argument("--scenes", nargs="+", default=list(VAL_SCENES), choices=TRAIN_SCENES,
+                        help="train scenes to run on (default: the validation scene)")
     parser.add_argument("--limit", type=int, help="first N pairs of each list only")
     parser.add_argument("--out", type=Path, help="also write the counts as JSON")
     args = parser.parse_args()
@@ -98,13 +110,15 @@ def main() -> int:
     registrar = Registrar.default()
     variants = [(m, t) for m in args.method for t in args.min_overlap]
     names = [variant_name(m, t) for m, t in variants]
-    results = {bench: evaluate(bench, variants, args.limit, registrar) for bench in ("3DMatch", "3DLoMatch")}
+    results = {bench: evaluate(bench, args.scenes, variants, args.rescale, args.limit, registrar)
+               for bench in ("3DMatch", "3DLoMatch")}
     rows = [(bench, c["pairs"], c["network_correct"], f"{c['network_accepted']} ({c['network_accepted_wrong']} wrong)",
-             c["fallback_ran"], *(f"{c[v]['accepted']} ({c[v]['wrong']} wrong, {c[v]['confirmed']} confirmed; "
+             c["fallback_ran"], *(f"{c[v]['accepted']} ({c[v]['wrong']} wrong, {c[v]['confirmed']} confirmed, "
+                                  f"{c[v]['rescaled']} rescaled ({c[v]['rescaled_wrong']} wrong); "
                                   f"{c[v]['median_ms']:.0f} ms)" for v in names))
             for bench, c in results.items()]
     print(markdown_table(["list", "pairs", "correct network poses", "network accepted", "fallback ran",
-                          *(f"fallback accepted: {v} (median time)" for v in names)], rows))
+                          *(f"replaced: {v} (median fallback time)" for v in names)], rows))
     if args.out:
         args.out.write_text(json.dumps(results, indent=2) + "\n")
     return 0

@@ -12,36 +12,27 @@ from regtr_core.evaluation import metrics as m
 from regtr_core.inference.classical_fallback import ClassicalFallback, overlap_filter
 from regtr_core.inference.pipeline_config import PipelineConfig
 from regtr_core.inference.records import ACCEPTED, REJECTED, Cloud
+from validation_pairs import bundled_registrar, register_fragments, validation_scene
 
-#: the held-back train scene (no bundled model trained on it; never a reporting scene)
-SCENE = "sun3d-hotel_umd-maryland_hotel1"
-#: 3DLoMatch pairs (source, target) of SCENE: the network's pose is wrong and refused, the fallback's is right (both
-#: methods) ...
+#: 3DLoMatch pairs (source, target) of the validation scene (validation_pairs.SCENE): the network's pose is wrong
+#: and refused, the fallback's is right (both methods) ...
 RESCUED = (9, 0)
 #: ... one where the fallback's pose is refused for its conditioning alone and confirmed the other way round ...
 CONFIRMED = (33, 5)
 #: ... and one where both poses are refused
 BOTH_REFUSED = (29, 0)
 
-
-@pytest.fixture(scope="module")
-def scene(real_scene):
-    return real_scene(SCENE)
+scene, registrar = validation_scene, bundled_registrar  # the module's fixtures
 
 
-@pytest.fixture(scope="module")
-def registrar():
-    from regtr_core import Registrar
-
-    return Registrar.default()
+#: the pipeline's defaults without the network's rescaled registration before the fallback
+#: (test_rescaled_registration.py), so that a refused pair's replacement is the fallback's
+FALLBACK_ONLY = {"rescale_factor": 0.0}
 
 
 def register(registrar, scene, pair: tuple[int, int], **config):
-    from regtr_core.inference.pair_registration import PairRegistration
-
-    src, tgt = (scene.fragment(k) for k in pair)
-    return PairRegistration(registrar, PipelineConfig(**config)).register_pair(Cloud(src, 1, "src"),
-                                                                               Cloud(tgt, 2, "tgt"))
+    """Pair mode on ``pair`` of ``scene`` with FALLBACK_ONLY and ``config``."""
+    return register_fragments(registrar, scene, pair, **{**FALLBACK_ONLY, **config})
 
 
 def errors(scene, pair: tuple[int, int], pose: np.ndarray) -> tuple[float, float]:
@@ -56,7 +47,7 @@ def test_the_fallback_registers_a_pair_whose_network_pose_is_refused(registrar, 
     rre, rte = errors(scene, RESCUED, without.pose)
     assert rre > 10 or rte > 0.5  # the network's pose is wrong, and refused
 
-    record = register(registrar, scene, RESCUED)  # the defaults: fallback fpfh_sc2
+    record = register(registrar, scene, RESCUED)  # the default fallback: fpfh_sc2
     assert record.status == ACCEPTED and record.reason == "" and record.pose_source == "fpfh_sc2"
     rre, rte = errors(scene, RESCUED, record.pose)
     assert rre < 5.0 and rte < 0.2  # a 3DLoMatch pair: within the benchmark's 0.2 m RMSE
@@ -105,9 +96,11 @@ def test_the_fallback_is_kept_to_indoor_size_pairs(registrar, scene):
 
     src, tgt = (Cloud(scene.fragment(k) * 10, 0, name) for k, name in zip(RESCUED, ("src", "tgt")))
     rgbd = registrar.registrar("rgbd")  # the model the unscaled pair gets
-    wide = PairRegistration(rgbd, PipelineConfig(voxel_size=0.25)).register_pair(src, tgt)
+    wide = PairRegistration(rgbd, PipelineConfig(voxel_size=0.25)).register_pair(src, tgt)  # the defaults
     assert wide.status == REJECTED and "fallback" not in wide.timings_ms and "fallback" not in wide.reason
-    anywhere = PairRegistration(rgbd, PipelineConfig(voxel_size=0.25, fallback_max_extent=0.0)).register_pair(src, tgt)
+    assert not any(stage.startswith("rescale") for stage in wide.timings_ms)  # RGB-D pairs only
+    anywhere = PairRegistration(rgbd, PipelineConfig(voxel_size=0.25, fallback_max_extent=0.0, **FALLBACK_ONLY)
+                                ).register_pair(src, tgt)
     assert "fallback" in anywhere.timings_ms
 
 

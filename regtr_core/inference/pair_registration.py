@@ -19,7 +19,10 @@
 4. a pose the geometric rule refuses for its fitness or conditioning alone, whose inlier RMS is within
    ``confirmed_max_inlier_rms``, is registered the other way round and accepted when that registration confirms it
    (:func:`regtr_core.inference.acceptance.reverse_agreement`); only such refused pairs pay for the second registration;
-5. a pose still refused goes to the classical fallback (``pair_fallback``,
+5. a pose still refused is registered again by the network at a finer input scale (its input voxel times
+   ``rescale_factor``), decided like the first (reverse confirmation included) and replaced when accepted
+   (``pose_source`` RESCALE_SOURCE; for RGB-D pairs only, by the profile rule of :mod:`regtr_core.inference.profiles`);
+6. a pose still refused goes to the classical fallback (``pair_fallback``,
    :class:`regtr_core.inference.classical_fallback.ClassicalFallback`: a global registration from FPFH matches
    guided by the network's overlap; on the clouds' full finite points and at any extent with ``full_resolution_fallback``, as the
    odometry's jump recovery asks), whose pose is polished on the same clouds (``Registrar.polish_pose``) and accepted
@@ -46,7 +49,7 @@ from regtr_core.inference.acceptance import (RULE_KEYS, Evidence, Thresholds, ne
 from regtr_core.inference.classical_fallback import NONE, ClassicalFallback, keypoint_overlap
 from regtr_core.inference.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.inference.pipeline_config import PipelineConfig
-from regtr_core.inference.profiles import robust_extent
+from regtr_core.inference.profiles import RGBD, choose_profile, robust_extent
 from regtr_core.inference.records import ACCEPTED, INVALID, REJECTED, Cloud, RegistrationRecord, registrar_timings
 from regtr_core.inference.refine import refine_flag
 from regtr_core.inference.subsample import finite_points, subsample
@@ -54,6 +57,8 @@ from regtr_core.inference.subsample import finite_points, subsample
 
 #: pose_source of pair mode's searched poses (PairRegistration._search)
 SEARCH_SOURCE = "network+search"
+#: pose_source of the network's poses at another input scale (PairRegistration._rescaled)
+RESCALE_SOURCE = "network+rescale"
 #: the search's moves of every heading's pose along the target's x and y axes (XY_AXES), in level-0 voxels (the model's
 #: ``first_subsampling_dl``: 1 m for a LiDAR sweep with the bundled model): the network's translation of sweeps 10-30 m
 #: apart falls short by up to their distance, and the polish's first gate (8 voxels) pulls in what lies between
@@ -134,6 +139,8 @@ class PairRegistration:
         if record.status == REJECTED and src is not None:
             self._confirm_by_reverse(record, src, tgt, source, target)
         if record.status == REJECTED and src is not None:
+            self._rescaled(record, src, tgt, source, target)
+        if record.status == REJECTED and src is not None:
             self._classical_fallback(record, src, tgt, source, target, full_resolution_fallback)
         return record
 
@@ -169,20 +176,25 @@ class PairRegistration:
             result = self._registrar_call(src, tgt, **({} if initial_guess is None else
                                                       {"initial_guess": initial_guess}))
             t2 = time.perf_counter()
-            pose = np.asarray(result.pose, dtype=np.float64)
             detail = self._confidence(result)
         except ValueError as exc:  # RegistrationInputError and the registrar's other input errors
             record.reason = f"invalid input: {exc}"
             record.finish({"total": (time.perf_counter() - t0) * 1e3}, source, target)
             return record, None, None
         t3 = time.perf_counter()
-        record.pose, record.covariance, record.result, record.detail = pose, detail.covariance, result, detail
-        record.confidence, record.inlier_keypoints = detail.score, detail.inlier_keypoints
         record.finish({"prepare": (t1 - t0) * 1e3, "register": (t2 - t1) * 1e3, "confidence": (t3 - t2) * 1e3,
                        "total": (t3 - t0) * 1e3, **registrar_timings(result)}, source, target)
-        record.pose_source = str(getattr(result, "pose_source", "network"))
+        self._adopt(record, result, detail, str(getattr(result, "pose_source", "network")))
         self.decide(record, initial_guess is not None)
         return record, src, tgt
+
+    @staticmethod
+    def _adopt(record: RegistrationRecord, result: Any, detail: Confidence, pose_source: str) -> None:
+        """Make ``result`` (its pose, with ``detail`` from :meth:`_confidence`) the pose of ``record``."""
+        record.pose, record.covariance, record.result, record.detail = (
+            np.asarray(result.pose, dtype=np.float64), detail.covariance, result, detail)
+        record.confidence, record.inlier_keypoints = detail.score, detail.inlier_keypoints
+        record.pose_source = pose_source
 
     @staticmethod
     def _confidence(result: Any) -> Confidence:
@@ -191,14 +203,16 @@ class PairRegistration:
             "src_keypoints", "src_corr", "src_overlap", "tgt_keypoints", "tgt_corr", "tgt_overlap"))),
             np.asarray(result.pose, dtype=np.float64))
 
-    def _registrar_call(self, src: np.ndarray, tgt: np.ndarray, **extra: Any) -> Any:
-        """``registrar.register(src, tgt)`` with the configured voxel size, refinement and frames (``extra``: the
-        odometry prior)."""
+    def _registrar_call(self, src: np.ndarray, tgt: np.ndarray, voxel_size: Optional[float] = None,
+                        **extra: Any) -> Any:
+        """``registrar.register(src, tgt)`` with the configured voxel size (or ``voxel_size``), refinement and frames
+        (``extra``: the odometry prior)."""
         cfg = self.config
         if not cfg.sensor_frames:
             extra["sensor_frames"] = False
-        return self.registrar.register(src, tgt, voxel_size=cfg.voxel_size if cfg.voxel_size > 0 else None,
-                                       refine=refine_flag(cfg.refine), **extra)
+        if voxel_size is None and cfg.voxel_size > 0:
+            voxel_size = cfg.voxel_size
+        return self.registrar.register(src, tgt, voxel_size=voxel_size, refine=refine_flag(cfg.refine), **extra)
 
     def thresholds(self, result: Any) -> Thresholds:
         """The geometric rule's thresholds in force for ``result``: the configured ones, the model's calibrated
@@ -231,18 +245,18 @@ class PairRegistration:
             record.status, record.reason = ACCEPTED, ""
 
     def _confirm_by_reverse(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray,
-                            source: Cloud, target: Cloud) -> None:
+                            source: Cloud, target: Cloud, voxel_size: Optional[float] = None) -> None:
         """When a confirmation could make the refused ``record`` pass
         (:func:`regtr_core.inference.acceptance.needs_confirmation`), register the prepared ``tgt`` (M, 3) onto ``src``
-        (N, 3) and accept the pose when the inverse of that pose confirms it (``reverse_confirmed``); else add why
-        not to the reason."""
+        (N, 3) (at ``voxel_size``: :meth:`_registrar_call`) and accept the pose when the inverse of that pose confirms
+        it (``reverse_confirmed``); else add why not to the reason."""
         result = record.result
         evidence = Evidence.of(result)
         if evidence is None or not needs_confirmation(evidence, self.thresholds(result)):
             return  # refused by the confidence tests, or by a test a confirmation does not waive
         try:
             with timed_stage(record, "reverse", source, target):
-                reverse = self._registrar_call(tgt, src)
+                reverse = self._registrar_call(tgt, src, voxel_size)
         except ValueError as exc:
             record.reason += f"; the reverse registration failed: {exc}"
             return
@@ -257,6 +271,38 @@ class PairRegistration:
         record.reverse_confirmed = record.accepted
         if not record.accepted:
             record.reason = f"{reason}; confirmed by the reverse registration, but {record.reason}"
+
+    def _rescaled(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray, source: Cloud,
+                  target: Cloud) -> None:
+        """Step 5 (module docstring): register the prepared ``src`` (N, 3) onto ``tgt`` (M, 3) with the network again,
+        at ``rescale_factor`` times the input voxel of the refused network result in ``record``, decide that pose
+        like the first (reverse confirmation at the same voxel included) and let it replace the refused one when
+        accepted (``pose_source`` RESCALE_SOURCE); else add why not to the reason. Timed as "rescale". Nothing
+        happens for ``rescale_factor`` 0, without a polished network result, for a registrar without
+        ``input_voxel`` or for a pair that the profile rule does not call RGB-D (dense, indoor-size clouds:
+        :func:`regtr_core.inference.profiles.choose_profile`), the data it was validated on."""
+        network, factor = record.result, self.config.rescale_factor
+        if factor <= 0 or Evidence.of(network) is None or not hasattr(self.registrar, "input_voxel"):
+            return
+        if choose_profile(src, tgt) != RGBD:
+            return
+        voxel = factor * self.registrar.input_voxel(network)
+        trial = dataclasses.replace(record, reason="", timings_ms={"total": 0.0})
+        try:
+            with timed_stage(record, "rescale", source, target):
+                result = self._registrar_call(src, tgt, voxel)
+                self._adopt(trial, result, self._confidence(result), RESCALE_SOURCE)
+                self.decide(trial, False)
+                if trial.status == REJECTED:
+                    self._confirm_by_reverse(trial, src, tgt, source, target, voxel)
+        except ValueError as exc:
+            record.reason += f"; the network at {factor:g} x its input voxel failed: {exc}"
+            return
+        if trial.status != ACCEPTED:
+            record.reason += f"; at {factor:g} x the input voxel the network's pose is refused too: {trial.reason}"
+            return
+        self._adopt(record, result, trial.detail, RESCALE_SOURCE)
+        record.status, record.reason, record.reverse_confirmed = ACCEPTED, "", trial.reverse_confirmed
 
     def _searches(self, tgt: np.ndarray) -> bool:
         """Whether pair mode searches the pair whose prepared target is ``tgt`` (M, 3): an outdoor-size target
@@ -290,10 +336,7 @@ class PairRegistration:
         except ValueError as exc:
             record.reason += f"; the search failed: {exc}"
             return
-        detail = self._confidence(result)
-        record.pose, record.covariance, record.result, record.detail = result.pose, detail.covariance, result, detail
-        record.confidence, record.inlier_keypoints = detail.score, detail.inlier_keypoints
-        record.pose_source = SEARCH_SOURCE
+        self._adopt(record, result, self._confidence(result), SEARCH_SOURCE)
         self.decide(record, False)
 
     def _classical_fallback(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray,
@@ -333,8 +376,6 @@ class PairRegistration:
         if reason:
             record.reason += f"; the {fallback.name} fallback's pose is refused too: {reason}"
             return
-        detail = self._confidence(result)
-        record.pose, record.covariance, record.result, record.detail = result.pose, detail.covariance, result, detail
-        record.confidence, record.inlier_keypoints = result.fitness, detail.inlier_keypoints
-        record.status, record.reason, record.pose_source = ACCEPTED, "", fallback.name
-        record.reverse_confirmed = confirmed
+        self._adopt(record, result, self._confidence(result), fallback.name)
+        record.confidence = result.fitness
+        record.status, record.reason, record.reverse_confirmed = ACCEPTED, "", confirmed

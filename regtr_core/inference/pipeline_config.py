@@ -52,6 +52,9 @@ class PipelineConfig:
     fallback_max_extent: the fallback runs only for pairs whose target's robust extent is at most this (metres; 0 = any
     size): by default indoor / RGB-D-size clouds, where it was validated — on outdoor LiDAR sweeps FPFH + RANSAC
     settles on poses near identity, where the sensor's ring pattern matches itself, which the rule cannot tell apart;
+    rescale_factor: pair mode, RGB-D pairs (by the profile rule, :func:`regtr_core.inference.profiles.choose_profile`):
+    a refused pose is registered again by the network with its input voxel times this, before the classical
+    fallback, and replaced when the rule accepts that pose (0 = off; docs/ACCEPTANCE.md);
     keyframe_* and odometry_fallback:
     see regtr_core.inference.odometry; odometry_prior: "constant_velocity" gives the registrar the
     constant-velocity prediction of each scan's motion as ``initial_guess`` (refined next to the
@@ -91,6 +94,7 @@ class PipelineConfig:
     fallback_max_iterations: int = option(200_000, 1, INT_MAX)
     fallback_min_overlap: float = option(0.3, 0.0, 1.0)
     fallback_max_extent: float = option(MAX_RGBD_EXTENT_M, 0.0, MAX_LENGTH)
+    rescale_factor: float = option(0.8, 0.0, 10.0)
     keyframe_min_translation: float = option(0.0, 0.0, MAX_LENGTH)
     keyframe_min_rotation_deg: float = option(0.0, 0.0, 180.0)
     odometry_fallback: str = option("constant_velocity", choices=FALLBACKS)

@@ -49,7 +49,8 @@ from regtr_core.errors import RegistrationInputError
 from regtr_core.inference.scale import occupied_voxels
 
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
-PROFILES: dict[str, Path] = {"lidar": WEIGHTS_DIR / "lidar.pth", "rgbd": WEIGHTS_DIR / "rgbd.pth"}
+LIDAR, RGBD = "lidar", "rgbd"
+PROFILES: dict[str, Path] = {LIDAR: WEIGHTS_DIR / "lidar.pth", RGBD: WEIGHTS_DIR / "rgbd.pth"}
 AUTO = "auto"
 PROFILE_CHOICES = (AUTO, *PROFILES)
 CUSTOM = "custom"  # the profile of a result from any other checkpoint
@@ -106,7 +107,7 @@ def choose_profile(src_xyz: Any, tgt_xyz: Any) -> str:
     inf rows are ignored. RegistrationInputError when a cloud is not (N, 3) or has no finite point."""
     clouds = (finite_cloud(src_xyz, "src_xyz"), finite_cloud(tgt_xyz, "tgt_xyz"))
     small = max(robust_extent(c) for c in clouds) <= MAX_RGBD_EXTENT_M
-    return "rgbd" if small and min(cell_density(c) for c in clouds) >= MIN_RGBD_DENSITY else "lidar"
+    return RGBD if small and min(cell_density(c) for c in clouds) >= MIN_RGBD_DENSITY else LIDAR
 
 
 def add_profile_argument(parser: argparse.ArgumentParser) -> None:

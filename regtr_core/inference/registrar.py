@@ -245,6 +245,11 @@ class Registrar:
             scaled = grid_subsample(scaled, float(input_voxel)).cpu().numpy()
         return np.ascontiguousarray(scaled, dtype=np.float32)
 
+    def input_voxel(self, result: RegistrationResult) -> float:
+        """The level-0 voxel, in input units, that ``result`` was registered at (``first_subsampling_dl / scale``):
+        the ``voxel_size`` that registers the same clouds at the same input scale."""
+        return float(self.config.first_subsampling_dl / result.scale)
+
     def refinement(self, refine: Optional[bool]) -> Optional[dict[str, Any]]:
         """ICP settings (network units) for ``register(..., refine=refine)``, or None for no ICP."""
         stored = self.metadata.get("refinement")
@@ -548,6 +553,10 @@ class ProfileRegistrar:
         self.last_profile = choose_profile(src, tgt)
         return self.registrar(self.last_profile).register(src, tgt, voxel_size=voxel_size, refine=refine,
                                                           initial_guess=initial_guess, sensor_frames=sensor_frames)
+
+    def input_voxel(self, result: RegistrationResult) -> float:
+        """:meth:`Registrar.input_voxel` of the model that produced ``result`` (its ``profile``)."""
+        return self.registrar(result.profile).input_voxel(result)
 
     def polish_pose(self, src_xyz: Any, tgt_xyz: Any, pose: Any, like: RegistrationResult,
                     pose_source: str, sensor_frames: bool = True) -> RegistrationResult:

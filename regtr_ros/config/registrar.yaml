@@ -65,6 +65,8 @@ registrar:
       min_overlap: 0.3
       # pair mode: the fallback runs only for pairs whose target cloud is at most this wide (robust extent, m; 0 = any size); the default keeps it to indoor / RGB-D clouds, where it was validated (on LiDAR sweeps FPFH + RANSAC settles near identity); the odometry's global recovery ignores it, its local map checks the pose again [0 .. 1e+06]
       max_extent: 12.0
+      # pair mode, RGB-D pairs (the profile rule): a pose the acceptance rule refuses is first registered again by the network with its input voxel times this (0.8: a finer input scale), before the classical fallback, and replaced when the rule accepts that pose (~0.3 s per refused pair; 0 = off; docs/ACCEPTANCE.md) [0 .. 10]
+      rescale_factor: 0.8
     search:
       # pair mode, outdoor-size pairs (target wider than search.min_extent): the network registers the source turned to this many headings about its z axis, and the polish searches around each pose along the target's x and y axes and diagonals; the best-scoring pose wins (LiDAR sweeps far apart and at any yaw; ~1.5 s per pair on 2 cores; 1 = off; docs/ACCEPTANCE.md) [1 .. 36]
       headings: 4
