@@ -258,8 +258,8 @@ def targets_table(summaries: dict[str, dict[str, dict[str, Any]]]) -> str:
              "| benchmark (2 test scenes) | pair mode RR | network alone RR | FPFH + RANSAC RR | median latency: "
              "pair mode / FPFH + RANSAC (ratio) | acceptance precision / recall | accepted poses by method |",
              "|---|---:|---:|---:|---:|---:|---|", *rows, "",
-             "Pair mode = the node's defaults (`Pipeline.register_pair`: the network, the acceptance rule and the "
-             "classical fallback for refused pairs); RR = 3DMatch registration recall, mean of the two scenes; "
+             "Pair mode = the node's defaults (`Pipeline.register_pair`: the network, the acceptance rule and, for "
+             "refused pairs, the network at a finer input scale and the classical fallback); RR = 3DMatch registration recall, mean of the two scenes; "
              "precision = accepted poses that are correct, recall = correct poses that are accepted (all pairs of "
              "both scenes); the three methods interleaved pair by pair in one run, 2 CPU threads.", "", "| must (issue #24) | holds |", "|---|---|",
              *(f"| {text} | {'yes' if ok else '**no**'} |" for text, ok in checks)]
