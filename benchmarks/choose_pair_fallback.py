@@ -5,14 +5,14 @@
                                                         [--out results.json]
 
 For every 3DMatch and 3DLoMatch pair of the held-back train scene (``threedmatch_real.VAL_SCENES``: no bundled
-model was trained on it; the test scenes are never read; ``--scenes`` names train scenes instead) the pair registration runs as the node runs it
-(``PairRegistration`` with ``pair_fallback: none`` and no rescaled registrations: network, rule, reverse
-confirmation); on the pairs it refuses, it runs again with the fallback, once per ``--method`` and ``--min-overlap``
-value, with the network's registration at another input scale of ``--rescale`` (``rescale_factor``; default 0:
-off) (same random subsample, so the same network pose). Prints, per list, the
-correct network poses, the accepted ones and, per variant, how many replacement poses the rule accepted, how many of
-those are wrong (3DMatch criterion) and which step produced them. docs/ACCEPTANCE.md, "When the rule refuses", holds
-the tables.
+model was trained on it; the test scenes are never read; ``--scenes`` names train scenes instead) the pair
+registration runs as the node runs it (``PairRegistration`` with ``pair_fallback: none`` and no rescaled registration:
+network, rule, reverse confirmation); on the pairs it refuses, it runs again with the fallback, once per ``--method``
+and ``--min-overlap`` value, with the network's registration at ``--rescale`` times its input voxel first
+(``rescale_factor``; default 0: off) (same random subsample, so the same network pose). Prints, per list, the correct
+network poses, the accepted ones and, per variant, how many replacement poses the rule accepted, how many of those
+are wrong (3DMatch criterion), how many came from the rescaled registration, and the median time of the fallback
+where it ran. docs/ACCEPTANCE.md, "When the rule refuses", holds the tables.
 """
 from __future__ import annotations
 
@@ -56,7 +56,8 @@ def evaluate(bench: str, scenes: list[str], variants_of: list[tuple[str, float]]
         pair_fallback=m, fallback_min_overlap=t, rescale_factor=rescale))
         for m, t in variants_of}
     counts = {"pairs": len(pairs), "network_correct": 0, "network_accepted": 0, "network_accepted_wrong": 0,
-              "fallback_ran": 0, **{v: {"accepted": 0, "wrong": 0, "confirmed": 0, "rescaled": 0, "rescaled_wrong": 0, "ms": []} for v in variants}}
+              "fallback_ran": 0, **{v: {"accepted": 0, "wrong": 0, "confirmed": 0, "rescaled": 0, "rescaled_wrong": 0,
+                                        "ms": []} for v in variants}}
     for pair in tqdm(pairs, desc=f"{bench} {', '.join(scenes)}"):
         gt, info = (metrics.read_gt_log(layout.gt_dir / pair.scene / "gt.log"),
                     metrics.read_gt_info(layout.gt_dir / pair.scene / "gt.info"))
@@ -76,7 +77,8 @@ def evaluate(bench: str, scenes: list[str], variants_of: list[tuple[str, float]]
             variant.reset()  # the same subsample as the network-only run, so the same refused network pose
             trial = variant.register_pair(source, target)
             entry = counts[name]
-            entry["ms"].append(trial.timings_ms.get("fallback", 0.0))
+            if "fallback" in trial.timings_ms:  # not when the rescaled registration was accepted first
+                entry["ms"].append(trial.timings_ms["fallback"])
             if trial.status == ACCEPTED:
                 entry["accepted"] += 1
                 wrong, rescaled = not correct(gt, info, pair, trial.pose), trial.pose_source == RESCALE_SOURCE
@@ -85,7 +87,8 @@ def evaluate(bench: str, scenes: list[str], variants_of: list[tuple[str, float]]
                 entry["rescaled"] += rescaled
                 entry["rescaled_wrong"] += rescaled and wrong
     for name in variants:
-        counts[name]["median_ms"] = float(np.median(counts[name].pop("ms"))) if counts["fallback_ran"] else 0.0
+        times = counts[name].pop("ms")
+        counts[name]["median_ms"] = float(np.median(times)) if times else 0.0
     return counts
 
 

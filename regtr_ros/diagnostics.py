@@ -19,7 +19,8 @@ that job's outcome). ``count/predicted`` counts scans whose odometry came from t
 (``RegistrationRecord.reverse_confirmed``; pair mode, ``confirmed_max_inlier_rms``).
 ``count/pose_source/<source>`` counts the accepted results by the method that produced their pose
 (``RegistrationRecord.pose_source``: pair mode "network", "network+search" (the search of outdoor-size pairs),
-"network+rescale" (the network at another input scale) or "fpfh_sc2" / "fpfh_ransac", the classical fallback; odometry also
+"network+rescale" (the network at another input scale) or "fpfh_sc2" / "fpfh_ransac", the classical fallback;
+odometry also
 "local_map", "network+local_map", "global+local_map", "initial_guess"), so a user sees how often the fallback carries
 the pair mode and how often the odometry recovered from a jump.
 
