@@ -1,18 +1,19 @@
 """The classical fallback's settings on the validation scene: what it adds where the network's pose is refused.
 
     .venv/bin/python benchmarks/choose_pair_fallback.py [--method fpfh_sc2 fpfh_ransac] [--min-overlap 0.3 0.5]
-                                                        [--rescale FACTOR] [--scenes S ...] [--limit N]
-                                                        [--out results.json]
+                                                        [--rescale FACTOR] [--turn DEG] [--scenes S ...]
+                                                        [--limit N] [--out results.json]
 
 For every 3DMatch and 3DLoMatch pair of the held-back train scene (``threedmatch_real.VAL_SCENES``: no bundled
 model was trained on it; the test scenes are never read; ``--scenes`` names train scenes instead) the pair
-registration runs as the node runs it (``PairRegistration`` with ``pair_fallback: none`` and no rescaled registration:
-network, rule, reverse confirmation); on the pairs it refuses, it runs again with the fallback, once per ``--method``
-and ``--min-overlap`` value, with the network's registration at ``--rescale`` times its input voxel first
-(``rescale_factor``; default 0: off) (same random subsample, so the same network pose). Prints, per list, the correct
-network poses, the accepted ones and, per variant, how many replacement poses the rule accepted, how many of those
-are wrong (3DMatch criterion), how many came from the rescaled registration, and the median time of the fallback
-where it ran. docs/ACCEPTANCE.md, "When the rule refuses", holds the tables.
+registration runs as the node runs it (``PairRegistration`` with ``pair_fallback: none`` and no rescaled or turned
+registration: network, rule, reverse confirmation); on the pairs it refuses, it runs again with the fallback, once per
+``--method`` and ``--min-overlap`` value, with the network's registration at ``--rescale`` times its input voxel first
+(``rescale_factor``; default 0: off) and the network's registrations with the source turned by +-``--turn`` and
++-2 ``--turn`` degrees after it (``turn_deg``; default 0: off) (same random subsample, so the same network pose).
+Prints, per list, the correct network poses, the accepted ones and, per variant, how many replacement poses the rule
+accepted, how many of those are wrong (3DMatch criterion), how many came from the rescaled and from the turned
+registrations, and the median time of the fallback where it ran. docs/ACCEPTANCE.md, "When the rule refuses", holds the tables.
 """
 from __future__ import annotations
 
@@ -30,12 +31,16 @@ sys.path.insert(0, str(REPO))
 from regtr_core import Registrar  # noqa: E402
 from regtr_core.evaluation import metrics  # noqa: E402
 from regtr_core.evaluation.protocols import RealLayout, markdown_table  # noqa: E402
-from regtr_core.inference.pair_registration import RESCALE_SOURCE, PairRegistration  # noqa: E402
+from regtr_core.inference.pair_registration import RESCALE_SOURCE, TURN_SOURCE, PairRegistration  # noqa: E402
 from regtr_core.inference.pipeline_config import PipelineConfig  # noqa: E402
 from regtr_core.inference.classical_fallback import CLASSICAL_FALLBACKS, FPFH_SC2  # noqa: E402
 from regtr_core.inference.records import ACCEPTED, REJECTED, Cloud  # noqa: E402
 from regtr_core.training.datasets.threedmatch_real import TRAIN_SCENES, VAL_SCENES  # noqa: E402
 from regtr_ros.shared_data import SHARED  # noqa: E402
+
+
+#: the counts' names of the network's retries of refused pairs, by pose_source
+RETRIED = {RESCALE_SOURCE: "rescaled", TURN_SOURCE: "turned"}
 
 
 def correct(gt: metrics.LogFile, info: metrics.LogFile, pair, pose: np.ndarray) -> bool:
@@ -45,19 +50,20 @@ def correct(gt: metrics.LogFile, info: metrics.LogFile, pair, pose: np.ndarray) 
     return bool(error <= metrics.THREEDMATCH_RMSE_THRESHOLD_M ** 2)
 
 
-def evaluate(bench: str, scenes: list[str], variants_of: list[tuple[str, float]], rescale: float,
+def evaluate(bench: str, scenes: list[str], variants_of: list[tuple[str, float]], rescale: float, turn: float,
              limit: int | None, registrar) -> dict:
     """Counts for one benchmark list of the validation scene (module docstring)."""
     root = SHARED / "data" / "3dmatch_real"
     layout = RealLayout(root, root / "benchmarks" / bench)
     pairs = layout.pairs(scenes)[:limit]
-    network = PairRegistration(registrar, PipelineConfig(pair_fallback="none", rescale_factor=0.0))
+    network = PairRegistration(registrar, PipelineConfig(pair_fallback="none", rescale_factor=0.0, turn_deg=0.0))
     variants = {variant_name(m, t): PairRegistration(registrar, PipelineConfig(
-        pair_fallback=m, fallback_min_overlap=t, rescale_factor=rescale))
+        pair_fallback=m, fallback_min_overlap=t, rescale_factor=rescale, turn_deg=turn))
         for m, t in variants_of}
     counts = {"pairs": len(pairs), "network_correct": 0, "network_accepted": 0, "network_accepted_wrong": 0,
-              "fallback_ran": 0, **{v: {"accepted": 0, "wrong": 0, "confirmed": 0, "rescaled": 0, "rescaled_wrong": 0,
-                                        "ms": []} for v in variants}}
+              "fallback_ran": 0, **{v: {"accepted": 0, "wrong": 0, "confirmed": 0, "ms": [],
+                                        **{key: 0 for name in RETRIED.values() for key in (name, f"{name}_wrong")}}
+                                    for v in variants}}
     for pair in tqdm(pairs, desc=f"{bench} {', '.join(scenes)}"):
         gt, info = (metrics.read_gt_log(layout.gt_dir / pair.scene / "gt.log"),
                     metrics.read_gt_info(layout.gt_dir / pair.scene / "gt.info"))
@@ -81,11 +87,12 @@ def evaluate(bench: str, scenes: list[str], variants_of: list[tuple[str, float]]
                 entry["ms"].append(trial.timings_ms["fallback"])
             if trial.status == ACCEPTED:
                 entry["accepted"] += 1
-                wrong, rescaled = not correct(gt, info, pair, trial.pose), trial.pose_source == RESCALE_SOURCE
+                wrong = not correct(gt, info, pair, trial.pose)
                 entry["wrong"] += wrong
                 entry["confirmed"] += trial.reverse_confirmed
-                entry["rescaled"] += rescaled
-                entry["rescaled_wrong"] += rescaled and wrong
+                if trial.pose_source in RETRIED:
+                    entry[RETRIED[trial.pose_source]] += 1
+                    entry[f"{RETRIED[trial.pose_source]}_wrong"] += wrong
     for name in variants:
         times = counts[name].pop("ms")
         counts[name]["median_ms"] = float(np.median(times)) if times else 0.0
@@ -102,6 +109,7 @@ def main() -> int:
     parser.add_argument("--min-overlap", type=float, nargs="+", default=[0.3, 0.5])
     parser.add_argument("--rescale", type=float, default=0.0, metavar="FACTOR",
                         help="rescale_factor of every variant (0 = off)")
+    parser.add_argument("--turn", type=float, default=0.0, metavar="DEG", help="turn_deg of every variant (0 = off)")
     parser.add_argument("--scenes", nargs="+", default=list(VAL_SCENES), choices=TRAIN_SCENES,
                         help="train scenes to run on (default: the validation scene)")
     parser.add_argument("--limit", type=int, help="first N pairs of each list only")
@@ -113,11 +121,12 @@ def main() -> int:
     registrar = Registrar.default()
     variants = [(m, t) for m in args.method for t in args.min_overlap]
     names = [variant_name(m, t) for m, t in variants]
-    results = {bench: evaluate(bench, args.scenes, variants, args.rescale, args.limit, registrar)
+    results = {bench: evaluate(bench, args.scenes, variants, args.rescale, args.turn, args.limit, registrar)
                for bench in ("3DMatch", "3DLoMatch")}
     rows = [(bench, c["pairs"], c["network_correct"], f"{c['network_accepted']} ({c['network_accepted_wrong']} wrong)",
              c["fallback_ran"], *(f"{c[v]['accepted']} ({c[v]['wrong']} wrong, {c[v]['confirmed']} confirmed, "
-                                  f"{c[v]['rescaled']} rescaled ({c[v]['rescaled_wrong']} wrong); "
+                                  f"{c[v]['rescaled']} rescaled ({c[v]['rescaled_wrong']} wrong), "
+                                  f"{c[v]['turned']} turned ({c[v]['turned_wrong']} wrong); "
                                   f"{c[v]['median_ms']:.0f} ms)" for v in names))
             for bench, c in results.items()]
     print(markdown_table(["list", "pairs", "correct network poses", "network accepted", "fallback ran",

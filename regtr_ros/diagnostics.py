@@ -8,6 +8,7 @@ and ``timing_ms/mean/<stage>`` (exponential mean, factor 0.1), ``queue_depth``,
 ``last/pose_source`` (``RegistrationRecord.pose_source``: "network", "initial_guess" when the odometry
 prior won, "local_map", "network+local_map", "global+local_map" (the odometry's jump recovery), "network+search" (pair
 mode's search of outdoor-size pairs), "network+rescale" (pair mode's network registration at another input scale),
+"network+turn" (the same with the source turned about its camera's vertical axis),
 "fpfh_sc2" / "fpfh_ransac" (pair mode's classical fallback), "" without a pose),
 ``last/pose`` (the record's pose source -> target as "x y z qx qy qz qw", refused ones included, so that a user can
 see what the rule refused; "" without a pose) and, in odometry mode,
@@ -19,7 +20,8 @@ that job's outcome). ``count/predicted`` counts scans whose odometry came from t
 (``RegistrationRecord.reverse_confirmed``; pair mode, ``confirmed_max_inlier_rms``).
 ``count/pose_source/<source>`` counts the accepted results by the method that produced their pose
 (``RegistrationRecord.pose_source``: pair mode "network", "network+search" (the search of outdoor-size pairs),
-"network+rescale" (the network at another input scale) or "fpfh_sc2" / "fpfh_ransac", the classical fallback;
+"network+rescale" (the network at another input scale), "network+turn" (the network with the source turned) or
+"fpfh_sc2" / "fpfh_ransac", the classical fallback;
 odometry also
 "local_map", "network+local_map", "global+local_map", "initial_guess"), so a user sees how often the fallback carries
 the pair mode and how often the odometry recovered from a jump.

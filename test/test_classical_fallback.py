@@ -25,9 +25,10 @@ BOTH_REFUSED = (29, 0)
 scene, registrar = validation_scene, bundled_registrar  # the module's fixtures
 
 
-#: the pipeline's defaults without the network's rescaled registration before the fallback
-#: (test_rescaled_registration.py), so that a refused pair's replacement is the fallback's
-FALLBACK_ONLY = {"rescale_factor": 0.0}
+#: the pipeline's defaults without the network's rescaled registration before the fallback and its turned ones after
+#: it (test_rescaled_registration.py, test_turned_registration.py), so that a refused pair's replacement is the
+#: fallback's
+FALLBACK_ONLY = {"rescale_factor": 0.0, "turn_deg": 0.0}
 
 
 def register(registrar, scene, pair: tuple[int, int], **config):
@@ -98,7 +99,7 @@ def test_the_fallback_is_kept_to_indoor_size_pairs(registrar, scene):
     rgbd = registrar.registrar("rgbd")  # the model the unscaled pair gets
     wide = PairRegistration(rgbd, PipelineConfig(voxel_size=0.25)).register_pair(src, tgt)  # the defaults
     assert wide.status == REJECTED and "fallback" not in wide.timings_ms and "fallback" not in wide.reason
-    assert not any(stage.startswith("rescale") for stage in wide.timings_ms)  # RGB-D pairs only
+    assert not {"rescale", "turn"} & set(wide.timings_ms)  # RGB-D pairs only
     anywhere = PairRegistration(rgbd, PipelineConfig(voxel_size=0.25, fallback_max_extent=0.0, **FALLBACK_ONLY)
                                 ).register_pair(src, tgt)
     assert "fallback" in anywhere.timings_ms

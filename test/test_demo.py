@@ -20,7 +20,7 @@ def test_demo_replays_a_bag_into_the_node_and_prints_the_table(repo_root: Path, 
     rows = [line for line in out.splitlines() if line.startswith("| ") and line[2].isdigit()]
     assert len(rows) == 6 and all("no answer" not in r for r in rows)
     cells = [[c.strip() for c in r.strip("|").split("|")] for r in rows]
-    assert all(c[2] in ("accepted", "rejected") and c[3] in ("network", "network+search", "fpfh_sc2") for c in cells)
+    assert all(c[2] in ("accepted", "rejected") and c[3] in ("network", "network+search", "network+rescale", "network+turn", "fpfh_sc2") for c in cells)
     assert all(c[4] != "nan" and c[5] != "nan" for c in cells)  # refused pairs too: the error of the refused pose
     assert (tmp_path / "demo_table.md").read_text().count("| pair |") == 1
     assert (tmp_path / "synthetic_pairs_outputs" / "metadata.yaml").is_file()

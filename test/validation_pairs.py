@@ -1,5 +1,6 @@
 """Pair mode on fragment pairs of the held-back train scene of ``3dmatch_real`` (shared by the tests of what pair
-mode does with refused pairs: test_classical_fallback.py, test_rescaled_registration.py)."""
+mode does with refused pairs: test_classical_fallback.py, test_rescaled_registration.py,
+test_turned_registration.py)."""
 from __future__ import annotations
 
 import pytest

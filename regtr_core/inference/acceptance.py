@@ -23,7 +23,7 @@ from regtr_core.evaluation.metrics import (invert_poses, relative_rotation_error
                                 rotation_angle_deg)
 
 __all__ = ["pair_evidence", "Thresholds", "Evidence", "accepts", "rejection", "needs_confirmation", "decide",
-           "reverse_agreement",
+           "reverse_agreement", "poses_agree",
            "MIN_FITNESS", "MAX_INLIER_RMS", "MAX_FREE_SPACE_VIOLATION", "MIN_TRANSLATION_CONDITIONING",
            "CONFIRMED_MAX_INLIER_RMS", "MIN_RIVAL_MARGIN", "RULE_KEYS", "RULE_OFF", "REVERSE_AGREE_DEG", "REVERSE_AGREE_GATES"]
 
@@ -228,13 +228,20 @@ def decide(evidence: Evidence, rule: Thresholds, reverse_agrees: Any) -> Any:
 
 
 def reverse_agreement(pose: np.ndarray, reverse_pose: np.ndarray, gate: float) -> tuple[bool, float, float]:
-    """Whether the registration of the same pair the other way round confirms ``pose``: (agrees, rotation in
-    degrees, translation) between ``pose`` (4, 4) source -> target and the inverse of ``reverse_pose`` (4, 4) target
-    -> source, agreeing within ``REVERSE_AGREE_DEG`` and ``REVERSE_AGREE_GATES`` times ``gate`` (the polish's last
-    gate, input units like the translations). Non-finite poses never agree."""
-    pose, reverse_pose = np.asarray(pose, dtype=np.float64), np.asarray(reverse_pose, dtype=np.float64)
-    if not (np.isfinite(pose).all() and np.isfinite(reverse_pose).all() and np.isfinite(gate)):
+    """Whether the registration of the same pair the other way round confirms ``pose``: :func:`poses_agree` of
+    ``pose`` (4, 4) source -> target and the inverse of ``reverse_pose`` (4, 4) target -> source."""
+    reverse_pose = np.asarray(reverse_pose, dtype=np.float64)
+    if not np.isfinite(reverse_pose).all():
         return False, float("nan"), float("nan")
-    back = invert_poses(reverse_pose)
-    degrees, translation = float(relative_rotation_error(pose, back)), float(relative_translation_error(pose, back))
+    return poses_agree(pose, invert_poses(reverse_pose), gate)
+
+
+def poses_agree(pose: np.ndarray, other: np.ndarray, gate: float) -> tuple[bool, float, float]:
+    """(agrees, rotation in degrees, translation) between two (4, 4) poses of the same pair, source -> target:
+    they agree within ``REVERSE_AGREE_DEG`` and ``REVERSE_AGREE_GATES`` times ``gate`` (the polish's last gate,
+    input units like the translations). Non-finite poses never agree."""
+    pose, other = np.asarray(pose, dtype=np.float64), np.asarray(other, dtype=np.float64)
+    if not (np.isfinite(pose).all() and np.isfinite(other).all() and np.isfinite(gate)):
+        return False, float("nan"), float("nan")
+    degrees, translation = float(relative_rotation_error(pose, other)), float(relative_translation_error(pose, other))
     return bool(degrees < REVERSE_AGREE_DEG and translation < REVERSE_AGREE_GATES * gate), degrees, translation

@@ -28,6 +28,11 @@
    odometry's jump recovery asks), whose pose is polished on the same clouds (``Registrar.polish_pose``) and accepted
    when the geometric rule accepts it, or confirmed by the fallback the other way round as in step 4 (``pose_source``
    then names the fallback); only refused pairs pay for it.
+7. a pose still refused is registered again by the network with the source turned about its camera's vertical axis
+   by each of +-``turn_deg`` and +-2 ``turn_deg`` (:mod:`regtr_core.inference.camera_turns`), each pose decided like
+   the first (reverse confirmation included); the first accepted pose that a second registration confirms (its
+   reverse registration, or another turn's or the first registration's pose agreeing with it) replaces the refused
+   one (``pose_source`` TURN_SOURCE; RGB-D pairs only, as step 5).
 
 The rule and its calibration: docs/ACCEPTANCE.md. Every call returns a record, never raises for bad data: a cloud
 that cannot be registered gives ``status == "invalid"``, a refused result ``"rejected"`` (both with a reason).
@@ -44,8 +49,9 @@ from typing import Any, Iterator, Optional
 import numpy as np
 
 from regtr_core.evaluation.metrics import yaw_pose
-from regtr_core.inference.acceptance import (RULE_KEYS, Evidence, Thresholds, needs_confirmation, rejection,
-                                            reverse_agreement)
+from regtr_core.inference.acceptance import (RULE_KEYS, Evidence, Thresholds, needs_confirmation, poses_agree,
+                                            rejection, reverse_agreement)
+from regtr_core.inference.camera_turns import turn_pose, turned_headings, untwisted, vertical_axis
 from regtr_core.inference.classical_fallback import NONE, ClassicalFallback, keypoint_overlap
 from regtr_core.inference.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.inference.pipeline_config import PipelineConfig
@@ -59,6 +65,9 @@ from regtr_core.inference.subsample import finite_points, subsample
 SEARCH_SOURCE = "network+search"
 #: pose_source of the network's poses at another input scale (PairRegistration._rescaled)
 RESCALE_SOURCE = "network+rescale"
+#: pose_source of the network's poses with the source turned about its camera's vertical axis
+#: (PairRegistration._turned)
+TURN_SOURCE = "network+turn"
 #: the search's moves of every heading's pose along the target's x and y axes (XY_AXES), in level-0 voxels (the model's
 #: ``first_subsampling_dl``: 1 m for a LiDAR sweep with the bundled model): the network's translation of sweeps 10-30 m
 #: apart falls short by up to their distance, and the polish's first gate (8 voxels) pulls in what lies between
@@ -142,6 +151,8 @@ class PairRegistration:
             self._rescaled(record, src, tgt, source, target)
         if record.status == REJECTED and src is not None:
             self._classical_fallback(record, src, tgt, source, target, full_resolution_fallback)
+        if record.status == REJECTED and src is not None:
+            self._turned(record, src, tgt, source, target)
         return record
 
     def fallback_pair(self, source: Cloud, target: Cloud, record: RegistrationRecord,
@@ -276,33 +287,88 @@ class PairRegistration:
                   target: Cloud) -> None:
         """Step 5 (module docstring): register the prepared ``src`` (N, 3) onto ``tgt`` (M, 3) with the network again,
         at ``rescale_factor`` times the input voxel of the refused network result in ``record``, decide that pose
-        like the first (reverse confirmation at the same voxel included) and let it replace the refused one when
-        accepted (``pose_source`` RESCALE_SOURCE); else add why not to the reason. Timed as "rescale". Nothing
-        happens for ``rescale_factor`` 0, without a polished network result, for a registrar without
-        ``input_voxel`` or for a pair that the profile rule does not call RGB-D (dense, indoor-size clouds:
-        :func:`regtr_core.inference.profiles.choose_profile`), the data it was validated on."""
-        network, factor = record.result, self.config.rescale_factor
-        if factor <= 0 or Evidence.of(network) is None or not hasattr(self.registrar, "input_voxel"):
+        like the first (:meth:`_network_trial`) and let it replace the refused one when accepted (``pose_source``
+        RESCALE_SOURCE); else add why not to the reason. Timed as "rescale". Nothing happens for ``rescale_factor``
+        0, without a polished network result, for a registrar without ``input_voxel`` or for a pair that the
+        profile rule does not call RGB-D (:meth:`_retries`)."""
+        factor = self.config.rescale_factor
+        if factor <= 0 or not self._retries(record, src, tgt) or not hasattr(self.registrar, "input_voxel"):
             return
-        if choose_profile(src, tgt) != RGBD:
-            return
-        voxel = factor * self.registrar.input_voxel(network)
-        trial = dataclasses.replace(record, reason="", timings_ms={"total": 0.0})
+        voxel = factor * self.registrar.input_voxel(record.result)
         try:
             with timed_stage(record, "rescale", source, target):
-                result = self._registrar_call(src, tgt, voxel)
-                self._adopt(trial, result, self._confidence(result), RESCALE_SOURCE)
-                self.decide(trial, False)
-                if trial.status == REJECTED:
-                    self._confirm_by_reverse(trial, src, tgt, source, target, voxel)
+                trial = self._network_trial(record, src, tgt, source, target, RESCALE_SOURCE, voxel)
         except ValueError as exc:
             record.reason += f"; the network at {factor:g} x its input voxel failed: {exc}"
             return
         if trial.status != ACCEPTED:
             record.reason += f"; at {factor:g} x the input voxel the network's pose is refused too: {trial.reason}"
             return
-        self._adopt(record, result, trial.detail, RESCALE_SOURCE)
+        self._adopt(record, trial.result, trial.detail, RESCALE_SOURCE)
         record.status, record.reason, record.reverse_confirmed = ACCEPTED, "", trial.reverse_confirmed
+
+    def _turned(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray, source: Cloud,
+                target: Cloud) -> None:
+        """Step 7 (module docstring): register the prepared ``src`` (N, 3), turned about its camera's vertical axis
+        (:func:`~regtr_core.inference.camera_turns.vertical_axis`) by each of
+        :func:`~regtr_core.inference.camera_turns.turned_headings` of ``turn_deg``, onto ``tgt`` (M, 3) with the
+        network, and decide each pose like the first (:meth:`_network_trial`). The first accepted one that a second
+        registration confirms replaces the refused pose (``pose_source`` TURN_SOURCE): its own reverse registration,
+        or another turn's pose or the refused first pose within the reverse confirmation's tolerance
+        (:func:`~regtr_core.inference.acceptance.poses_agree`). With several tries, one wrong pose that passes the
+        rule by chance is likelier than with one, so one pose is not enough. Else add why not to the reason.
+        Timed as "turn". Nothing happens for ``turn_deg`` 0 or where :meth:`_retries` says so."""
+        step = self.config.turn_deg
+        if step <= 0 or not self._retries(record, src, tgt):
+            return
+        axis = vertical_axis(src)
+        trials = []
+        try:
+            with timed_stage(record, "turn", source, target):
+                for degrees in turned_headings(step):
+                    turn = turn_pose(axis, degrees)
+                    turned = (src @ turn[:3, :3].T).astype(np.float32)
+                    trial = self._network_trial(record, turned, tgt, source, target, TURN_SOURCE)
+                    trials.append((degrees, turn, trial, np.asarray(trial.pose, dtype=np.float64) @ turn))
+        except ValueError as exc:
+            record.reason += f"; the network with the source turned failed: {exc}"
+            return
+        poses = [record.pose, *(pose for *_, pose in trials)]
+        for degrees, turn, trial, pose in trials:
+            if trial.status != ACCEPTED:
+                continue
+            gate = float(trial.result.polish_gate)
+            witnessed = any(poses_agree(pose, other, gate)[0] for other in poses if other is not pose)
+            if trial.reverse_confirmed or witnessed:
+                result = untwisted(trial.result, turn)
+                self._adopt(record, result, self._confidence(result), TURN_SOURCE)
+                record.status, record.reason, record.reverse_confirmed = ACCEPTED, "", trial.reverse_confirmed
+                return
+        outcomes = "; ".join(f"{degrees:+g} deg: " + (trial.reason if trial.status != ACCEPTED else
+                                                      "accepted, but no second registration confirms it")
+                             for degrees, _, trial, _ in trials)
+        record.reason += (f"; with the source turned about its {'xyz'[axis]} axis the network's poses are refused "
+                          f"too ({outcomes})")
+
+    def _retries(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray) -> bool:
+        """Whether the network may register the refused ``record`` again (steps 5 and 7): it has a polished result
+        (the evidence the rule judges) and the profile rule calls the prepared ``src`` / ``tgt`` an RGB-D pair
+        (dense, indoor-size clouds: :func:`regtr_core.inference.profiles.choose_profile`), the data these steps
+        were validated on."""
+        return Evidence.of(record.result) is not None and choose_profile(src, tgt) == RGBD
+
+    def _network_trial(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray, source: Cloud,
+                       target: Cloud, pose_source: str, voxel_size: Optional[float] = None) -> RegistrationRecord:
+        """A copy of ``record`` with the network's registration of ``src`` (N, 3) onto ``tgt`` (M, 3) (at
+        ``voxel_size``: :meth:`_registrar_call`), decided like the first: the rule, then the reverse confirmation
+        at the same voxel. Raises ValueError from the registrar."""
+        trial = dataclasses.replace(record, reason="", timings_ms={"total": 0.0})
+        result = self._registrar_call(src, tgt, voxel_size)
+        self._adopt(trial, result, self._confidence(result), pose_source)
+        self.decide(trial, False)
+        if trial.status == REJECTED:
+            self._confirm_by_reverse(trial, src, tgt, source, target, voxel_size)
+        return trial
 
     def _searches(self, tgt: np.ndarray) -> bool:
         """Whether pair mode searches the pair whose prepared target is ``tgt`` (M, 3): an outdoor-size target

@@ -55,6 +55,10 @@ class PipelineConfig:
     rescale_factor: pair mode, RGB-D pairs (by the profile rule, :func:`regtr_core.inference.profiles.choose_profile`):
     a refused pose is registered again by the network with its input voxel times this, before the classical
     fallback, and replaced when the rule accepts that pose (0 = off; docs/ACCEPTANCE.md);
+    turn_deg: pair mode, RGB-D pairs still refused after the classical fallback: the network registers the source
+    turned about its camera's vertical axis by +-turn_deg and +-2 turn_deg
+    (:mod:`regtr_core.inference.camera_turns`), and a pose the rule accepts replaces the refused one when a second
+    registration confirms it (0 = off; docs/ACCEPTANCE.md);
     keyframe_* and odometry_fallback:
     see regtr_core.inference.odometry; odometry_prior: "constant_velocity" gives the registrar the
     constant-velocity prediction of each scan's motion as ``initial_guess`` (refined next to the
@@ -95,6 +99,7 @@ class PipelineConfig:
     fallback_min_overlap: float = option(0.3, 0.0, 1.0)
     fallback_max_extent: float = option(MAX_RGBD_EXTENT_M, 0.0, MAX_LENGTH)
     rescale_factor: float = option(0.8, 0.0, 10.0)
+    turn_deg: float = option(60.0, 0.0, 85.0)
     keyframe_min_translation: float = option(0.0, 0.0, MAX_LENGTH)
     keyframe_min_rotation_deg: float = option(0.0, 0.0, 180.0)
     odometry_fallback: str = option("constant_velocity", choices=FALLBACKS)

@@ -41,13 +41,15 @@ class RegistrationRecord:
     num_target_points: points given to the registrar; latency_ms: newest input arrival -> done (or
     processing time when arrival is unknown); timings_ms: per stage ("prepare", "register",
     "confidence", "total", "search" / "reverse" / "fallback" when those ran; local-map odometry: "prepare", "track", "network" / "global" when they ran, "integrate",
-    "total"; pair mode also "rescale" when the network registered the pair again at another input scale) plus the
+    "total"; pair mode also "rescale" / "turn" when the network registered the pair again at another input scale /
+    with the source turned) plus the
     registrar's own stages prefixed "registrar/"; odometry: the
     :class:`OdometryState` after this scan (odometry mode only); pose_source: where the pose came from
     ("network", "initial_guess" — the odometry prior won the registrar's polish —, "local_map" or
     "network+local_map" — the network's pose, tracked on the local map —, "network+search" — pair mode's search of
     an outdoor-size pair around the network's poses at several headings —, "network+rescale" — pair mode's network
-    registration at another input scale of a pair whose first pose was refused —, "global+local_map" — the odometry's
+    registration at another input scale of a pair whose first pose was refused —, "network+turn" — the same with the
+    source turned about its camera's vertical axis, confirmed by a second registration —, "global+local_map" — the odometry's
     jump recovery: the pair pipeline's pose against the reference scan without a prior, tracked on the local map
     (timings_ms then has "global") —, "fpfh_sc2" / "fpfh_ransac" — pair mode's classical
     fallback, :mod:`regtr_core.inference.classical_fallback`, the network's pose having been refused; "" without
