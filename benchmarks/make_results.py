@@ -259,7 +259,8 @@ def targets_table(summaries: dict[str, dict[str, dict[str, Any]]]) -> str:
              "pair mode / FPFH + RANSAC (ratio) | acceptance precision / recall | accepted poses by method |",
              "|---|---:|---:|---:|---:|---:|---|", *rows, "",
              "Pair mode = the node's defaults (`Pipeline.register_pair`: the network, the acceptance rule and, for "
-             "refused pairs, the network at a finer input scale and the classical fallback); RR = 3DMatch registration recall, mean of the two scenes; "
+             "refused pairs, the network at a finer input scale, the classical fallback and the network with the "
+             "source turned); RR = 3DMatch registration recall, mean of the two scenes; "
              "precision = accepted poses that are correct, recall = correct poses that are accepted (all pairs of "
              "both scenes); the three methods interleaved pair by pair in one run, 2 CPU threads.", "", "| must (issue #24) | holds |", "|---|---|",
              *(f"| {text} | {'yes' if ok else '**no**'} |" for text, ok in checks)]
