@@ -57,9 +57,11 @@ def test_a_turned_pose_nothing_confirms_is_not_published(registrar, scene):
     assert record.reason.index("fallback's pose is refused too") < record.reason.index("with the source turned")
 
 
-def test_accepted_pairs_are_not_turned(registrar, scene):
+def test_accepted_pairs_and_clouds_outside_sensor_frames_are_not_turned(registrar, scene):
     accepted = register(registrar, scene, (15, 0))  # a pair the network registers
     assert accepted.status == ACCEPTED and accepted.pose_source == "network" and "turn" not in accepted.timings_ms
+    mapped = register(registrar, scene, CONFIRMED, sensor_frames=False)  # no camera axis to turn about
+    assert "turn" not in mapped.timings_ms and mapped.pose_source != TURN_SOURCE
 
 
 def test_the_vertical_axis_follows_the_frame_convention():

@@ -317,9 +317,10 @@ class PairRegistration:
         or another turn's pose or the refused first pose within the reverse confirmation's tolerance
         (:func:`~regtr_core.inference.acceptance.poses_agree`). With several tries, one wrong pose that passes the
         rule by chance is likelier than with one, so one pose is not enough. Else add why not to the reason.
-        Timed as "turn". Nothing happens for ``turn_deg`` 0 or where :meth:`_retries` says so."""
+        Timed as "turn". Nothing happens for ``turn_deg`` 0, for clouds not in their sensors' frames
+        (``sensor_frames`` off: no camera axis to turn about) or where :meth:`_retries` says so."""
         step = self.config.turn_deg
-        if step <= 0 or not self._retries(record, src, tgt):
+        if step <= 0 or not self.config.sensor_frames or not self._retries(record, src, tgt):
             return
         axis = vertical_axis(src)
         trials = []

@@ -67,7 +67,7 @@ registrar:
       max_extent: 12.0
       # pair mode, RGB-D pairs (the profile rule): a pose the acceptance rule refuses is first registered again by the network with its input voxel times this (0.8: a finer input scale), before the classical fallback, and replaced when the rule accepts that pose (~0.3 s per refused pair; 0 = off; docs/ACCEPTANCE.md) [0 .. 10]
       rescale_factor: 0.8
-      # pair mode, RGB-D pairs (the profile rule) still refused after the classical fallback: the network registers the source turned about its camera's vertical axis (y in an optical frame, else z) by +-this and +-2x this, and a pose the rule accepts replaces the refused one when a second registration confirms it (~0.8 s per refused pair; 0 = off; docs/ACCEPTANCE.md) [0 .. 85]
+      # pair mode, RGB-D pairs (the profile rule) in their sensors' frames (input.sensor_frames) still refused after the classical fallback: the network registers the source turned about its camera's vertical axis (y in an optical frame, else z) by +-this and +-2x this, and a pose the rule accepts replaces the refused one when a second registration confirms it (~0.8 s per refused pair; 0 = off; docs/ACCEPTANCE.md) [0 .. 85]
       turn_deg: 60.0
     search:
       # pair mode, outdoor-size pairs (target wider than search.min_extent): the network registers the source turned to this many headings about its z axis, and the polish searches around each pose along the target's x and y axes and diagonals; the best-scoring pose wins (LiDAR sweeps far apart and at any yaw; ~1.5 s per pair on 2 cores; 1 = off; docs/ACCEPTANCE.md) [1 .. 36]
