@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from regtr_core.evaluation import metrics as m
-from regtr_core.inference.camera_turns import (BODY_VERTICAL, OPTICAL_VERTICAL, turn_pose, turned_headings,
+from regtr_core.inference.camera_turns import (BODY_VERTICAL, OPTICAL_VERTICAL, turned_headings,
                                                untwisted, vertical_axis)
 from regtr_core.inference.pair_registration import TURN_SOURCE
 from regtr_core.inference.records import ACCEPTED, REJECTED
@@ -73,10 +73,10 @@ def test_the_vertical_axis_follows_the_frame_convention():
 
 def test_turns_and_the_untwisted_result():
     assert turned_headings(60.0) == (60.0, -60.0, 120.0, -120.0)
-    turn = turn_pose(1, 90.0)
+    turn = m.axis_rotation_pose(1, 90.0)
     assert np.allclose(turn[:3, :3] @ [1.0, 0.0, 0.0], [0.0, 0.0, -1.0])  # about y: x onto -z
     rng = np.random.default_rng(1)
-    pose = turn_pose(2, 20.0)
+    pose = m.axis_rotation_pose(2, 20.0)
     pose[:3, 3] = [0.3, -0.2, 0.1]
     src = rng.normal(size=(8, 3)).astype(np.float32)
     turned = src @ turn[:3, :3].T.astype(np.float32)

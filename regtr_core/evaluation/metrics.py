@@ -101,9 +101,17 @@ def dcp_errors(pose_gt: np.ndarray, pose_est: np.ndarray) -> dict[str, np.ndarra
 
 def yaw_pose(yaw_deg: float) -> np.ndarray:
     """(4, 4) float64 rotation by ``yaw_deg`` about the z axis (no translation)."""
-    c, s = np.cos(np.radians(yaw_deg)), np.sin(np.radians(yaw_deg))
+    return axis_rotation_pose(2, yaw_deg)
+
+
+def axis_rotation_pose(axis: int, degrees: float) -> np.ndarray:
+    """(4, 4) float64 rotation by ``degrees`` about coordinate axis ``axis`` (0, 1, 2) through the origin."""
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    i, j = [k for k in range(3) if k != axis]  # the plane it turns, in right-handed order for x and z
+    if axis == 1:
+        i, j = j, i  # about y the plane is (z, x)
     pose = np.eye(4)
-    pose[:2, :2] = [[c, -s], [s, c]]
+    pose[[i, i, j, j], [i, j, i, j]] = [c, -s, s, c]
     return pose
 
 

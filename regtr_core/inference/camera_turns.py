@@ -14,7 +14,6 @@ import dataclasses
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 #: indices of the vertical axis in a camera optical frame (x right, y down, z forward: REP 103 ``*_optical``,
 #: and 3DMatch fragments) and in a body frame (x forward, y left, z up)
@@ -27,13 +26,6 @@ def vertical_axis(xyz: np.ndarray) -> int:
     depth camera sees nothing behind it), else BODY_VERTICAL (z)."""
     points = np.asarray(xyz)
     return OPTICAL_VERTICAL if np.mean(points[:, 2] > 0) >= np.mean(points[:, 0] > 0) else BODY_VERTICAL
-
-
-def turn_pose(axis: int, degrees: float) -> np.ndarray:
-    """(4, 4) float64 rotation by ``degrees`` about coordinate axis ``axis`` (0, 1, 2) through the origin."""
-    pose = np.eye(4)
-    pose[:3, :3] = Rotation.from_euler("xyz"[axis], degrees, degrees=True).as_matrix()
-    return pose
 
 
 def turned_headings(step_deg: float) -> tuple[float, ...]:

@@ -48,10 +48,10 @@ from typing import Any, Iterator, Optional
 
 import numpy as np
 
-from regtr_core.evaluation.metrics import yaw_pose
+from regtr_core.evaluation.metrics import axis_rotation_pose, yaw_pose
 from regtr_core.inference.acceptance import (RULE_KEYS, Evidence, Thresholds, needs_confirmation, poses_agree,
                                             rejection, reverse_agreement)
-from regtr_core.inference.camera_turns import turn_pose, turned_headings, untwisted, vertical_axis
+from regtr_core.inference.camera_turns import turned_headings, untwisted, vertical_axis
 from regtr_core.inference.classical_fallback import NONE, ClassicalFallback, keypoint_overlap
 from regtr_core.inference.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.inference.pipeline_config import PipelineConfig
@@ -327,7 +327,7 @@ class PairRegistration:
         try:
             with timed_stage(record, "turn", source, target):
                 for degrees in turned_headings(step):
-                    turn = turn_pose(axis, degrees)
+                    turn = axis_rotation_pose(axis, degrees)
                     turned = (src @ turn[:3, :3].T).astype(np.float32)
                     trial = self._network_trial(record, turned, tgt, source, target, TURN_SOURCE)
                     trials.append((degrees, turn, trial, np.asarray(trial.pose, dtype=np.float64) @ turn))
