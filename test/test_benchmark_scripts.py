@@ -134,3 +134,13 @@ def test_eval_lidar_keyframes_prints_the_step_score_and_the_trajectory_errors(sh
     cells = [line for line in out.splitlines() if line.startswith("| HKU_MB")][0].strip("|").split("|")
     assert len(cells) == 9 and cells[1].strip() == "8", cells
     assert 0.0 <= float(cells[6]) < 0.5 and 0.0 <= float(cells[7]) < 0.5, cells
+
+
+def test_select_rgbd_step_draws_each_run_against_its_step(tmp_path):
+    import matplotlib.image
+
+    select = load_script("select_rgbd_step")
+    path = tmp_path / "steps.png"
+    select.plot_by_step({"rgbd": 87, "shift-2000": 79, "shift-4000": 86, "views-2000": 83}, 211, path)
+    image = matplotlib.image.imread(path)
+    assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100

@@ -36,6 +36,7 @@ _BUILTIN_MODULES = {
     "modelnet_npz": "regtr_core.training.datasets.modelnet",
     "3dmatch": "regtr_core.training.datasets.threedmatch",
     "3dmatch_real": "regtr_core.training.datasets.threedmatch_real",
+    "3dmatch_views": "regtr_core.training.datasets.scene_views",
     "cached_pairs": "regtr_core.training.datasets.cache",
     "lidar_keyframes": "regtr_core.training.datasets.lidar_keyframes",
     "synthetic": "regtr_core.training.datasets.synthetic",

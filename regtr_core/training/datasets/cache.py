@@ -26,6 +26,7 @@ import yaml
 
 from regtr_core.training.datasets import build_dataset, register_dataset
 from regtr_core.training.datasets.transforms import Sample, apply_pose, paper_augment, rescale, with_overlap
+from regtr_core.training.datasets.sensor_shift import SensorShift, sensor_shift
 from regtr_core.inference.preprocess import grid_subsample
 
 __all__ = ["CachedPairs", "build_cache", "normalise_pair", "main"]
@@ -127,6 +128,24 @@ def build_cache(source: Mapping[str, Any], path: str | Path, n_pairs: int, *,
     return path
 
 
+def _load_caches(paths: Sequence[str | Path]) -> dict[str, np.ndarray]:
+    """The arrays of one or more :func:`build_cache` files, concatenated as one cache (pairs in file order)."""
+    parts = []
+    for path in map(Path, paths):
+        if not path.is_file():
+            raise ValueError(f"pair cache {path} does not exist; build it with "
+                             f"'python -m regtr_core.training.datasets.cache RUN.yaml'")
+        with np.load(path, allow_pickle=False) as z:
+            parts.append({k: z[k] for k in z.files})
+    if not parts:
+        raise ValueError("cached_pairs needs at least one cache path")
+    out = {k: np.concatenate([p[k] for p in parts]) for k in parts[0] if not k.endswith("_offsets")}
+    for side in ("src", "tgt"):
+        starts = np.cumsum([0] + [p[f"{side}_offsets"][-1] for p in parts[:-1]])
+        out[f"{side}_offsets"] = np.concatenate([[0]] + [p[f"{side}_offsets"][1:] + s for p, s in zip(parts, starts)])
+    return out
+
+
 @register_dataset("cached_pairs")
 class CachedPairs(torch.utils.data.Dataset):
     """Pairs from a :func:`build_cache` file, augmented per ``(seed, epoch, index)`` when ``augment``.
@@ -136,24 +155,23 @@ class CachedPairs(torch.utils.data.Dataset):
     ``max_points``, ``yaw_only``), plus optional ``yaw_range_deg``: an extra rotation of the source about
     the up axis, uniform in ±yaw_range_deg (consecutive scans of a ground robot differ mostly in yaw), and
     ``scale_range``: both clouds scaled by a factor log-uniform in [1 / scale_range, scale_range] (the
-    automatic input scale of inference sets the coarse-point count only approximately).
-    ``max_pairs`` keeps only the first pairs.
+    automatic input scale of inference sets the coarse-point count only approximately), and ``sensor``: the
+    mapping of :class:`regtr_core.training.datasets.sensor_shift.SensorShift`, each cloud degraded as another
+    depth sensor or view would see it, applied first (in the clouds' sensor frames).
+    ``path`` may list several caches, used as one (pairs in file order). ``max_pairs`` keeps only the first pairs.
     """
 
-    def __init__(self, path: str | Path, augment: Optional[Mapping[str, Any]] = None, seed: int = 0,
-                 max_pairs: Optional[int] = None, **_source: Any) -> None:
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"pair cache {path} does not exist; build it with "
-                             f"'python -m regtr_core.training.datasets.cache RUN.yaml'")
-        with np.load(path, allow_pickle=False) as z:
-            self._data = {k: z[k] for k in z.files}
+    def __init__(self, path: str | Path | Sequence[str | Path], augment: Optional[Mapping[str, Any]] = None,
+                 seed: int = 0, max_pairs: Optional[int] = None, **_source: Any) -> None:
+        self._data = _load_caches([path] if isinstance(path, (str, Path)) else list(path))
         n = self._data["poses"].shape[0]
         self.n = n if max_pairs is None else min(n, int(max_pairs))
         self.augment = dict(augment) if augment is not None else None
         scale_range = (self.augment or {}).get("scale_range", 1.0)
         if not (isinstance(scale_range, (int, float)) and np.isfinite(scale_range) and scale_range >= 1.0):
             raise ValueError(f"augment.scale_range must be a number >= 1 (1 = no scaling), got {scale_range!r}")
+        sensor = (self.augment or {}).pop("sensor", None)
+        self.sensor = SensorShift.from_mapping(sensor) if sensor is not None else None
         self.seed, self.epoch = int(seed), 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -180,6 +198,8 @@ class CachedPairs(torch.utils.data.Dataset):
             return sample
         rng = np.random.default_rng([self.seed, self.epoch, index])
         opts = dict(self.augment)
+        if self.sensor is not None:
+            sample = sensor_shift(sample, rng, self.sensor)
         yaw_range = float(opts.pop("yaw_range_deg", 0.0))
         if yaw_range > 0:
             yaw = np.radians(rng.uniform(-yaw_range, yaw_range))
@@ -194,10 +214,22 @@ class CachedPairs(torch.utils.data.Dataset):
 
 
 def _cache_specs(run: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """Dataset sections of a run file that describe a cache with a ``source``."""
-    data = run.get("data") or {}
-    return [dict(spec) for spec in data.values()
-            if isinstance(spec, Mapping) and spec.get("name") == "cached_pairs" and "source" in spec]
+    """``{path, source, build}`` of every cache a run file's ``cached_pairs`` sections describe with a ``source``.
+
+    A section with a list of paths lists their sources and builds in the same order.
+    """
+    specs = []
+    for spec in (run.get("data") or {}).values():
+        if not (isinstance(spec, Mapping) and spec.get("name") == "cached_pairs" and "source" in spec):
+            continue
+        if isinstance(spec["path"], (str, Path)):
+            specs.append({"path": spec["path"], "source": spec["source"], "build": spec.get("build")})
+            continue
+        lists = [list(spec["path"]), list(spec["source"]), list(spec.get("build") or [None] * len(spec["path"]))]
+        if len({len(x) for x in lists}) != 1:
+            raise ValueError("a cached_pairs section with several paths needs one source and one build per path")
+        specs += [{"path": p, "source": src, "build": b} for p, src, b in zip(*lists)]
+    return specs
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -212,7 +244,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if Path(spec["path"]).is_file() and not args.force:
             print(f"{spec['path']} exists, skipped")
             continue
-        build = dict(spec.get("build") or {})
+        build = dict(spec["build"] or {})
         build_cache(spec["source"], spec["path"], **build)
         print(f"wrote {spec['path']}")
     return 0
