@@ -144,7 +144,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _pipeline("fallback.turn_deg", "pair mode, RGB-D pairs (the profile rule) in their sensors' frames "
               "(input.sensor_frames) still refused after the classical fallback: the network registers the source "
               "turned about its camera's vertical axis (y in an optical frame, else z) by +-this and +-2x this, and a "
-              "pose the rule accepts replaces the refused one when a second registration confirms it (~0.8 s per refused pair; 0 = off; docs/ACCEPTANCE.md)",
+              "pose the rule accepts replaces the refused one when a second registration confirms it (~0.8 s per "
+              "refused pair; 0 = off; docs/ACCEPTANCE.md)",
               field="turn_deg", flat_name=False),
     _pipeline("search.headings", "pair mode, outdoor-size pairs (target wider than search.min_extent): the network "
               "registers the source turned to this many headings about its z axis, and the polish searches around "

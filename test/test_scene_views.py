@@ -94,5 +94,6 @@ def test_the_committed_continued_recipe_names_its_three_caches():
     load_run_config(path)
     specs = _cache_specs(yaml.safe_load(path.read_text()))
     assert [(s["path"], s["source"]["name"], s["source"].get("split")) for s in specs] == [
-        ("runs/rgbd/cache_train.npz", "3dmatch_real", "train"), ("runs/rgbd_continued/cache_views.npz", "3dmatch_views", "train"),
+        ("runs/rgbd/cache_train.npz", "3dmatch_real", "train"),
+        ("runs/rgbd_continued/cache_views.npz", "3dmatch_views", "train"),
         ("runs/rgbd/cache_val.npz", "3dmatch_real", "val")]

@@ -56,8 +56,7 @@ class PipelineConfig:
     a refused pose is registered again by the network with its input voxel times this, before the classical
     fallback, and replaced when the rule accepts that pose (0 = off; docs/ACCEPTANCE.md);
     turn_deg: pair mode, RGB-D pairs in their sensors' frames still refused after the classical fallback: the
-    network registers the source
-    turned about its camera's vertical axis by +-turn_deg and +-2 turn_deg
+    network registers the source turned about its camera's vertical axis by +-turn_deg and +-2 turn_deg
     (:mod:`regtr_core.inference.camera_turns`), and a pose the rule accepts replaces the refused one when a second
     registration confirms it (0 = off; docs/ACCEPTANCE.md);
     keyframe_* and odometry_fallback:
