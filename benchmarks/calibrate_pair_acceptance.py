@@ -1,7 +1,7 @@
 """Calibrate the pair-mode acceptance rule on real pairs (docs/ACCEPTANCE.md).
 
-    python benchmarks/calibrate_pair_acceptance.py [--test] [--write] [--rgbd-checkpoint P] [--out docs/figures]
-                                                   [--cache runs/accept] [--unseen-rate P]
+    python benchmarks/calibrate_pair_acceptance.py [--test] [--write] [--rgbd-checkpoint P] [--rgbd-only]
+                                                   [--out docs/figures] [--cache runs/accept] [--unseen-rate P]
 
 The rule (docs/ACCEPTANCE.md) is scored with the node's own decision, :func:`regtr_core.inference.acceptance.decide`,
 on the rows' evidence as arrays (:func:`accepted_mask`). Every pair goes through
@@ -29,7 +29,8 @@ values). Precision first: a refused pair costs a user one update, a wrong one is
   lidar model's rule the same way; ``bags/synthetic_pairs`` is the check (its wrong pair 4 refused).
 
 ``--write`` stores each profile's thresholds in its bundled checkpoint (metadata ``acceptance``), which is
-where the node's default (``-1`` = the model's value) takes them from.
+where the node's default (``-1`` = the model's value) takes them from; with ``--rgbd-checkpoint`` the rgbd rule goes
+into that checkpoint instead (a candidate model, judged with its own rule). ``--rgbd-only`` skips the LiDAR pairs.
 
 Per-pair evidence is cached as CSV under ``--cache`` (delete it after changing a model or the pipeline).
 Prints the tables of docs/ACCEPTANCE.md and writes ``pair_acceptance.png`` (free-space violation histograms)
@@ -253,7 +254,7 @@ def choose_rule(rows: Sequence[dict], precision: float, base_rate: Optional[floa
 
 
 def describe(rule: Rule) -> str:
-    return ", ".join(f"{key} {rule[key]:.2f}" for key in RULE_KEYS)
+    return ", ".join(f"{key} {rule[key]:.2f}" for key in RULE_KEYS if key in rule)
 
 
 def _pct(value: float) -> str:
@@ -343,6 +344,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--shared", default=str(REPO.parent / "shared"))
     parser.add_argument("--rgbd-checkpoint", default=None, help="our-format checkpoint instead of the rgbd profile")
+    parser.add_argument("--rgbd-only", action="store_true", help="calibrate the rgbd rule only (no LiDAR pairs)")
     parser.add_argument("--precision", type=float, default=0.95, help="precision the chosen rule must keep")
     parser.add_argument("--test", action="store_true", help="also report the test scenes (never used to choose)")
     parser.add_argument("--write", action="store_true",
@@ -383,17 +385,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     val = cached(cache / "rgbd_val.csv", lambda: rgbd_rows(["val"], "val"))
     trained_on = [s for s in TRAIN_SCENES if s not in VAL_SCENES]
     train = cached(cache / "rgbd_train.csv", lambda: rgbd_rows(trained_on, "train"))
-    lidar = cached(cache / "lidar.csv", lambda: evidence_rows(pipeline("lidar"), lidar_pairs(shared), "lidar"))
+    lidar = [] if args.rgbd_only else cached(cache / "lidar.csv",
+                                             lambda: evidence_rows(pipeline("lidar"), lidar_pairs(shared), "lidar"))
     test = cached(cache / "rgbd_test.csv", lambda: rgbd_rows(["test"], "test")) if args.test else []
     by = (lambda rows, key, value: [r for r in rows if r[key] == value])
     keyframes, bag = by(lidar, "benchmark", "keyframes"), by(lidar, "benchmark", "bag")
     unseen_rate = (float(np.mean([r["correct"] for r in val])) if args.unseen_rate is None
                    else float(args.unseen_rate))
-    chosen = {"rgbd": choose_rule(val + train, args.precision, unseen_rate, CONFIRMED_RMS_GRID),
-              "lidar": choose_rule(keyframes, args.precision)}
+    chosen = {"rgbd": choose_rule(val + train, args.precision, unseen_rate, CONFIRMED_RMS_GRID)}
     print(f"rgbd: {describe(chosen['rgbd'])} (chosen on the five train scenes, precision >= {args.precision} at "
           f"an unseen scene's rate of correct poses {unseen_rate:.3f})")
-    print(f"lidar: {describe(chosen['lidar'])} (chosen on the LiDAR keyframe pairs, precision >= {args.precision})")
+    if keyframes:
+        chosen["lidar"] = choose_rule(keyframes, args.precision)
+        print(f"lidar: {describe(chosen['lidar'])} (chosen on the LiDAR keyframe pairs, precision >= {args.precision})")
     estimate = rates(val + train, chosen["rgbd"], unseen_rate)
     print(f"rgbd rule on the five train scenes: recall {_pct(estimate['recall'])} %, precision at that rate "
           f"{_pct(estimate['precision'])} %")
@@ -404,8 +408,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print()
     print(table(rgbd, chosen["rgbd"]))
     print()
-    print(table({"LiDAR keyframes (k, k+2)": keyframes, "LiDAR bags/synthetic_pairs": bag}, chosen["lidar"]))
-    print()
+    if keyframes:
+        print(table({"LiDAR keyframes (k, k+2)": keyframes, "LiDAR bags/synthetic_pairs": bag}, chosen["lidar"]))
+        print()
     print(sweep(val + train, unseen_rate, test, keyframes, chosen["rgbd"]))
     print()
     print(agreement_table(rgbd, chosen["rgbd"]))
@@ -413,9 +418,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print("Validation scene, evidence of correct and wrong poses:\n")
     print(evidence_ranges(val, ("free_space_violation", "translation_conditioning", "inlier_rms_ratio", "fitness",
                                 "score", "agreement", "certainty")))
-    print("\nLiDAR keyframe pairs, evidence of correct and wrong poses:\n")
-    print(evidence_ranges(keyframes, ("free_space_violation", "translation_conditioning", "inlier_rms_ratio",
-                                      "fitness")))
+    if keyframes:
+        print("\nLiDAR keyframe pairs, evidence of correct and wrong poses:\n")
+        print(evidence_ranges(keyframes, ("free_space_violation", "translation_conditioning", "inlier_rms_ratio",
+                                          "fitness")))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plot(out / "pair_acceptance.png", {"RGB-D validation": val, "RGB-D test": test, "LiDAR keyframes": keyframes},
@@ -423,7 +429,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(f"\nwrote {out / 'pair_acceptance.png'}")
     if args.write:
         for profile, rule in chosen.items():
-            path = write_acceptance(PROFILES[profile], rule)
+            own = args.rgbd_checkpoint if profile == "rgbd" and args.rgbd_checkpoint else None
+            path = write_acceptance(Path(own) if own else PROFILES[profile], rule)
             print(f"wrote acceptance {{{describe(rule)}}} into {path}")
     return 0
 

@@ -7,8 +7,9 @@ validation scene (never the test scenes).
 Each checkpoint (our format, ``regtr-train RUN --export CKPT OUT``) registers every scored pair of the 3DMatch
 and 3DLoMatch lists of the held-back train scene (``--scenes val``; a pair in both lists once, under 3DMatch)
 through ``regtr_core.inference.pipeline.Pipeline.register_pair`` with the node's defaults and nothing rejected, exactly
-as ``calibrate_pair_acceptance.py`` does; per-pair rows are cached as ``<cache>/<checkpoint stem>/rgbd_val.csv``
-(``rgbd_val_seed<N>.csv`` with ``--seed N``, the pipeline's random subsampling seed; default 0).
+as ``calibrate_pair_acceptance.py`` does but without the reverse registration; per-pair rows are cached as
+``<cache>/<checkpoint stem>/network_val.csv`` (``network_val_seed<N>.csv`` with ``--seed N``, the pipeline's random
+subsampling seed; default 0), never under the calibration's file names, which hold the reverse evidence too.
 Prints one row per checkpoint: pairs registered under the 3DMatch criterion, per list and in all.
 
 ``--pair-mode`` scores the node's whole pair mode instead (``PairRegistration.register_pair`` with the defaults:
@@ -66,7 +67,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             config = PipelineConfig(min_confidence=0.0, min_inlier_keypoints=0, seed=args.seed, **RULE_OFF)
             return evidence_rows(Pipeline(Registrar.from_checkpoint(path), config), rgbd_pairs(root, ["val"]), "val")
 
-        name = "rgbd_val.csv" if args.seed == 0 else f"rgbd_val_seed{args.seed}.csv"
+        name = "network_val.csv" if args.seed == 0 else f"network_val_seed{args.seed}.csv"
         rows = cached(Path(args.cache) / Path(ckpt).stem / name, make)
         counts = [f"{sum(r['correct'] for r in rows if r['benchmark'] == b)} / "
                   f"{sum(r['benchmark'] == b for r in rows)}" for b in BENCHMARKS]

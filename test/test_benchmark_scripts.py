@@ -144,3 +144,29 @@ def test_select_rgbd_step_draws_each_run_against_its_step(tmp_path):
     select.plot_by_step({"rgbd": 87, "shift-2000": 79, "shift-4000": 86, "views-2000": 83}, 211, path)
     image = matplotlib.image.imread(path)
     assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100
+
+
+def test_calibrate_pair_acceptance_chooses_prints_and_writes_a_rule(tmp_path, monkeypatch):
+    import torch
+
+    calibrate = load_script("calibrate_pair_acceptance")
+    for grid, values in (("FITNESS_GRID", (0.3, 0.2)), ("RMS_GRID", (1.0,)), ("FREE_SPACE_GRID", (1.0,)),
+                         ("CONDITIONING_GRID", (0.0,)), ("AGREED_FITNESS_GRID", (0.2,)),
+                         ("AGREED_CONDITIONING_GRID", (0.0,))):
+        monkeypatch.setattr(calibrate, grid, values)
+
+    def row(correct: bool, fitness: float) -> dict:
+        return {"correct": correct, "fitness": fitness, "inlier_rms_ratio": 0.4, "free_space_violation": 0.0,
+                "translation_conditioning": 0.5, "seeds_agree": 0.0, "reverse_agrees": 0.0}
+
+    # fitness 0.25 separates right from wrong poses: 0.2 accepts a wrong one, 0.3 refuses two right ones
+    rows = [row(True, 0.5)] * 8 + [row(True, 0.25)] * 2 + [row(False, 0.22)]
+    rule = calibrate.choose_rule(rows, 0.95)
+    assert rule["min_fitness"] == 0.3 and calibrate.rates(rows, rule)["recall"] == 0.8
+    text = calibrate.describe(rule)  # the rule the grids choose, without the rival margin chosen elsewhere
+    assert text.startswith("min_fitness 0.30, max_inlier_rms 1.00") and "min_rival_margin" not in text
+    path = tmp_path / "model.pth"
+    torch.save({"state_dict": {}, "metadata": {"acceptance": {"min_rival_margin": 0.05}}}, path)
+    calibrate.write_acceptance(path, rule)
+    written = torch.load(path, weights_only=True)["metadata"]["acceptance"]
+    assert written == {**rule, "min_rival_margin": 0.05}
