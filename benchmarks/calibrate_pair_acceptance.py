@@ -401,6 +401,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     estimate = rates(val + train, chosen["rgbd"], unseen_rate)
     print(f"rgbd rule on the five train scenes: recall {_pct(estimate['recall'])} %, precision at that rate "
           f"{_pct(estimate['precision'])} %")
+    if args.rgbd_checkpoint:  # how the bundled model's rule would judge this model's poses
+        stored = Registrar.from_checkpoint(PROFILES["rgbd"]).metadata["acceptance"]
+        bundled_rule = {key: stored[key] for key in chosen["rgbd"]}
+        same = rates(val + train, bundled_rule, unseen_rate)
+        print(f"the bundled model's rgbd rule ({describe(bundled_rule)}) on these pairs: recall {_pct(same['recall'])} "
+              f"%, precision at that rate {_pct(same['precision'])} %, wrong poses accepted on the four training "
+              f"scenes {rates(train, bundled_rule)['wrong_accepted']}")
     rgbd = {"RGB-D validation (hotel1), all": val, "RGB-D four training scenes, all": train}
     if test:
         rgbd |= {"RGB-D test scenes, all": test, "RGB-D test, 3DMatch": by(test, "benchmark", "3DMatch"),

@@ -146,21 +146,31 @@ def test_select_rgbd_step_draws_each_run_against_its_step(tmp_path):
     assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100
 
 
-def test_calibrate_pair_acceptance_chooses_prints_and_writes_a_rule(tmp_path, monkeypatch):
-    import torch
-
+def small_calibration(monkeypatch):
+    """calibrate_pair_acceptance with a grid of two rules (fitness 0.3 or 0.2, every other test off)."""
     calibrate = load_script("calibrate_pair_acceptance")
     for grid, values in (("FITNESS_GRID", (0.3, 0.2)), ("RMS_GRID", (1.0,)), ("FREE_SPACE_GRID", (1.0,)),
                          ("CONDITIONING_GRID", (0.0,)), ("AGREED_FITNESS_GRID", (0.2,)),
-                         ("AGREED_CONDITIONING_GRID", (0.0,))):
+                         ("AGREED_CONDITIONING_GRID", (0.0,)), ("CONFIRMED_RMS_GRID", (0.0,))):
         monkeypatch.setattr(calibrate, grid, values)
+    return calibrate
 
-    def row(correct: bool, fitness: float) -> dict:
-        return {"correct": correct, "fitness": fitness, "inlier_rms_ratio": 0.4, "free_space_violation": 0.0,
-                "translation_conditioning": 0.5, "seeds_agree": 0.0, "reverse_agrees": 0.0}
 
-    # fitness 0.25 separates right from wrong poses: 0.2 accepts a wrong one, 0.3 refuses two right ones
-    rows = [row(True, 0.5)] * 8 + [row(True, 0.25)] * 2 + [row(False, 0.22)]
+def evidence_row(correct: bool, fitness: float) -> dict:
+    return {"set": "scene", "benchmark": "3DMatch", "pair": "1->0", "correct": correct, "fitness": fitness,
+            "inlier_rms_ratio": 0.4, "free_space_violation": 0.0, "translation_conditioning": 0.5, "seeds_agree": 0.0,
+            "reverse_agrees": 0.0}
+
+
+#: fitness 0.25 separates right from wrong poses: 0.2 accepts a wrong one, 0.3 refuses two right ones
+SEPARABLE_ROWS = [evidence_row(True, 0.5)] * 8 + [evidence_row(True, 0.25)] * 2 + [evidence_row(False, 0.22)]
+
+
+def test_calibrate_pair_acceptance_chooses_prints_and_writes_a_rule(tmp_path, monkeypatch):
+    import torch
+
+    calibrate = small_calibration(monkeypatch)
+    rows = SEPARABLE_ROWS
     rule = calibrate.choose_rule(rows, 0.95)
     assert rule["min_fitness"] == 0.3 and calibrate.rates(rows, rule)["recall"] == 0.8
     text = calibrate.describe(rule)  # the rule the grids choose, without the rival margin chosen elsewhere
@@ -170,3 +180,29 @@ def test_calibrate_pair_acceptance_chooses_prints_and_writes_a_rule(tmp_path, mo
     calibrate.write_acceptance(path, rule)
     written = torch.load(path, weights_only=True)["metadata"]["acceptance"]
     assert written == {**rule, "min_rival_margin": 0.05}
+
+
+def test_calibrate_pair_acceptance_writes_a_candidates_rule_into_the_candidate(tmp_path, monkeypatch, capsys):
+    import csv
+    import hashlib
+
+    import torch
+
+    calibrate = small_calibration(monkeypatch)
+    for name in ("rgbd_val.csv", "rgbd_train.csv"):  # cached evidence: no pair is registered
+        with (tmp_path / name).open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(SEPARABLE_ROWS[0]))
+            writer.writeheader()
+            writer.writerows(SEPARABLE_ROWS)
+    bundled = calibrate.PROFILES["rgbd"]
+    before = hashlib.sha256(bundled.read_bytes()).hexdigest()
+    candidate = tmp_path / "candidate.pth"
+    candidate.write_bytes(bundled.read_bytes())
+    assert calibrate.main(["--rgbd-checkpoint", str(candidate), "--rgbd-only", "--write", "--cache", str(tmp_path),
+                           "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "rgbd: min_fitness 0.30" in out and "lidar:" not in out and "LiDAR keyframes (k, k+2)" not in out
+    assert "the bundled model's rgbd rule (min_fitness 0.25" in out  # the rule stored in rgbd.pth
+    written = torch.load(candidate, weights_only=True)["metadata"]["acceptance"]
+    assert written["min_fitness"] == 0.3 and written["max_inlier_rms"] == 1.0
+    assert hashlib.sha256(bundled.read_bytes()).hexdigest() == before  # the bundled model is left alone
