@@ -140,6 +140,13 @@ def write_acceptance(path: Path, values: dict[str, float]) -> Path:
     return path
 
 
+def bundled_rgbd_rule() -> dict[str, float]:
+    """The acceptance thresholds stored in the bundled rgbd model (``metadata["acceptance"]``)."""
+    import torch
+
+    return dict(torch.load(PROFILES["rgbd"], map_location="cpu", weights_only=True)["metadata"]["acceptance"])
+
+
 def evidence_rows(pipeline: Pipeline, pairs: Iterable[tuple[dict, np.ndarray, np.ndarray, Callable]],
                   desc: str, reverse: Optional[Pipeline] = None) -> list[dict[str, Any]]:
     """Register every pair through ``pipeline``; row = identity + correct + evidence, and with ``reverse`` (a
@@ -402,7 +409,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(f"rgbd rule on the five train scenes: recall {_pct(estimate['recall'])} %, precision at that rate "
           f"{_pct(estimate['precision'])} %")
     if args.rgbd_checkpoint:  # how the bundled model's rule would judge this model's poses
-        stored = Registrar.from_checkpoint(PROFILES["rgbd"]).metadata["acceptance"]
+        stored = bundled_rgbd_rule()
         bundled_rule = {key: stored[key] for key in chosen["rgbd"]}
         same = rates(val + train, bundled_rule, unseen_rate)
         print(f"the bundled model's rgbd rule ({describe(bundled_rule)}) on these pairs: recall {_pct(same['recall'])} "
@@ -436,8 +443,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(f"\nwrote {out / 'pair_acceptance.png'}")
     if args.write:
         for profile, rule in chosen.items():
-            own = args.rgbd_checkpoint if profile == "rgbd" and args.rgbd_checkpoint else None
-            path = write_acceptance(Path(own) if own else PROFILES[profile], rule)
+            candidate = profile == "rgbd" and args.rgbd_checkpoint
+            path = write_acceptance(Path(args.rgbd_checkpoint) if candidate else PROFILES[profile], rule)
             print(f"wrote acceptance {{{describe(rule)}}} into {path}")
     return 0
 
