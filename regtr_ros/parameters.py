@@ -125,8 +125,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     _pipeline("acceptance.min_inlier_keypoints", "reject results with fewer confident keypoints (0 = off)"),
     _pipeline("fallback.method", "pair mode and the odometry's global recovery: a pose the acceptance rule refuses "
               "is replaced by this classical registration's when the rule accepts that one, from FPFH matches guided by "
-              "the network's overlap: fpfh_sc2 (second-order spatial compatibility), fpfh_ransac (RANSAC; ~1 s per "
-              "refused pair either way) or none (docs/ACCEPTANCE.md)",
+              "the network's overlap: fpfh_sc2 (second-order spatial compatibility; ~1.5 s per refused pair on 2 "
+              "cores), fpfh_ransac (RANSAC; ~1 s) or none (docs/ACCEPTANCE.md)",
               field="pair_fallback", flat_name=False),
     _pipeline("fallback.max_iterations", "pair mode and the odometry's global recovery: RANSAC hypotheses of the "
               "fpfh_ransac fallback at most", field="fallback_max_iterations", flat_name=False),

@@ -40,6 +40,20 @@ def test_the_estimator_is_deterministic_and_refuses_too_few_correspondences():
     assert explained == 0 and np.array_equal(pose, np.eye(4))
 
 
+def test_pooled_draws_find_the_pose_among_more_matches_than_one_draw_holds():
+    a, b, pose = correspondences(2400, 30, seed=2)  # 3-8 right correspondences in each draw of 400
+    _, one_draw = compatibility_pose(a, b, 0.1, max_matches=400, draws=1)
+    found, explained = compatibility_pose(a, b, 0.1, max_matches=400, draws=4)
+    assert np.abs(found - pose).max() < 0.02 and 30 <= explained <= 40
+    assert explained >= one_draw  # the pooled fits include the first draw's, all scored on every correspondence
+
+
+def test_draws_change_nothing_when_every_correspondence_fits_in_one():
+    a, b, _ = correspondences(500, 50, seed=3)
+    np.testing.assert_allclose(compatibility_pose(a, b, 0.1, max_matches=500, draws=4)[0],
+                               compatibility_pose(a, b, 0.1)[0], atol=1e-6)
+
+
 def test_compatibility_is_symmetric_with_an_empty_diagonal():
     a, b, _ = correspondences(50, 10, seed=1)
     c, da = compatibility(torch.as_tensor(a, dtype=torch.float32), torch.as_tensor(b, dtype=torch.float32), 0.1)

@@ -12,6 +12,8 @@ et al., CVPR 2022), written here from its description; the numbers (seeds, conse
 """
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 import torch
 
@@ -27,6 +29,8 @@ CONSENSUS_SIZE = 30
 POWER_ITERATIONS = 20
 #: refits of the best pose on the correspondences it explains
 REFITS = 3
+#: candidate poses scored at a time (bounds the (chunk, N, 3) residuals' memory)
+SCORE_CHUNK = 300
 
 
 def compatibility(a: torch.Tensor, b: torch.Tensor, distance: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -63,28 +67,50 @@ def _transform(pose: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
     return a @ pose[..., :3].transpose(-1, -2) + pose[..., None, :, 3]
 
 
-def compatibility_pose(a: np.ndarray, b: np.ndarray, distance: float) -> tuple[np.ndarray, int]:
-    """The pose (4, 4) float64 mapping a (N, 3) onto b (N, 3) that best explains the correspondences (each with a
-    residual r below ``distance``, same units, counts ``1 - r / distance``), refitted on those it explains, and how
-    many it explains. Identity and 0 with fewer than 3 correspondences."""
-    n = len(a)
-    if n < 3:
-        return np.eye(4), 0
-    ta, tb = torch.as_tensor(a, dtype=torch.float32), torch.as_tensor(b, dtype=torch.float32)
+def _candidate_poses(ta: torch.Tensor, tb: torch.Tensor, distance: float) -> torch.Tensor:
+    """(S, 3, 4) float32 consensus fits of correspondences ta (N, 3) -> tb (N, 3), N >= 3: one per seed, each
+    from the seed and its most compatible partners, weighted by their local second-order compatibility."""
     c, da = compatibility(ta, tb, distance)
     second = c * (c @ c)
     seeds = _seeds(leading_eigenvector(second), da, SEED_RADIUS * distance, SEED_COUNT)
-    size = min(CONSENSUS_SIZE, n)
+    size = min(CONSENSUS_SIZE, len(ta))
     rows = second[seeds].clone()
     rows[torch.arange(len(seeds)), seeds] = float("inf")
     members = torch.topk(rows, size, dim=1).indices                         # (S, k), the seed first
     local = c[members[:, :, None], members[:, None, :]]                   # (S, k, k)
     weights = leading_eigenvector(local * (local @ local))
-    poses = weighted_kabsch(ta[members], tb[members], weights)             # (S, 3, 4)
-    residual = (_transform(poses, ta[None]) - tb[None]).norm(dim=-1)       # (S, N)
-    score = (1.0 - residual / distance).clamp(min=0.0).sum(-1)
+    return weighted_kabsch(ta[members], tb[members], weights)
+
+
+def _explained(poses: torch.Tensor, ta: torch.Tensor, tb: torch.Tensor, distance: float) -> torch.Tensor:
+    """(S,) how well each of the (S, 3, 4) poses explains the correspondences ta (N, 3) -> tb (N, 3): each with a
+    residual r below ``distance`` counts ``1 - r / distance``."""
+    residual = (_transform(poses, ta[None]) - tb[None]).norm(dim=-1)      # (S, N)
+    return (1.0 - residual / distance).clamp(min=0.0).sum(-1)
+
+
+def compatibility_pose(a: np.ndarray, b: np.ndarray, distance: float, max_matches: Optional[int] = None,
+                       draws: int = 1, seed: int = 0) -> tuple[np.ndarray, int]:
+    """The pose (4, 4) float64 mapping a (N, 3) onto b (N, 3) that best explains the correspondences (each with a
+    residual r below ``distance``, same units, counts ``1 - r / distance``), refitted on those it explains, and how
+    many it explains. Identity and 0 with fewer than 3 correspondences.
+
+    The candidate fits come from at most ``max_matches`` correspondences (the cost grows with the cube of their
+    number; None = all): beyond that from ``draws`` random draws of that many (``seed``), whose fits are pooled and
+    all scored on every correspondence, which makes the pose depend less on one draw."""
+    n = len(a)
+    if n < 3:
+        return np.eye(4), 0
+    ta, tb = torch.as_tensor(a, dtype=torch.float32), torch.as_tensor(b, dtype=torch.float32)
+    if max_matches is None or n <= max_matches:
+        subsets = [np.arange(n)]
+    else:
+        rng = np.random.default_rng(seed)
+        subsets = [rng.choice(n, max_matches, replace=False) for _ in range(draws)]
+    poses = torch.cat([_candidate_poses(ta[rows], tb[rows], distance) for rows in subsets])
+    score = torch.cat([_explained(chunk, ta, tb, distance) for chunk in poses.split(SCORE_CHUNK)])
     pose = poses[int(torch.argmax(score))]
-    inliers = residual[int(torch.argmax(score))] < distance
+    inliers = (_transform(pose, ta) - tb).norm(dim=-1) < distance
     for _ in range(REFITS):
         if int(inliers.sum()) < 3:
             break

@@ -21,10 +21,10 @@ NORMAL_RADIUS_VOXELS, NORMAL_NEIGHBOURS = 2.0, 30
 FEATURE_RADIUS_VOXELS, FEATURE_NEIGHBOURS = 5.0, 100
 INLIER_DISTANCE_VOXELS = 1.5
 EDGE_LENGTH_SIMILARITY = 0.9
-#: the compatibility estimator: correspondences at most (drawn at random beyond; its cost grows with their cube) and
-#: the length difference up to which two of them are compatible, in voxels (chosen on the validation scene,
-#: docs/ACCEPTANCE.md "When the rule refuses")
-MAX_COMPATIBILITY_MATCHES, COMPATIBILITY_VOXELS = 2000, 2.0
+#: the compatibility estimator: correspondences per draw at most (drawn at random beyond; its cost grows with their
+#: cube), the draws whose fits are pooled, and the length difference up to which two correspondences are compatible,
+#: in voxels (chosen on the validation scene, docs/ACCEPTANCE.md "When the rule refuses")
+MAX_COMPATIBILITY_MATCHES, COMPATIBILITY_DRAWS, COMPATIBILITY_VOXELS = 2000, 4, 2.0
 #: fewer kept points than this on either side: the correspondence filter is not applied (RANSAC needs matches)
 MIN_FILTERED_POINTS = 100
 
@@ -131,12 +131,12 @@ def icp_polish(src: FeatureCloud, tgt: FeatureCloud, pose: np.ndarray) -> np.nda
 
 
 def feature_matches(src: FeatureCloud, tgt: FeatureCloud, src_keep: Optional[PointFilter] = None,
-                    tgt_keep: Optional[PointFilter] = None, max_matches: int = MAX_COMPATIBILITY_MATCHES,
+                    tgt_keep: Optional[PointFilter] = None, max_matches: Optional[int] = None,
                     seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Putative correspondences: every matchable source point with its nearest target point in FPFH space and every
     matchable target point with its nearest source point (``src_keep`` / ``tgt_keep`` as :func:`ransac_pose`),
-    without duplicates, at most ``max_matches`` of them drawn at random (``seed``). Returns a (K, 3) source frame,
-    b (K, 3) target frame, float64."""
+    without duplicates, at most ``max_matches`` of them drawn at random (``seed``; None = all). Returns a (K, 3)
+    source frame, b (K, 3) target frame, float64."""
     from scipy.spatial import cKDTree
 
     (src_match, src_features), (tgt_match, tgt_features) = _matchable(src, src_keep), _matchable(tgt, tgt_keep)
@@ -146,7 +146,7 @@ def feature_matches(src: FeatureCloud, tgt: FeatureCloud, src_keep: Optional[Poi
     backward = cKDTree(a_features).query(b_features)[1]
     pairs = np.unique(np.concatenate([np.stack([np.arange(len(a_points)), forward], 1),
                                       np.stack([backward, np.arange(len(b_points))], 1)]), axis=0)
-    if len(pairs) > max_matches:
+    if max_matches is not None and len(pairs) > max_matches:
         pairs = pairs[np.random.default_rng(seed).choice(len(pairs), max_matches, replace=False)]
     return a_points[pairs[:, 0]], b_points[pairs[:, 1]]
 
@@ -155,11 +155,13 @@ def compatibility_feature_pose(src: FeatureCloud, tgt: FeatureCloud, src_keep: O
                                tgt_keep: Optional[PointFilter] = None) -> np.ndarray:
     """(4, 4) float64 pose source -> target from the FPFH matches (:func:`feature_matches`) by second-order spatial
     compatibility (:func:`regtr_core.inference.compatibility.compatibility_pose`, compatibility distance
-    ``COMPATIBILITY_VOXELS`` v), then ICP as :func:`ransac_pose`."""
+    ``COMPATIBILITY_VOXELS`` v, ``COMPATIBILITY_DRAWS`` draws of at most ``MAX_COMPATIBILITY_MATCHES`` matches),
+    then ICP as :func:`ransac_pose`."""
     from regtr_core.inference.compatibility import compatibility_pose
 
     a, b = feature_matches(src, tgt, src_keep, tgt_keep)
-    pose, _ = compatibility_pose(a, b, COMPATIBILITY_VOXELS * tgt.voxel)
+    pose, _ = compatibility_pose(a, b, COMPATIBILITY_VOXELS * tgt.voxel, MAX_COMPATIBILITY_MATCHES,
+                                 COMPATIBILITY_DRAWS)
     return icp_polish(src, tgt, pose)
 
 

@@ -57,7 +57,7 @@ registrar:
       # reject results with fewer confident keypoints (0 = off) [0 .. 2.14748e+09]
       min_inlier_keypoints: 0
     fallback:
-      # pair mode and the odometry's global recovery: a pose the acceptance rule refuses is replaced by this classical registration's when the rule accepts that one, from FPFH matches guided by the network's overlap: fpfh_sc2 (second-order spatial compatibility), fpfh_ransac (RANSAC; ~1 s per refused pair either way) or none (docs/ACCEPTANCE.md) [fpfh_sc2, fpfh_ransac, none]
+      # pair mode and the odometry's global recovery: a pose the acceptance rule refuses is replaced by this classical registration's when the rule accepts that one, from FPFH matches guided by the network's overlap: fpfh_sc2 (second-order spatial compatibility; ~1.5 s per refused pair on 2 cores), fpfh_ransac (RANSAC; ~1 s) or none (docs/ACCEPTANCE.md) [fpfh_sc2, fpfh_ransac, none]
       method: "fpfh_sc2"
       # pair mode and the odometry's global recovery: RANSAC hypotheses of the fpfh_ransac fallback at most [1 .. 2.14748e+09]
       max_iterations: 200000
