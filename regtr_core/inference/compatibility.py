@@ -30,7 +30,7 @@ POWER_ITERATIONS = 20
 #: refits of the best pose on the correspondences it explains
 REFITS = 3
 #: candidate poses scored at a time (bounds the (chunk, N, 3) residuals' memory)
-SCORE_CHUNK = 300
+SCORE_CHUNK = 100
 
 
 def compatibility(a: torch.Tensor, b: torch.Tensor, distance: float) -> tuple[torch.Tensor, torch.Tensor]:
