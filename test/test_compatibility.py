@@ -82,8 +82,8 @@ def test_feature_matches_of_a_cloud_with_itself_are_right():
     pose[:3, :3] = Rotation.from_euler("z", 40, degrees=True).as_matrix()
     pose[:3, 3] = [0.3, 0.1, 0.0]
     src, tgt = fpfh_features(cloud, 0.05), fpfh_features(cloud @ pose[:3, :3].T + pose[:3, 3], 0.05)
-    a, b = feature_matches(src, tgt, max_matches=300)
-    assert len(a) == len(b) == 300
+    a, b = feature_matches(src, tgt)
+    assert len(a) == len(b) > 300
     right = np.linalg.norm(a @ pose[:3, :3].T + pose[:3, 3] - b, axis=1) < 0.1
     assert right.mean() > 0.1
     found = compatibility_feature_pose(src, tgt)

@@ -131,12 +131,10 @@ def icp_polish(src: FeatureCloud, tgt: FeatureCloud, pose: np.ndarray) -> np.nda
 
 
 def feature_matches(src: FeatureCloud, tgt: FeatureCloud, src_keep: Optional[PointFilter] = None,
-                    tgt_keep: Optional[PointFilter] = None, max_matches: Optional[int] = None,
-                    seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                    tgt_keep: Optional[PointFilter] = None) -> tuple[np.ndarray, np.ndarray]:
     """Putative correspondences: every matchable source point with its nearest target point in FPFH space and every
     matchable target point with its nearest source point (``src_keep`` / ``tgt_keep`` as :func:`ransac_pose`),
-    without duplicates, at most ``max_matches`` of them drawn at random (``seed``; None = all). Returns a (K, 3)
-    source frame, b (K, 3) target frame, float64."""
+    without duplicates. Returns a (K, 3) source frame, b (K, 3) target frame, float64."""
     from scipy.spatial import cKDTree
 
     (src_match, src_features), (tgt_match, tgt_features) = _matchable(src, src_keep), _matchable(tgt, tgt_keep)
@@ -146,8 +144,6 @@ def feature_matches(src: FeatureCloud, tgt: FeatureCloud, src_keep: Optional[Poi
     backward = cKDTree(a_features).query(b_features)[1]
     pairs = np.unique(np.concatenate([np.stack([np.arange(len(a_points)), forward], 1),
                                       np.stack([backward, np.arange(len(b_points))], 1)]), axis=0)
-    if max_matches is not None and len(pairs) > max_matches:
-        pairs = pairs[np.random.default_rng(seed).choice(len(pairs), max_matches, replace=False)]
     return a_points[pairs[:, 0]], b_points[pairs[:, 1]]
 
 
