@@ -140,11 +140,13 @@ def write_acceptance(path: Path, values: dict[str, float]) -> Path:
     return path
 
 
-def bundled_rgbd_rule() -> dict[str, float]:
-    """The acceptance thresholds stored in the bundled rgbd model (``metadata["acceptance"]``)."""
+def stored_acceptance(path: Path) -> dict[str, float]:
+    """The acceptance thresholds stored in the our-format checkpoint at ``path`` (``metadata["acceptance"]``; {} when
+    it stores none)."""
     import torch
 
-    return dict(torch.load(PROFILES["rgbd"], map_location="cpu", weights_only=True)["metadata"]["acceptance"])
+    return dict((torch.load(path, map_location="cpu", weights_only=True).get("metadata") or {}).get("acceptance")
+                or {})
 
 
 def evidence_rows(pipeline: Pipeline, pairs: Iterable[tuple[dict, np.ndarray, np.ndarray, Callable]],
@@ -409,7 +411,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(f"rgbd rule on the five train scenes: recall {_pct(estimate['recall'])} %, precision at that rate "
           f"{_pct(estimate['precision'])} %")
     if args.rgbd_checkpoint:  # how the bundled model's rule would judge this model's poses
-        stored = bundled_rgbd_rule()
+        stored = stored_acceptance(PROFILES["rgbd"])
         bundled_rule = {key: stored[key] for key in chosen["rgbd"]}
         same = rates(val + train, bundled_rule, unseen_rate)
         print(f"the bundled model's rgbd rule ({describe(bundled_rule)}) on these pairs: recall {_pct(same['recall'])} "

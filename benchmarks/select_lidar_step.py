@@ -22,16 +22,17 @@ REPO = Path(__file__).resolve().parent
 sys.path.insert(0, str(REPO.parent))
 sys.path.insert(0, str(REPO))
 
-from calibrate_pair_acceptance import write_acceptance  # noqa: E402
+from calibrate_pair_acceptance import stored_acceptance, write_acceptance  # noqa: E402
 from regtr_core.training.datasets.lidar_keyframes import VAL_SEQUENCES, resolve_sequences  # noqa: E402
 
 
 def with_acceptance(ckpt: Path, source: Path) -> None:
     """Give ``ckpt`` the acceptance thresholds of ``source`` when it has none (its weights unchanged)."""
-    import torch
-
-    if not (torch.load(ckpt, map_location="cpu", weights_only=True).get("metadata") or {}).get("acceptance"):
-        write_acceptance(ckpt, torch.load(source, map_location="cpu", weights_only=True)["metadata"]["acceptance"])
+    if not stored_acceptance(ckpt):
+        rule = stored_acceptance(source)
+        if not rule:
+            raise ValueError(f"--acceptance-from {source} stores no acceptance thresholds")
+        write_acceptance(ckpt, rule)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:

@@ -32,10 +32,10 @@ REPO = Path(__file__).resolve().parent
 sys.path.insert(0, str(REPO.parent))
 sys.path.insert(0, str(REPO))
 
-from calibrate_pair_acceptance import BENCHMARKS, bundled_rgbd_rule, cached, evidence_rows, rgbd_pairs  # noqa: E402
+from calibrate_pair_acceptance import BENCHMARKS, cached, evidence_rows, rgbd_pairs, stored_acceptance  # noqa: E402
 from regtr_core.inference.acceptance import RULE_OFF  # noqa: E402
 from regtr_core.inference.pair_registration import PairRegistration  # noqa: E402
-from regtr_core.inference.profiles import RGBD  # noqa: E402
+from regtr_core.inference.profiles import PROFILES, RGBD  # noqa: E402
 from regtr_core.inference.records import ACCEPTED, Cloud  # noqa: E402
 from regtr_core.inference.pipeline import Pipeline  # noqa: E402
 from regtr_core.inference.pipeline_config import PipelineConfig  # noqa: E402
@@ -83,7 +83,7 @@ def pair_mode(checkpoints: Sequence[str], root: Path, seed: int) -> int:
     docstring)."""
     from regtr_core import Registrar
 
-    bundled = bundled_rgbd_rule()
+    bundled = stored_acceptance(PROFILES[RGBD])
     print("| checkpoint | " + " | ".join(f"{b} published (wrong)" for b in BENCHMARKS) + " | correct published |")
     print("|---|" + "---|" * (len(BENCHMARKS) + 1))
     for ckpt in checkpoints:

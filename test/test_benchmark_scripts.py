@@ -206,3 +206,20 @@ def test_calibrate_pair_acceptance_writes_a_candidates_rule_into_the_candidate(t
     written = torch.load(candidate, weights_only=True)["metadata"]["acceptance"]
     assert written["min_fitness"] == 0.3 and written["max_inlier_rms"] == 1.0
     assert hashlib.sha256(bundled.read_bytes()).hexdigest() == before  # the bundled model is left alone
+
+
+def test_select_lidar_step_gives_a_checkpoint_without_thresholds_those_of_another(tmp_path):
+    import torch
+
+    from regtr_core.inference.profiles import LIDAR, PROFILES
+
+    select = load_script("select_lidar_step")
+    bundled = PROFILES[LIDAR]
+    ckpt = torch.load(bundled, map_location="cpu", weights_only=True)
+    ckpt["metadata"].pop("acceptance")
+    bare = tmp_path / "bare.pth"
+    torch.save(ckpt, bare)
+    with pytest.raises(ValueError, match="stores no acceptance thresholds"):
+        select.with_acceptance(bare, bare)
+    select.with_acceptance(bare, bundled)
+    assert select.stored_acceptance(bare) == select.stored_acceptance(bundled) != {}
