@@ -84,6 +84,7 @@ def test_feature_matches_of_a_cloud_with_itself_are_right():
     src, tgt = fpfh_features(cloud, 0.05), fpfh_features(cloud @ pose[:3, :3].T + pose[:3, 3], 0.05)
     a, b = feature_matches(src, tgt)
     assert len(a) == len(b) > 300
+    assert len(np.unique(np.c_[a, b], axis=0)) == len(a)  # every match once
     right = np.linalg.norm(a @ pose[:3, :3].T + pose[:3, 3] - b, axis=1) < 0.1
     assert right.mean() > 0.1
     found = compatibility_feature_pose(src, tgt)
