@@ -1,7 +1,8 @@
 """The classical fallback's settings on the validation scene: what it adds where the network's pose is refused.
 
     .venv/bin/python benchmarks/choose_pair_fallback.py [--method fpfh_sc2 fpfh_ransac] [--min-overlap 0.3 0.5]
-                                                        [--rescale FACTOR] [--turn DEG] [--scenes S ...]
+                                                        [--rescale FACTOR] [--turn DEG] [--exhaustive N]
+                                                        [--scenes S ...] [--lists 3DMatch 3DLoMatch]
                                                         [--limit N] [--out results.json]
 
 For every 3DMatch and 3DLoMatch pair of the held-back train scene (``threedmatch_real.VAL_SCENES``: no bundled
@@ -10,10 +11,12 @@ registration runs as the node runs it (``PairRegistration`` with ``pair_fallback
 registration: network, rule, reverse confirmation); on the pairs it refuses, it runs again with the fallback, once per
 ``--method`` and ``--min-overlap`` value, with the network's registration at ``--rescale`` times its input voxel first
 (``rescale_factor``; default 0: off) and the network's registrations with the source turned by +-``--turn`` and
-+-2 ``--turn`` degrees after it (``turn_deg``; default 0: off) (same random subsample, so the same network pose).
++-2 ``--turn`` degrees after it (``turn_deg``; default 0: off) and FPFH + RANSAC with ``--exhaustive`` hypotheses last
+(``exhaustive_iterations``; default 0: off) (same random subsample, so the same network pose).
 Prints, per list, the correct network poses, the accepted ones and, per variant, how many replacement poses the rule
-accepted, how many of those are wrong (3DMatch criterion), how many came from the rescaled and from the turned
-registrations, and the median time of the fallback where it ran. docs/ACCEPTANCE.md, "When the rule refuses", holds the tables.
+accepted, how many of those are wrong (3DMatch criterion), how many came from the rescaled and the turned
+registrations and from the exhaustive step, the median time of the fallback where it ran and the median time of the
+exhaustive step where it ran. docs/ACCEPTANCE.md, "When the rule refuses", holds the tables.
 """
 from __future__ import annotations
 
@@ -31,7 +34,8 @@ sys.path.insert(0, str(REPO))
 from regtr_core import Registrar  # noqa: E402
 from regtr_core.evaluation import metrics  # noqa: E402
 from regtr_core.evaluation.protocols import RealLayout, markdown_table  # noqa: E402
-from regtr_core.inference.pair_registration import RESCALE_SOURCE, TURN_SOURCE, PairRegistration  # noqa: E402
+from regtr_core.inference.pair_registration import (EXHAUSTIVE_SOURCE, RESCALE_SOURCE, TURN_SOURCE,  # noqa: E402
+                                                    PairRegistration)
 from regtr_core.inference.pipeline_config import PipelineConfig  # noqa: E402
 from regtr_core.inference.classical_fallback import CLASSICAL_FALLBACKS, FPFH_SC2  # noqa: E402
 from regtr_core.inference.records import ACCEPTED, REJECTED, Cloud  # noqa: E402
@@ -39,8 +43,12 @@ from regtr_core.training.datasets.threedmatch_real import TRAIN_SCENES, VAL_SCEN
 from regtr_ros.shared_data import SHARED  # noqa: E402
 
 
-#: the counts' names of the network's retries of refused pairs, by pose_source
-RETRIED = {RESCALE_SOURCE: "rescaled", TURN_SOURCE: "turned"}
+#: the counts' names of the retries of refused pairs after the first fallback, by pose_source
+RETRIED = {RESCALE_SOURCE: "rescaled", TURN_SOURCE: "turned", EXHAUSTIVE_SOURCE: "exhaustive"}
+#: the pair lists of the 3DMatch protocols
+BENCHMARK_LISTS = ("3DMatch", "3DLoMatch")
+#: the timed stages whose median the counts report
+TIMED = {"fallback": "median_ms", "exhaustive": "exhaustive_median_ms"}
 
 
 def correct(gt: metrics.LogFile, info: metrics.LogFile, pair, pose: np.ndarray) -> bool:
@@ -51,17 +59,18 @@ def correct(gt: metrics.LogFile, info: metrics.LogFile, pair, pose: np.ndarray) 
 
 
 def evaluate(bench: str, scenes: list[str], variants_of: list[tuple[str, float]], rescale: float, turn: float,
-             limit: int | None, registrar) -> dict:
+             exhaustive: int, limit: int | None, registrar) -> dict:
     """Counts for one benchmark list of the validation scene (module docstring)."""
     root = SHARED / "data" / "3dmatch_real"
     layout = RealLayout(root, root / "benchmarks" / bench)
     pairs = layout.pairs(scenes)[:limit]
     network = PairRegistration(registrar, PipelineConfig(pair_fallback="none", rescale_factor=0.0, turn_deg=0.0))
     variants = {variant_name(m, t): PairRegistration(registrar, PipelineConfig(
-        pair_fallback=m, fallback_min_overlap=t, rescale_factor=rescale, turn_deg=turn))
+        pair_fallback=m, fallback_min_overlap=t, rescale_factor=rescale, turn_deg=turn,
+        exhaustive_iterations=exhaustive))
         for m, t in variants_of}
     counts = {"pairs": len(pairs), "network_correct": 0, "network_accepted": 0, "network_accepted_wrong": 0,
-              "fallback_ran": 0, **{v: {"accepted": 0, "wrong": 0, "confirmed": 0, "ms": [],
+              "fallback_ran": 0, **{v: {"accepted": 0, "wrong": 0, "confirmed": 0, **{f"times/{k}": [] for k in TIMED},
                                         **{key: 0 for name in RETRIED.values() for key in (name, f"{name}_wrong")}}
                                     for v in variants}}
     for pair in tqdm(pairs, desc=f"{bench} {', '.join(scenes)}"):
@@ -83,8 +92,9 @@ def evaluate(bench: str, scenes: list[str], variants_of: list[tuple[str, float]]
             variant.reset()  # the same subsample as the network-only run, so the same refused network pose
             trial = variant.register_pair(source, target)
             entry = counts[name]
-            if "fallback" in trial.timings_ms:  # not when the rescaled registration was accepted first
-                entry["ms"].append(trial.timings_ms["fallback"])
+            for stage in TIMED:  # where the stage ran (not when an earlier step was accepted first)
+                if stage in trial.timings_ms:
+                    entry[f"times/{stage}"].append(trial.timings_ms[stage])
             if trial.status == ACCEPTED:
                 entry["accepted"] += 1
                 wrong = not correct(gt, info, pair, trial.pose)
@@ -94,8 +104,9 @@ def evaluate(bench: str, scenes: list[str], variants_of: list[tuple[str, float]]
                     entry[RETRIED[trial.pose_source]] += 1
                     entry[f"{RETRIED[trial.pose_source]}_wrong"] += wrong
     for name in variants:
-        times = counts[name].pop("ms")
-        counts[name]["median_ms"] = float(np.median(times)) if times else 0.0
+        for stage, key in TIMED.items():
+            times = counts[name].pop(f"times/{stage}")
+            counts[name][key] = float(np.median(times)) if times else 0.0
     return counts
 
 
@@ -110,8 +121,12 @@ def main() -> int:
     parser.add_argument("--rescale", type=float, default=0.0, metavar="FACTOR",
                         help="rescale_factor of every variant (0 = off)")
     parser.add_argument("--turn", type=float, default=0.0, metavar="DEG", help="turn_deg of every variant (0 = off)")
+    parser.add_argument("--exhaustive", type=int, default=0, metavar="N",
+                        help="exhaustive_iterations of every variant (0 = off)")
     parser.add_argument("--scenes", nargs="+", default=list(VAL_SCENES), choices=TRAIN_SCENES,
                         help="train scenes to run on (default: the validation scene)")
+    parser.add_argument("--lists", nargs="+", default=list(BENCHMARK_LISTS), choices=BENCHMARK_LISTS,
+                        help="the pair lists to run (default: both)")
     parser.add_argument("--limit", type=int, help="first N pairs of each list only")
     parser.add_argument("--out", type=Path, help="also write the counts as JSON")
     args = parser.parse_args()
@@ -121,13 +136,16 @@ def main() -> int:
     registrar = Registrar.default()
     variants = [(m, t) for m in args.method for t in args.min_overlap]
     names = [variant_name(m, t) for m, t in variants]
-    results = {bench: evaluate(bench, args.scenes, variants, args.rescale, args.turn, args.limit, registrar)
-               for bench in ("3DMatch", "3DLoMatch")}
+    results = {bench: evaluate(bench, args.scenes, variants, args.rescale, args.turn, args.exhaustive, args.limit,
+                               registrar)
+               for bench in args.lists}
     rows = [(bench, c["pairs"], c["network_correct"], f"{c['network_accepted']} ({c['network_accepted_wrong']} wrong)",
              c["fallback_ran"], *(f"{c[v]['accepted']} ({c[v]['wrong']} wrong, {c[v]['confirmed']} confirmed, "
                                   f"{c[v]['rescaled']} rescaled ({c[v]['rescaled_wrong']} wrong), "
-                                  f"{c[v]['turned']} turned ({c[v]['turned_wrong']} wrong); "
-                                  f"{c[v]['median_ms']:.0f} ms)" for v in names))
+                                  f"{c[v]['turned']} turned ({c[v]['turned_wrong']} wrong), "
+                                  f"{c[v]['exhaustive']} exhaustive ({c[v]['exhaustive_wrong']} wrong); "
+                                  f"{c[v]['median_ms']:.0f} ms, exhaustive {c[v]['exhaustive_median_ms']:.0f} ms)"
+                                  for v in names))
             for bench, c in results.items()]
     print(markdown_table(["list", "pairs", "correct network poses", "network accepted", "fallback ran",
                           *(f"replaced: {v} (median fallback time)" for v in names)], rows))

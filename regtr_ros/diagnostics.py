@@ -9,7 +9,8 @@ and ``timing_ms/mean/<stage>`` (exponential mean, factor 0.1), ``queue_depth``,
 prior won, "local_map", "network+local_map", "global+local_map" (the odometry's jump recovery), "network+search" (pair
 mode's search of outdoor-size pairs), "network+rescale" (pair mode's network registration at another input scale),
 "network+turn" (the same with the source turned about its camera's vertical axis),
-"fpfh_sc2" / "fpfh_ransac" (pair mode's classical fallback), "" without a pose),
+"fpfh_sc2" / "fpfh_ransac" (pair mode's classical fallback), "fpfh_ransac+exhaustive" (its exhaustive last step,
+``fallback.exhaustive_iterations``), "" without a pose),
 ``last/pose`` (the record's pose source -> target as "x y z qx qy qz qw", refused ones included, so that a user can
 see what the rule refused; "" without a pose) and, in odometry mode,
 ``last/odometry_status`` ("initial", "chained", "predicted" / "held" when the scan's pose comes from
@@ -21,7 +22,7 @@ that job's outcome). ``count/predicted`` counts scans whose odometry came from t
 ``count/pose_source/<source>`` counts the accepted results by the method that produced their pose
 (``RegistrationRecord.pose_source``: pair mode "network", "network+search" (the search of outdoor-size pairs),
 "network+rescale" (the network at another input scale), "network+turn" (the network with the source turned) or
-"fpfh_sc2" / "fpfh_ransac", the classical fallback;
+"fpfh_sc2" / "fpfh_ransac", the classical fallback, or "fpfh_ransac+exhaustive", its exhaustive last step;
 odometry also
 "local_map", "network+local_map", "global+local_map", "initial_guess"), so a user sees how often the fallback carries
 the pair mode and how often the odometry recovered from a jump.

@@ -147,6 +147,11 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "pose the rule accepts replaces the refused one when a second registration confirms it (~0.8 s per "
               "refused pair; 0 = off; docs/ACCEPTANCE.md)",
               field="turn_deg", flat_name=False),
+    _pipeline("fallback.exhaustive_iterations", "pair mode, RGB-D pairs (the profile rule) still refused after the "
+              "turned registrations: FPFH + RANSAC with this many hypotheses (4000000: the fpfh_ransac baseline's "
+              "budget), every point matched, decided like the fallback's pose (pose_source fpfh_ransac+exhaustive; "
+              "1-30 s per refused pair on 2 cores; 0 = off; docs/ACCEPTANCE.md)", field="exhaustive_iterations",
+              flat_name=False),
     _pipeline("search.headings", "pair mode, outdoor-size pairs (target wider than search.min_extent): the network "
               "registers the source turned to this many headings about its z axis, and the polish searches around "
               "each pose along the target's x and y axes and diagonals; the best-scoring pose wins (LiDAR sweeps far "

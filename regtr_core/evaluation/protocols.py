@@ -98,11 +98,12 @@ def in_sensor_frames(dataset: str) -> bool:
 def build_method(name: str, checkpoint: Optional[str] = None, config: Optional[str] = None,
                  device: str = "cpu", voxel_size: Optional[float] = None, profile: str = AUTO,
                  sensor_frames: bool = True) -> PairMethod:
-    """A pair method by name; "regtr" (the node's pair mode) and "regtr_network" (the network alone) load
+    """A pair method by name; "regtr" (the node's pair mode), "regtr_exhaustive" (the same with its opt-in
+    exhaustive last step) and "regtr_network" (the network alone) load
     ``checkpoint`` (None = the bundled weights of ``profile``)
     with ``config`` (preset name / yaml; needed for official-layout checkpoints); ``sensor_frames``: whether the
     clouds are in their sensors' frames (:meth:`regtr_core.Registrar.register`; False for ModelNet)."""
-    if name in ("regtr", "regtr_network"):
+    if name in ("regtr", "regtr_exhaustive", "regtr_network"):
         return make_pair_method(name, checkpoint=checkpoint, config=config, profile=profile, device=device,
                                 voxel_size=voxel_size, sensor_frames=sensor_frames)
     return make_pair_method(name, voxel_size=voxel_size)

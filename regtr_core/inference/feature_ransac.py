@@ -25,6 +25,8 @@ EDGE_LENGTH_SIMILARITY = 0.9
 #: cube), the draws whose fits are pooled, and the length difference up to which two correspondences are compatible,
 #: in voxels (chosen on the validation scene, docs/ACCEPTANCE.md "When the rule refuses")
 MAX_COMPATIBILITY_MATCHES, COMPATIBILITY_DRAWS, COMPATIBILITY_VOXELS = 2000, 4, 2.0
+#: the literature's RANSAC budget for FPFH matches (the fpfh_ransac baseline's, and pair mode's opt-in exhaustive step)
+LITERATURE_RANSAC_ITERATIONS = 4_000_000
 #: fewer kept points than this on either side: the correspondence filter is not applied (RANSAC needs matches)
 MIN_FILTERED_POINTS = 100
 
@@ -46,7 +48,7 @@ class RansacSettings:
     is reached; ``mutual_filter``: keep only mutual feature matches; ``icp``: point-to-plane ICP from the RANSAC
     pose; ``seed``: Open3D's random seed (results are reproducible)."""
 
-    max_iteration: int = 4_000_000
+    max_iteration: int = LITERATURE_RANSAC_ITERATIONS
     confidence: float = 0.999
     mutual_filter: bool = False
     icp: bool = True

@@ -33,6 +33,9 @@
    the first (reverse confirmation included); the first accepted pose that a second registration confirms (its
    reverse registration, or another turn's or the first registration's pose agreeing with it) replaces the refused
    one (``pose_source`` TURN_SOURCE; RGB-D pairs only, as step 5).
+8. with ``exhaustive_iterations`` set (off by default: seconds per pair), a pose still refused is registered by
+   FPFH + RANSAC with that many hypotheses (the ``fpfh_ransac`` baseline's 4 000 000), every point matched, and
+   decided like the classical fallback's pose (``pose_source`` EXHAUSTIVE_SOURCE; RGB-D pairs only, as step 5).
 
 The rule and its calibration: docs/ACCEPTANCE.md. Every call returns a record, never raises for bad data: a cloud
 that cannot be registered gives ``status == "invalid"``, a refused result ``"rejected"`` (both with a reason).
@@ -52,7 +55,7 @@ from regtr_core.evaluation.metrics import axis_rotation_pose, yaw_pose
 from regtr_core.inference.acceptance import (RULE_KEYS, Evidence, Thresholds, needs_confirmation, poses_agree,
                                             rejection, reverse_agreement)
 from regtr_core.inference.camera_turns import turned_headings, untwisted, vertical_axis
-from regtr_core.inference.classical_fallback import NONE, ClassicalFallback, keypoint_overlap
+from regtr_core.inference.classical_fallback import FPFH_RANSAC, NONE, ClassicalFallback, keypoint_overlap
 from regtr_core.inference.confidence import Confidence, compute_confidence, stack_correspondences
 from regtr_core.inference.pipeline_config import PipelineConfig
 from regtr_core.inference.profiles import RGBD, choose_profile, robust_extent
@@ -68,6 +71,8 @@ RESCALE_SOURCE = "network+rescale"
 #: pose_source of the network's poses with the source turned about its camera's vertical axis
 #: (PairRegistration._turned)
 TURN_SOURCE = "network+turn"
+#: pose_source of the last step's FPFH + RANSAC poses (PairRegistration._exhaustive)
+EXHAUSTIVE_SOURCE = "fpfh_ransac+exhaustive"
 #: the search's moves of every heading's pose along the target's x and y axes (XY_AXES), in level-0 voxels (the model's
 #: ``first_subsampling_dl``: 1 m for a LiDAR sweep with the bundled model): the network's translation of sweeps 10-30 m
 #: apart falls short by up to their distance, and the polish's first gate (8 voxels) pulls in what lies between
@@ -153,6 +158,8 @@ class PairRegistration:
             self._classical_fallback(record, src, tgt, source, target, full_resolution_fallback)
         if record.status == REJECTED and src is not None:
             self._turned(record, src, tgt, source, target)
+        if record.status == REJECTED and src is not None:
+            self._exhaustive(record, src, tgt, source, target)
         return record
 
     def fallback_pair(self, source: Cloud, target: Cloud, record: RegistrationRecord,
@@ -406,8 +413,22 @@ class PairRegistration:
         self._adopt(record, result, self._confidence(result), SEARCH_SOURCE)
         self.decide(record, False)
 
+    def _exhaustive(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray, source: Cloud,
+                    target: Cloud) -> None:
+        """Step 8 (module docstring): register the prepared ``src`` (N, 3) onto ``tgt`` (M, 3) by FPFH + RANSAC with
+        ``exhaustive_iterations`` hypotheses, every point matched, and decide its pose as the classical fallback's
+        (``pose_source`` EXHAUSTIVE_SOURCE, timed as "exhaustive"). Nothing happens for ``exhaustive_iterations`` 0
+        or where :meth:`_retries` says so."""
+        cfg = self.config
+        if cfg.exhaustive_iterations <= 0 or not self._retries(record, src, tgt):
+            return
+        self._classical_fallback(record, src, tgt, source, target, fallback=ClassicalFallback(
+            cfg.exhaustive_iterations, 0.0, FPFH_RANSAC), pose_source=EXHAUSTIVE_SOURCE, stage="exhaustive")
+
     def _classical_fallback(self, record: RegistrationRecord, src: np.ndarray, tgt: np.ndarray,
-                            source: Cloud, target: Cloud, full_resolution: bool = False) -> None:
+                            source: Cloud, target: Cloud, full_resolution: bool = False,
+                            fallback: Optional[ClassicalFallback] = None, pose_source: Optional[str] = None,
+                            stage: str = "fallback") -> None:
         """Register the prepared ``src`` (N, 3) onto ``tgt`` (M, 3) with the classical fallback, polish its pose
         like the network's and accept ``record`` with it when the geometric rule accepts it, directly or, refused
         for its fitness or conditioning alone, confirmed by the fallback's registration the other way round (as
@@ -417,20 +438,27 @@ class PairRegistration:
 
         full_resolution: the fallback matches every finite point of ``source`` / ``target`` instead of ``src`` /
         ``tgt``, at any extent: for a caller that checks the pose again itself (the odometry's jump recovery, at
-        its local map's fitness gate); ``fallback_max_extent`` guards the poses nothing else checks."""
+        its local map's fitness gate); ``fallback_max_extent`` guards the poses nothing else checks.
+
+        fallback, pose_source, stage: another estimator than ``pair_fallback``'s (step 8, :meth:`_exhaustive`), the
+        ``pose_source`` of its poses (default: its name) and the timing's name."""
         cfg, network = self.config, record.result
-        if cfg.pair_fallback == NONE or Evidence.of(network) is None or not hasattr(self.registrar, "polish_pose"):
+        if fallback is None:
+            if cfg.pair_fallback == NONE:
+                return
+            fallback = ClassicalFallback(cfg.fallback_max_iterations, cfg.fallback_min_overlap, cfg.pair_fallback)
+        if Evidence.of(network) is None or not hasattr(self.registrar, "polish_pose"):
             return
         if not full_resolution and cfg.fallback_max_extent > 0 and robust_extent(tgt) > cfg.fallback_max_extent:
             return
-        fallback = ClassicalFallback(cfg.fallback_max_iterations, cfg.fallback_min_overlap, cfg.pair_fallback)
+        pose_source = pose_source or fallback.name
         guides = keypoint_overlap(network, "src"), keypoint_overlap(network, "tgt")
         try:
-            with timed_stage(record, "fallback", source, target):
+            with timed_stage(record, stage, source, target):
                 matched = (self.finite_points(source), self.finite_points(target)) if full_resolution else (src, tgt)
                 clouds = fallback.features(*matched)
                 pose = fallback.pose(*clouds, *guides)
-                result = self.registrar.polish_pose(src, tgt, pose, network, fallback.name, cfg.sensor_frames)
+                result = self.registrar.polish_pose(src, tgt, pose, network, pose_source, cfg.sensor_frames)
                 evidence, rule = Evidence.of(result), self.thresholds(result)
                 confirmed = False
                 if needs_confirmation(evidence, rule):
@@ -443,6 +471,6 @@ class PairRegistration:
         if reason:
             record.reason += f"; the {fallback.name} fallback's pose is refused too: {reason}"
             return
-        self._adopt(record, result, self._confidence(result), fallback.name)
+        self._adopt(record, result, self._confidence(result), pose_source)
         record.confidence = result.fitness
         record.status, record.reason, record.reverse_confirmed = ACCEPTED, "", confirmed

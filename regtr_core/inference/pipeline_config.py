@@ -59,6 +59,9 @@ class PipelineConfig:
     network registers the source turned about its camera's vertical axis by +-turn_deg and +-2 turn_deg
     (:mod:`regtr_core.inference.camera_turns`), and a pose the rule accepts replaces the refused one when a second
     registration confirms it (0 = off; docs/ACCEPTANCE.md);
+    exhaustive_iterations: pair mode, RGB-D pairs still refused after the turned registrations are registered by
+    FPFH + RANSAC with this many hypotheses, every point matched, and decided like the classical fallback's pose (0 =
+    off, the default: seconds per pair; docs/ACCEPTANCE.md);
     keyframe_* and odometry_fallback:
     see regtr_core.inference.odometry; odometry_prior: "constant_velocity" gives the registrar the
     constant-velocity prediction of each scan's motion as ``initial_guess`` (refined next to the
@@ -100,6 +103,7 @@ class PipelineConfig:
     fallback_max_extent: float = option(MAX_RGBD_EXTENT_M, 0.0, MAX_LENGTH)
     rescale_factor: float = option(0.8, 0.0, 10.0)
     turn_deg: float = option(60.0, 0.0, 85.0)
+    exhaustive_iterations: int = option(0, 0, INT_MAX)
     keyframe_min_translation: float = option(0.0, 0.0, MAX_LENGTH)
     keyframe_min_rotation_deg: float = option(0.0, 0.0, 180.0)
     odometry_fallback: str = option("constant_velocity", choices=FALLBACKS)

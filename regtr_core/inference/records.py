@@ -52,7 +52,8 @@ class RegistrationRecord:
     source turned about its camera's vertical axis, confirmed by a second registration —, "global+local_map" — the odometry's
     jump recovery: the pair pipeline's pose against the reference scan without a prior, tracked on the local map
     (timings_ms then has "global") —, "fpfh_sc2" / "fpfh_ransac" — pair mode's classical
-    fallback, :mod:`regtr_core.inference.classical_fallback`, the network's pose having been refused; "" without
+    fallback, :mod:`regtr_core.inference.classical_fallback`, the network's pose having been refused —,
+    "fpfh_ransac+exhaustive" — pair mode's last, opt-in step: FPFH + RANSAC at the baseline's budget; "" without
     a pose);
     reverse_confirmed: pair mode accepted the pose because the registration the other way round confirmed it
     (timings_ms then has "reverse").

@@ -69,6 +69,8 @@ registrar:
       rescale_factor: 0.8
       # pair mode, RGB-D pairs (the profile rule) in their sensors' frames (input.sensor_frames) still refused after the classical fallback: the network registers the source turned about its camera's vertical axis (y in an optical frame, else z) by +-this and +-2x this, and a pose the rule accepts replaces the refused one when a second registration confirms it (~0.8 s per refused pair; 0 = off; docs/ACCEPTANCE.md) [0 .. 85]
       turn_deg: 60.0
+      # pair mode, RGB-D pairs (the profile rule) still refused after the turned registrations: FPFH + RANSAC with this many hypotheses (4000000: the fpfh_ransac baseline's budget), every point matched, decided like the fallback's pose (pose_source fpfh_ransac+exhaustive; 1-30 s per refused pair on 2 cores; 0 = off; docs/ACCEPTANCE.md) [0 .. 2.14748e+09]
+      exhaustive_iterations: 0
     search:
       # pair mode, outdoor-size pairs (target wider than search.min_extent): the network registers the source turned to this many headings about its z axis, and the polish searches around each pose along the target's x and y axes and diagonals; the best-scoring pose wins (LiDAR sweeps far apart and at any yaw; ~1.5 s per pair on 2 cores; 1 = off; docs/ACCEPTANCE.md) [1 .. 36]
       headings: 4

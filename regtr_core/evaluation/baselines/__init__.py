@@ -22,6 +22,7 @@ __all__ = ["PAIR_METHODS", "ODOMETRY_METHODS", "METHODS", "make_pair_method", "m
 PAIR_METHODS = {
     "regtr": ("regtr_core.evaluation.baselines.regtr", "RegtrMethod", "regtr_ros"),
     "regtr_network": ("regtr_core.evaluation.baselines.regtr", "regtr_network", "regtr_ros"),
+    "regtr_exhaustive": ("regtr_core.evaluation.baselines.regtr", "regtr_exhaustive", "regtr_ros"),
     "fpfh_ransac": ("regtr_core.evaluation.baselines.fpfh_ransac", "FpfhRansac", "open3d"),
     "fpfh_ransac_fast": ("regtr_core.evaluation.baselines.fpfh_ransac", "fast_fpfh_ransac", "open3d"),
     "icp": ("regtr_core.evaluation.baselines.icp", "PointToPlaneIcp", "open3d"),

@@ -8,7 +8,8 @@ from typing import Optional
 import numpy as np
 
 from regtr_core.evaluation.baselines.base import Timer, auto_voxel_size, check_cloud
-from regtr_core.inference.feature_ransac import RansacSettings, fpfh_ransac_pose, standard_voxel_size
+from regtr_core.inference.feature_ransac import (LITERATURE_RANSAC_ITERATIONS, RansacSettings, fpfh_ransac_pose,
+                                                 standard_voxel_size)
 
 VOXEL_RULES = ("standard", "auto")
 
@@ -24,7 +25,7 @@ class FpfhRansac:
 
     voxel_size: Optional[float] = None
     voxel_rule: str = "standard"
-    max_iteration: int = 4_000_000
+    max_iteration: int = LITERATURE_RANSAC_ITERATIONS
     confidence: float = 0.999
     mutual_filter: bool = False
     icp: bool = True

@@ -8,13 +8,15 @@ import numpy as np
 
 from regtr_core.errors import RegistrationInputError
 from regtr_core.evaluation.baselines.base import Timer, check_cloud
+from regtr_core.inference.feature_ransac import LITERATURE_RANSAC_ITERATIONS
 
 
 @dataclass
 class RegtrMethod:
     """REGTR as the node's pair mode runs it (``pair_mode``, the default: ``PairRegistration.register_pair`` with the
     default :class:`~regtr_core.inference.pipeline_config.PipelineConfig`: subsampling, acceptance rule, reverse
-    confirmation, classical fallback), or the network alone (``Registrar.register``; ``regtr_network``).
+    confirmation, classical fallback; ``pipeline``: options that differ from the defaults, as for
+    ``regtr_exhaustive``), or the network alone (``Registrar.register``; ``regtr_network``).
     ``checkpoint`` None = the bundled weights of ``profile`` ("auto": picked per pair,
     :mod:`regtr_core.inference.profiles`; ``config`` = preset name / yaml for official-layout checkpoints), or a
     ready ``registrar``; ``voxel_size`` and ``sensor_frames`` passed to ``Registrar.register`` (None = its automatic
@@ -30,6 +32,7 @@ class RegtrMethod:
     sensor_frames: bool = True
     registrar: Any = None
     pair_mode: bool = True
+    pipeline: dict[str, Any] = field(default_factory=dict)
     name: str = "regtr"
     last_result: Any = field(default=None, init=False, repr=False)
     last_record: Any = field(default=None, init=False, repr=False)
@@ -46,7 +49,7 @@ class RegtrMethod:
 
             rule_off = {} if self.sensor_frames else {"max_free_space_violation": 1.0}  # as docs/NODE.md says
             self._pairs = PairRegistration(self.registrar, PipelineConfig(
-                voxel_size=self.voxel_size or 0.0, sensor_frames=self.sensor_frames, **rule_off))
+                voxel_size=self.voxel_size or 0.0, sensor_frames=self.sensor_frames, **rule_off, **self.pipeline))
 
     def register(self, src_xyz: np.ndarray, tgt_xyz: np.ndarray,
                  init: Optional[np.ndarray] = None) -> tuple[np.ndarray, float]:
@@ -84,3 +87,10 @@ def regtr_network(**params: Any) -> RegtrMethod:
     """``regtr_network``: the network and its ICP polish alone (``Registrar.register``), no acceptance, no
     fallback."""
     return RegtrMethod(**{"pair_mode": False, "name": "regtr_network", **params})
+
+
+def regtr_exhaustive(**params: Any) -> RegtrMethod:
+    """``regtr_exhaustive``: pair mode with its opt-in last step, FPFH + RANSAC at the baseline's budget for the
+    RGB-D pairs every other step refuses (``fallback.exhaustive_iterations``: 4 000 000)."""
+    return RegtrMethod(**{"pipeline": {"exhaustive_iterations": LITERATURE_RANSAC_ITERATIONS},
+                          "name": "regtr_exhaustive", **params})
