@@ -24,6 +24,7 @@ register = register_fragments  # pair mode with the defaults and the test's conf
 def test_a_pair_every_other_step_refuses_is_registered_by_the_exhaustive_step(registrar, scene):
     refused = register(registrar, scene, EXHAUSTIVE)  # the defaults: the step is off
     assert refused.status == REJECTED and "exhaustive" not in refused.timings_ms
+    assert EXHAUSTIVE_SOURCE not in refused.reason
     record = register(registrar, scene, EXHAUSTIVE, exhaustive_iterations=LITERATURE_RANSAC_ITERATIONS)
     assert record.status == ACCEPTED and record.reason == "" and record.pose_source == EXHAUSTIVE_SOURCE
     gt = scene.relative_pose(EXHAUSTIVE[1], EXHAUSTIVE[0])
@@ -31,6 +32,16 @@ def test_a_pair_every_other_step_refuses_is_registered_by_the_exhaustive_step(re
     assert record.timings_ms["exhaustive"] > 0 and record.timings_ms["turn"] > 0  # the last step
     assert record.result.pose_source == EXHAUSTIVE_SOURCE and record.covariance.shape == (6, 6)
     assert np.isfinite(record.covariance).all() and record.confidence == pytest.approx(record.result.fitness)
+
+
+
+def test_a_refused_exhaustive_pose_says_so(registrar, scene):
+    record = register(registrar, scene, EXHAUSTIVE, exhaustive_iterations=LITERATURE_RANSAC_ITERATIONS,
+                      min_fitness=1.0, agreed_min_fitness=1.0, confirmed_max_inlier_rms=0.0)  # no pose passes
+    assert record.status == REJECTED and record.timings_ms["exhaustive"] > 0
+    refused = f"; the {EXHAUSTIVE_SOURCE} fallback's pose is refused too: "
+    assert refused in record.reason
+    assert record.reason.index("; the fpfh_sc2 fallback's pose is refused too: ") < record.reason.index(refused)
 
 
 def test_the_exhaustive_budget_is_checked():

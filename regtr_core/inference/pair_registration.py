@@ -465,11 +465,11 @@ class PairRegistration:
                     back = fallback.pose(*reversed(clouds), *reversed(guides))
                     confirmed = reverse_agreement(result.pose, back, result.polish_gate)[0]
         except ValueError as exc:
-            record.reason += f"; the {fallback.name} fallback failed: {exc}"
+            record.reason += f"; the {pose_source} fallback failed: {exc}"
             return
         reason = rejection(evidence, rule, confirmed)
         if reason:
-            record.reason += f"; the {fallback.name} fallback's pose is refused too: {reason}"
+            record.reason += f"; the {pose_source} fallback's pose is refused too: {reason}"
             return
         self._adopt(record, result, self._confidence(result), pose_source)
         record.confidence = result.fitness
